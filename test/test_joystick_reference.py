@@ -81,25 +81,27 @@ def test_the_part_iii_step_follows_sim_time_ahead_by_the_lead(tmp_path, context,
         assert newest_at(e_dots, round(t * NS)) == value, t
 
 
-def test_a_late_reader_gets_the_reference_in_force_and_those_ahead(context, executor):
+def test_it_waits_for_its_readers_then_sends_each_sample_once_from_sim_time_0(context,
+                                                                           executor):
+    """min_subscribers readers matched before anything goes out; then every sample from
+    t = 0 on, once each, in stamp order (what makes a lockstep bag deterministic)."""
     ref = ScriptedReference(context=context, parameter_overrides=[
         Parameter("profile", value=["pitch step 0.0 inf 0.1", "pitch step 0.3 inf 0.1"]),
-        Parameter("lead", value=0.5), Parameter("rate_hz", value=10.0)])
+        Parameter("lead", value=0.5), Parameter("rate_hz", value=10.0),
+        Parameter("min_subscribers", value=2), Parameter("use_sim_time", value=True)])
     executor.add_node(ref)
     reader = Node("reader", context=context)
     executor.add_node(reader)
-    early = Collector(reader, Reference, io.REFERENCE, io.CONTROL_QOS)
-    assert spin_until(executor, lambda: len(early) >= 6, 10.0)  # t0 .. t0 + 0.5 s
-    late = []  # (stamp, pitch, clock when it arrived)
-    reader.create_subscription(Reference, io.REFERENCE, lambda m: late.append(
-        (io.stamp_to_nanoseconds(m.header.stamp), m.pitch, ref.get_clock().now().nanoseconds)),
-        io.CONTROL_QOS)
-    assert spin_until(executor, lambda: len(late) >= 3, 10.0)
-    # Its first reference already holds: sent again, not only the new ones 0.5 s ahead.
-    stamp, _, arrived = late[0]
-    assert stamp <= arrived
-    for stamp, pitch, _ in late:
-        assert pitch == pytest.approx(0.1 if stamp - ref.origin_ns < 3 * NS // 10 else 0.2)
+    first = Collector(reader, Reference, io.REFERENCE, io.REFERENCE_QOS)
+    spin_until(executor, lambda: False, 0.5)
+    assert len(first) == 0  # one reader of the two it waits for
+    second = Collector(reader, Reference, io.REFERENCE, io.REFERENCE_QOS)
+    assert spin_until(executor, lambda: len(first) >= 6 and len(second) >= 6, 10.0)
+    spin_until(executor, lambda: False, 0.3)
+    for got in (first, second):
+        stamps = [io.stamp_to_nanoseconds(m.header.stamp) for m in got.messages]
+        assert stamps == [k * NS // 10 for k in range(6)]  # 0 .. lead, each once
+        assert [m.pitch for m in got.messages] == pytest.approx([0.1, 0.1, 0.1, 0.2, 0.2, 0.2])
 
 
 @pytest.mark.parametrize("segment, named", [
