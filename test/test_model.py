@@ -4,6 +4,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from heli_plant.encoder import Encoders
 from heli_plant.model import (
@@ -15,7 +17,7 @@ from heli_plant.model import (
     part3_model,
     part4_model,
 )
-from heli_plant.plant import SimulatedRig, saturate_motors
+from heli_plant.plant import SimulatedRig, rk4_reference, rk4_step, saturate_motors
 
 
 @pytest.fixture(scope="module")
@@ -124,6 +126,18 @@ def test_small_motions_follow_the_linearized_model(rig):
     _run(plant, rig.V_s_star + 0.5, 0.0, T)
     assert plant.x[2] == pytest.approx(rig.K2 * 0.5 * T**2 / 2, rel=1e-3)
     del dt
+
+
+@given(x=st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6),
+       v_s=st.floats(-10.0, 10.0), v_d=st.floats(-10.0, 10.0),
+       dt=st.sampled_from([0.002, 0.001, 0.0005, 0.01]))
+@settings(max_examples=300, deadline=None)
+def test_the_inlined_rk4_step_is_the_textbook_one_bit_for_bit(x, v_s, v_d, dt):
+    """The simulator's inner loop, written out for speed, computes what RK4 over
+    Rig.derivatives computes, float for float (a lockstep bag depends on it)."""
+    rig = load_rig()
+    fast, slow = rk4_step(rig, x, v_s, v_d, dt), rk4_reference(rig, x, v_s, v_d, dt)
+    assert [v.hex() for v in fast] == [v.hex() for v in slow]
 
 
 def test_mechanical_stops_hold_inelastically(rig):

@@ -26,7 +26,46 @@ def saturate_motors(v_s: float, v_d: float, v_max: float) -> tuple[float, float]
 
 
 def rk4_step(rig: Rig, x: Sequence[float], v_s: float, v_d: float, dt: float) -> list[float]:
-    """One classic Runge-Kutta step of the nonlinear model, input held over dt."""
+    """One classic Runge-Kutta step of the nonlinear model, input held over dt:
+    x + dt/6 (k1 + 2 k2 + 2 k3 + k4), k_i = rig.derivatives at the stages.
+
+    The derivatives are inlined, their terms grouped as Rig.derivatives groups them
+    (L1 V_d / J_p, (L2 cos e + (L3 V_s) cos p) / J_e, ((L4 V_s) cos e) sin p / J_l), so
+    the result is rk4_reference's bit for bit (test_model holds it) at a third of its
+    cost: this is the simulator's and the offline engine's inner loop."""
+    p, pd, e, ed, lam, ld = x
+    pdd = rig.L1 * v_d / rig.J_p
+    a2, a3, a4 = rig.L2, rig.L3 * v_s, rig.L4 * v_s
+    J_e, J_l = rig.J_e, rig.J_lambda
+    cos, sin = math.cos, math.sin
+    half = 0.5 * dt
+    # k1 at x
+    ce = cos(e)
+    k1 = (pd, pdd, ed, (a2 * ce + a3 * cos(p)) / J_e, ld, a4 * ce * sin(p) / J_l)
+    # k2 at x + dt/2 k1
+    s0, s1, s2, s3, s5 = (p + half * k1[0], pd + half * pdd, e + half * k1[2],
+                          ed + half * k1[3], ld + half * k1[5])
+    ce = cos(s2)
+    k2 = (s1, pdd, s3, (a2 * ce + a3 * cos(s0)) / J_e, s5, a4 * ce * sin(s0) / J_l)
+    # k3 at x + dt/2 k2
+    s0, s1, s2, s3, s5 = (p + half * k2[0], pd + half * pdd, e + half * k2[2],
+                          ed + half * k2[3], ld + half * k2[5])
+    ce = cos(s2)
+    k3 = (s1, pdd, s3, (a2 * ce + a3 * cos(s0)) / J_e, s5, a4 * ce * sin(s0) / J_l)
+    # k4 at x + dt k3
+    s0, s1, s2, s3, s5 = (p + dt * k3[0], pd + dt * pdd, e + dt * k3[2],
+                          ed + dt * k3[3], ld + dt * k3[5])
+    ce = cos(s2)
+    k4 = (s1, pdd, s3, (a2 * ce + a3 * cos(s0)) / J_e, s5, a4 * ce * sin(s0) / J_l)
+    w = dt / 6.0
+    return [xi + w * (a + 2.0 * b + 2.0 * c + d)
+            for xi, a, b, c, d in zip((p, pd, e, ed, lam, ld), k1, k2, k3, k4)]
+
+
+def rk4_reference(rig: Rig, x: Sequence[float], v_s: float, v_d: float,
+                  dt: float) -> list[float]:
+    """rk4_step written over rig.derivatives, as the textbook writes it: the reference
+    the inlined step is held to."""
     f = rig.derivatives
     k1 = f(x, v_s, v_d)
     k2 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k1)], v_s, v_d)
