@@ -13,6 +13,8 @@
   <exec_depend>heli_control</exec_depend>
   <exec_depend>heli_estimator</exec_depend>
   <exec_depend>heli_bag</exec_depend>
+  <exec_depend>heli_analysis</exec_depend>
+  <exec_depend>heli_offline</exec_depend>
   <exec_depend>heli_bringup</exec_depend>
   <exec_depend>heli_joystick</exec_depend>
   <exec_depend>heli_scope</exec_depend>

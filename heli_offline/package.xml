@@ -12,10 +12,14 @@
   <exec_depend>heli_control</exec_depend>
   <exec_depend>heli_estimator</exec_depend>
   <exec_depend>heli_joystick</exec_depend>
-  <exec_depend>heli_bag</exec_depend>
   <exec_depend>heli_record</exec_depend>
   <exec_depend>heli_analysis</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-pandas</exec_depend>
+  <exec_depend>python3-pyarrow</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-dask</exec_depend>
+  <exec_depend>python3-threadpoolctl</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -38,7 +38,8 @@ PYTHON_KEYS = {"numpy": "python3-numpy", "control": "python3-control",
                "rosbags": "python3-rosbags", "matplotlib": "python3-matplotlib",
                "pyqtgraph": "python3-pyqtgraph", "PySide6": "python3-pyside6",
                "pygame": "python3-pygame", "foxglove": "python3-foxglove-sdk",
-               "pandas": "python3-pandas", "pyarrow": "python3-pyarrow", "tqdm": "python3-tqdm"}
+               "pandas": "python3-pandas", "pyarrow": "python3-pyarrow", "tqdm": "python3-tqdm",
+               "dask": "python3-dask", "threadpoolctl": "python3-threadpoolctl"}
 #: Modules that no package.xml can name, and why.
 NOT_DECLARED = {"quanser": "Quanser's HIL SDK: installed by hand on a rig PC (docs/real-rig.md), "
                 "imported only when a real board is opened"}
@@ -47,6 +48,7 @@ NOT_IMPORTED = {
     "heli_bag": {"heli_msgs": "reads share/heli_msgs/msg/*.msg into each bag"},
     "heli_foxglove": {"heli_msgs": "its types are imported by name when a client subscribes; "
                       "its .msg files are the channels' schemas"},
+    "heli_offline": {"python3-pyarrow": "pandas writes sweep.parquet through it"},
     "heli_bringup": {p: "starts its executables (scenarios name them)" for p in
                      ("heli_plant", "heli_control", "heli_estimator", "heli_record")},
 }

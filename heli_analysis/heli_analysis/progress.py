@@ -24,6 +24,10 @@ class Progress:
             self._bar.total = total
         self._bar.update(done - self._bar.n)
 
+    def describe(self, desc: str) -> None:
+        """A new label for the bar (the part of the work under way)."""
+        self._bar.set_description(desc)
+
     def step(self, n: int = 1) -> None:
         self._bar.update(n)
 

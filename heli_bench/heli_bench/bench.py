@@ -5,7 +5,7 @@ Plant loop (this module): lockstep samples per wall second for simulator + a
 separate-process echo controller; realtime at 500 Hz: achieved rate and period
 jitter. Each package may add its own figures with a `bench.run() -> dict` module
 (heli_bench.control, heli_bench.estimator, heli_bench.recorder, heli_bench.bridge,
-...).
+heli_bench.offline, ...). A progress bar on stderr counts the sections.
 Figures are measured, never asserted: a noisy 2-core machine gives ratios, not laws.
 """
 
@@ -24,7 +24,7 @@ from pathlib import Path
 #: Modules with `run() -> dict` whose figures join the table, in order.
 PACKAGE_BENCHES = ("heli_bench.control", "heli_bench.estimator", "heli_bench.recorder",
                    "heli_bench.bridge", "heli_bench.loop", "heli_bench.scope",
-                   "heli_bench.joystick", "heli_bench.flood")
+                   "heli_bench.joystick", "heli_bench.flood", "heli_bench.offline")
 
 
 def _percentile(values, q):
@@ -142,24 +142,30 @@ def main(argv=None) -> int:
     runners = [("plant", lambda: {**bench_lockstep(), **bench_realtime()})]
     for module in PACKAGE_BENCHES:
         runners.append((module, module))
-    for name, runner in runners:
-        if args.only and name not in args.only:
-            continue
-        if isinstance(runner, str):
+    runners = [(name, runner) for name, runner in runners
+               if not args.only or name in args.only]
+    from heli_analysis.progress import Progress
+
+    with Progress("make bench", unit="section", total=len(runners)) as bar:
+        for name, runner in runners:
+            bar.describe(f"make bench: {name}")
+            if isinstance(runner, str):
+                try:
+                    mod = importlib.import_module(runner)
+                except ModuleNotFoundError as err:
+                    if err.name == runner:
+                        bar.step()
+                        continue
+                    raise
+                runner = mod.run
+            print(f"bench: {name} ...", file=sys.stderr, flush=True)
+            t0 = time.monotonic()
             try:
-                mod = importlib.import_module(runner)
-            except ModuleNotFoundError as err:
-                if err.name == runner:
-                    continue
-                raise
-            runner = mod.run
-        print(f"bench: {name} ...", file=sys.stderr, flush=True)
-        t0 = time.monotonic()
-        try:
-            sections[name] = runner()
-        except Exception as err:  # one failing section must not hide the others
-            sections[name] = {"error": f"{type(err).__name__}: {err}"}
-        sections[name]["bench_seconds"] = time.monotonic() - t0
+                sections[name] = runner()
+            except Exception as err:  # one failing section must not hide the others
+                sections[name] = {"error": f"{type(err).__name__}: {err}"}
+            sections[name]["bench_seconds"] = time.monotonic() - t0
+            bar.step()
 
     results = {"machine": machine(), "results": sections}
     out = Path(args.output)

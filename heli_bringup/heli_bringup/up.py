@@ -38,6 +38,8 @@ RECORDER = NodeSpec("heli_record", "record", "record")
 FOXGLOVE = NodeSpec("heli_foxglove", "bridge", "foxglove")
 #: Wall-clock bound on nodes appearing in the graph before the simulator starts.
 READY_TIMEOUT = 20.0
+#: s at most that a lockstep run's stop waits for a recorder still receiving.
+CATCH_UP_LIMIT = 120.0
 #: Seconds between looks at the sim time and the processes while a scenario runs.
 POLL = 0.05
 
@@ -282,20 +284,28 @@ class Bringup:
 
     def _until(self, watcher: _Watcher, done, timeout: float = 5.0) -> bool:
         """Spin the watcher until done() (its newest sample first: once no newer one
-        comes within 0.1 s, the last one), at most timeout s."""
+        comes within 0.1 s, the last one), while the recorder's counts still grow: at
+        most timeout s without a message more, CATCH_UP_LIMIT s in all (a loaded machine
+        leaves a keep-all recorder seconds behind a lockstep loop; it is not lost)."""
         for _ in range(40):
             before = watcher.seq
             watcher.spin(0.05)
             watcher.spin(0.05)
             if watcher.seq == before:
                 break
-        deadline = time.monotonic() + timeout
+        start = time.monotonic()
+        deadline, held = start + timeout, None
         while time.monotonic() < deadline:
             if done():
                 return True
+            state = watcher.recorder_state()
+            counts = sum(state["counts"].values()) if state else None
+            if counts != held:
+                held = counts
+                deadline = min(time.monotonic() + timeout, start + CATCH_UP_LIMIT)
             watcher.spin(0.02)
-        self.say("warning: the recorder did not catch up with the last samples within "
-                 f"{timeout:g} s")
+        self.say("warning: the recorder did not catch up with the last samples "
+                 f"({timeout:g} s without a message more)")
         return False
 
     def _check_alive(self) -> None:
@@ -403,16 +413,23 @@ class Bringup:
                                    "use_sim_time": self.mode == "lockstep"})
         start = time.monotonic()
         lockstep = self.mode == "lockstep" and any(s.name == SIM for s in specs)
-        while self._interrupted is None:
-            self._check_alive()
-            # The newest sample (depth 1), then a pause: taking every sample would cost
-            # this process as much CPU as the recorder, on a machine the loop shares.
-            watcher.spin(0.0)
-            time.sleep(POLL)
-            elapsed = watcher.sim_time if lockstep else time.monotonic() - start
-            if elapsed >= self.duration:
-                return UpResult(0, f"duration {self.duration:g} s reached", {},
-                                watcher.sim_time, time.monotonic() - t0, self.record)
+        from heli_analysis.progress import Progress
+
+        # On a terminal only (stderr), so the nodes' log and a test's capture stay clean.
+        with Progress(f"heli up {self.scenario.path.stem}",
+                      unit="s sim" if lockstep else "s", total=self.duration) as bar:
+            while self._interrupted is None:
+                self._check_alive()
+                # The newest sample (depth 1), then a pause: taking every sample would
+                # cost this process as much CPU as the recorder, on a machine the loop
+                # shares.
+                watcher.spin(0.0)
+                time.sleep(POLL)
+                elapsed = watcher.sim_time if lockstep else time.monotonic() - start
+                bar.to(round(min(elapsed, self.duration), 2))
+                if elapsed >= self.duration:
+                    return UpResult(0, f"duration {self.duration:g} s reached", {},
+                                    watcher.sim_time, time.monotonic() - t0, self.record)
         name = signal.Signals(self._interrupted).name
         return UpResult(0, f"stopped by {name}", {}, watcher.sim_time, time.monotonic() - t0,
                         self.record)

@@ -64,7 +64,17 @@ def add_arguments(parser) -> None:
 
 def fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple[int, dict]],
               scalar: bool = False) -> list[dict]:
-    """The rows of designs [(index, changes)] (a work item: run where it is sent)."""
+    """The rows of designs [(index, changes)] (a work item: run where it is sent), on one
+    BLAS thread: a design's Riccati solves are small, and the threads of several
+    workers on a few cores only contend (five times the CPU on a loaded 2-core VM)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _fly_chunk(scenario, duration, items, scalar)
+
+
+def _fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple[int, dict]],
+               scalar: bool) -> list[dict]:
     from heli_offline import batch, engine, graph, outcome
 
     rows: dict[int, dict] = {}

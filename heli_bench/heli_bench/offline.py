@@ -1,0 +1,74 @@
+"""The offline engine beside the node graph (issue 15), in the same run: one full run of
+part4_observer (25 s simulated) in `heli sim`'s engine on one core, against the same
+scenario's lockstep graph in 4 processes and composed in one (heli_bench.loop), as
+realtime factors and their ratios; and a sweep of 1,000 designs of part3_lqr_integral
+(25 s each) on the CPUs this process may use: wall time, designs per second.
+
+Figures are measured, never asserted. The engine's wall time is its loop's
+(heli_offline.engine.Flight.wall_s); its CPU time beside it shows what the machine's
+load took from it.
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from heli_bench import loop
+
+SCENARIO = loop.SCENARIO  # part4_observer
+SWEEP_SCENARIO = "part3_lqr_integral"
+#: 10 x 10 x 10 designs around the lab's (the lab's own is design 0, added by the sweep).
+SWEEP_VARY = ("Q[0]=30:300:10:log", "Q[3]=3:100:10:log", "anti_windup_time=0.01:0.5:10:log")
+
+
+def offline_run() -> dict:
+    """One full run of part4_observer in the offline engine, pinned to one core."""
+    from heli_common.scenario import load_scenario
+    from heli_offline import engine, graph
+
+    cpus = os.sched_getaffinity(0)
+    os.sched_setaffinity(0, {min(cpus)})
+    try:
+        g = graph.build(load_scenario(SCENARIO))
+        c0 = time.process_time()
+        flight = engine.fly(g)
+        cpu = time.process_time() - c0
+    finally:
+        os.sched_setaffinity(0, cpus)
+    return {"offline_part4_samples": flight.samples,
+            "offline_part4_realtime_factor": flight.sim_s / flight.wall_s,
+            "offline_part4_cpu_realtime_factor": flight.sim_s / cpu,
+            "offline_part4_us_per_sample": 1e6 * flight.wall_s / flight.samples}
+
+
+def sweep_1000() -> dict:
+    """1,000 designs (and the lab's) of part3_lqr_integral, 25 s each, local processes."""
+    from heli_common.scenario import load_scenario
+    from heli_offline import designs, sweep
+
+    scenario = load_scenario(SWEEP_SCENARIO)
+    axes = [designs.axis(scenario, spec) for spec in SWEEP_VARY]
+    points = designs.grid(axes)
+    jobs = len(os.sched_getaffinity(0))
+    t0 = time.monotonic()
+    rows = sweep.sweep(scenario, axes, points, jobs=jobs)
+    wall = time.monotonic() - t0
+    return {"sweep_designs": len(rows), "sweep_jobs": jobs, "sweep_wall_s": wall,
+            "sweep_designs_per_s": len(rows) / wall,
+            "sweep_refused": sum(r["status"] != "ok" for r in rows),
+            "sweep_batched": sum(r.get("engine") == "batch" for r in rows)}
+
+
+def run() -> dict:
+    out = {}
+    out.update(loop.lockstep_graph())
+    out.update(loop.composed_lockstep())
+    out.update(offline_run())
+    fast = out["offline_part4_realtime_factor"]
+    for tag in ("lockstep_part4", "composed_lockstep_part4"):
+        graph = out.get(f"{tag}_realtime_factor")
+        if graph:
+            out[f"offline_over_{tag}_ratio"] = fast / graph
+    out.update(sweep_1000())
+    return out
