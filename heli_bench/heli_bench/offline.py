@@ -51,11 +51,13 @@ def sweep_1000() -> dict:
     axes = [designs.axis(scenario, spec) for spec in SWEEP_VARY]
     points = designs.grid(axes)
     jobs = len(os.sched_getaffinity(0))
-    t0 = time.monotonic()
+    before, t0 = os.times(), time.monotonic()
     rows = sweep.sweep(scenario, axes, points, jobs=jobs)
-    wall = time.monotonic() - t0
+    wall, after = time.monotonic() - t0, os.times()
+    # this process and its workers (reaped when the pool closed)
+    cpu = sum(after[i] - before[i] for i in range(4))
     return {"sweep_designs": len(rows), "sweep_jobs": jobs, "sweep_wall_s": wall,
-            "sweep_designs_per_s": len(rows) / wall,
+            "sweep_cpu_s": cpu, "sweep_designs_per_s": len(rows) / wall,
             "sweep_refused": sum(r["status"] != "ok" for r in rows),
             "sweep_batched": sum(r.get("engine") == "batch" for r in rows)}
 

@@ -27,8 +27,10 @@ from heli_common.scenario import Scenario, ScenarioError, load_scenario
 from heli_offline import designs as d
 from heli_offline.graph import NotOffline, OfflineError
 
-#: Designs per work item at most: a batch's arrays grow with it (~0.2 MB a design).
-CHUNK = 250
+#: Designs per work item at most: a batch's arrays grow with it (~0.45 MB a design of
+#: 25 s), and its per-sample cost is mostly fixed (~2 s of CPU a batch, then ~12 ms a
+#: design, part3_lqr_integral): few large chunks, at least one per worker.
+CHUNK = 600
 #: Columns every row has before the parameters.
 HEAD = ("design", "lab", "status", "reason", "engine")
 
@@ -99,7 +101,11 @@ def _fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple
 
 
 def chunks(items: Sequence, jobs: int) -> list[list]:
-    size = max(1, min(CHUNK, math.ceil(len(items) / max(1, jobs))))
+    """items in equal chunks of at most CHUNK, their number a multiple of jobs (each
+    worker gets as many), or one per item when there are fewer items than that."""
+    jobs = max(1, jobs)
+    count = math.ceil(math.ceil(len(items) / CHUNK) / jobs) * jobs
+    size = max(1, math.ceil(len(items) / count))
     return [list(items[i:i + size]) for i in range(0, len(items), size)]
 
 
