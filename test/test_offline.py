@@ -195,3 +195,14 @@ def test_every_figure_is_redrawn_from_the_csv_alone(tmp_path):
     for p in out.glob("*.png"):
         p.unlink()
     assert sorted(p.name for p in figures.draw(out)) == drawn
+
+
+@pytest.mark.parametrize("n, jobs", [(1001, 2), (1, 2), (3, 2), (5000, 2), (601, 1), (40, 8)])
+def test_a_sweep_is_cut_in_chunks_each_worker_gets_alike(n, jobs):
+    """Every design once, in order, in chunks of at most CHUNK, sizes within one of
+    each other (a batch's cost is mostly fixed: no chunk of one left over)."""
+    parts = sweep.chunks(list(range(n)), jobs)
+    assert [i for part in parts for i in part] == list(range(n))
+    sizes = [len(p) for p in parts]
+    assert max(sizes) <= sweep.CHUNK
+    assert max(sizes) - min(sizes) <= 1 or len(parts) < jobs or n < 2 * jobs
