@@ -23,6 +23,7 @@ LAYERS = (
     ("heli_control", "heli_estimator", "heli_joystick"),
     ("heli_bag",),
     ("heli_record", "heli_analysis", "heli_scope", "heli_foxglove"),
+    ("heli_offline",),
     ("heli_bringup",),
     ("heli_bench",),
 )
@@ -37,7 +38,8 @@ PYTHON_KEYS = {"numpy": "python3-numpy", "control": "python3-control",
                "rosbags": "python3-rosbags", "matplotlib": "python3-matplotlib",
                "pyqtgraph": "python3-pyqtgraph", "PySide6": "python3-pyside6",
                "pygame": "python3-pygame", "foxglove": "python3-foxglove-sdk",
-               "pandas": "python3-pandas", "pyarrow": "python3-pyarrow", "tqdm": "python3-tqdm"}
+               "pandas": "python3-pandas", "pyarrow": "python3-pyarrow", "tqdm": "python3-tqdm",
+               "dask": "python3-dask", "threadpoolctl": "python3-threadpoolctl"}
 #: Modules that no package.xml can name, and why.
 NOT_DECLARED = {"quanser": "Quanser's HIL SDK: installed by hand on a rig PC (docs/real-rig.md), "
                 "imported only when a real board is opened"}
@@ -46,9 +48,9 @@ NOT_IMPORTED = {
     "heli_bag": {"heli_msgs": "reads share/heli_msgs/msg/*.msg into each bag"},
     "heli_foxglove": {"heli_msgs": "its types are imported by name when a client subscribes; "
                       "its .msg files are the channels' schemas"},
+    "heli_offline": {"python3-pyarrow": "pandas writes sweep.parquet through it"},
     "heli_bringup": {p: "starts its executables (scenarios name them)" for p in
-                     ("heli_plant", "heli_control", "heli_estimator", "heli_joystick",
-                      "heli_record")},
+                     ("heli_plant", "heli_control", "heli_estimator", "heli_record")},
 }
 #: A string naming a module of a heli package (`importlib`, `heli_common.entry.run`).
 MODULE_STRING = re.compile(r"^(heli_[a-z]+)(?:\.[A-Za-z_][A-Za-z0-9_]*)+(?::[A-Za-z_]\w*)?$")

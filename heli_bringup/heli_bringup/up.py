@@ -31,10 +31,15 @@ from heli_bringup.scenario import NodeSpec, Scenario, ScenarioError, load_scenar
 from heli_common.command_line import param_text
 
 SIM = "sim"
+#: The scripted reference and the nodes that read its /heli/reference (besides the recorder).
+SCRIPTED_REFERENCE = ("heli_joystick", "reference")
+REFERENCE_READERS = {("heli_control", "controller")}
 RECORDER = NodeSpec("heli_record", "record", "record")
 FOXGLOVE = NodeSpec("heli_foxglove", "bridge", "foxglove")
 #: Wall-clock bound on nodes appearing in the graph before the simulator starts.
 READY_TIMEOUT = 20.0
+#: s at most that a lockstep run's stop waits for a recorder still receiving.
+CATCH_UP_LIMIT = 120.0
 #: Seconds between looks at the sim time and the processes while a scenario runs.
 POLL = 0.05
 
@@ -131,10 +136,10 @@ class _Watcher:
         short = [t for t, n in state["matched"].items() if n < self.node.count_publishers(t)]
         return not short, short
 
-    def recorder_has(self, seq: int, answers: bool) -> bool:
+    def recorder_has(self, seq: int, answers: bool, references: int | None = None) -> bool:
         """Whether the recorder holds as many measurements and true states as the
         simulator has published samples (seq + 1); with answers, the voltages
-        answering all but the last."""
+        answering all but the last, and `references` references if given."""
         if seq < 0:
             return True
         state = self.recorder_state()
@@ -144,6 +149,8 @@ class _Watcher:
         # the answer to the last sample may never come: its node may not have seen it
         need = {self.io.VOLTAGES: seq} if answers else {
             self.io.MEASUREMENT: seq + 1, self.io.STATE_TRUE: seq + 1}
+        if answers and references is not None:
+            need[self.io.REFERENCE] = references
         return all(counts.get(t, n) >= n for t, n in need.items())
 
     def close(self) -> None:
@@ -202,7 +209,42 @@ class Bringup:
                 params.setdefault("stop_at", self.duration)
         elif lockstep:
             params.setdefault("use_sim_time", True)
+        if lockstep and self._scripted():
+            # The references are settled before each answer (docs/time.md): the script
+            # waits for all its readers, the controllers for the script.
+            kind = (spec.package, spec.executable)
+            if kind == SCRIPTED_REFERENCE:
+                params.setdefault("min_subscribers", self._reference_readers())
+            elif kind in REFERENCE_READERS:
+                params.setdefault("wait_for_reference", True)
         return params
+
+    def _scripted(self) -> list[NodeSpec]:
+        return [s for s in self.scenario.nodes
+                if (s.package, s.executable) == SCRIPTED_REFERENCE]
+
+    def _reference_readers(self) -> int:
+        """Readers of /heli/reference this run starts: the controllers, the recorder."""
+        return (sum((s.package, s.executable) in REFERENCE_READERS for s in self.scenario.nodes)
+                + (self.record is not None))
+
+    def expected_references(self) -> int | None:
+        """In lockstep with one scripted reference: how many references it has published
+        once the clock stands at the duration (heli_joystick.profile.ReferenceStream),
+        which the recorder must hold before the run stops; else None."""
+        scripted = self._scripted()
+        if self.mode != "lockstep" or len(scripted) != 1:
+            return None
+        from heli_bringup.scenario import node_params
+        from heli_joystick.profile import NS, ProfileError, sim_time_stream
+
+        values = node_params(self.scenario.params, scripted[0].name)
+        values.update(self.extra_params.get(scripted[0].name, {}))
+        try:
+            stream = sim_time_stream(values)
+        except ProfileError:
+            return None  # the node says what is wrong with its parameters
+        return stream.count_until(int(round(self.duration * NS)))
 
     def _start(self, spec: NodeSpec, params: dict) -> processes.NodeProcess:
         try:
@@ -242,20 +284,28 @@ class Bringup:
 
     def _until(self, watcher: _Watcher, done, timeout: float = 5.0) -> bool:
         """Spin the watcher until done() (its newest sample first: once no newer one
-        comes within 0.1 s, the last one), at most timeout s."""
+        comes within 0.1 s, the last one), while the recorder's counts still grow: at
+        most timeout s without a message more, CATCH_UP_LIMIT s in all (a loaded machine
+        leaves a keep-all recorder seconds behind a lockstep loop; it is not lost)."""
         for _ in range(40):
             before = watcher.seq
             watcher.spin(0.05)
             watcher.spin(0.05)
             if watcher.seq == before:
                 break
-        deadline = time.monotonic() + timeout
+        start = time.monotonic()
+        deadline, held = start + timeout, None
         while time.monotonic() < deadline:
             if done():
                 return True
+            state = watcher.recorder_state()
+            counts = sum(state["counts"].values()) if state else None
+            if counts != held:
+                held = counts
+                deadline = min(time.monotonic() + timeout, start + CATCH_UP_LIMIT)
             watcher.spin(0.02)
-        self.say("warning: the recorder did not catch up with the last samples within "
-                 f"{timeout:g} s")
+        self.say("warning: the recorder did not catch up with the last samples "
+                 f"({timeout:g} s without a message more)")
         return False
 
     def _check_alive(self) -> None:
@@ -363,16 +413,23 @@ class Bringup:
                                    "use_sim_time": self.mode == "lockstep"})
         start = time.monotonic()
         lockstep = self.mode == "lockstep" and any(s.name == SIM for s in specs)
-        while self._interrupted is None:
-            self._check_alive()
-            # The newest sample (depth 1), then a pause: taking every sample would cost
-            # this process as much CPU as the recorder, on a machine the loop shares.
-            watcher.spin(0.0)
-            time.sleep(POLL)
-            elapsed = watcher.sim_time if lockstep else time.monotonic() - start
-            if elapsed >= self.duration:
-                return UpResult(0, f"duration {self.duration:g} s reached", {},
-                                watcher.sim_time, time.monotonic() - t0, self.record)
+        from heli_analysis.progress import Progress
+
+        # On a terminal only (stderr), so the nodes' log and a test's capture stay clean.
+        with Progress(f"heli up {self.scenario.path.stem}",
+                      unit="s sim" if lockstep else "s", total=self.duration) as bar:
+            while self._interrupted is None:
+                self._check_alive()
+                # The newest sample (depth 1), then a pause: taking every sample would
+                # cost this process as much CPU as the recorder, on a machine the loop
+                # shares.
+                watcher.spin(0.0)
+                time.sleep(POLL)
+                elapsed = watcher.sim_time if lockstep else time.monotonic() - start
+                bar.to(round(min(elapsed, self.duration), 2))
+                if elapsed >= self.duration:
+                    return UpResult(0, f"duration {self.duration:g} s reached", {},
+                                    watcher.sim_time, time.monotonic() - t0, self.record)
         name = signal.Signals(self._interrupted).name
         return UpResult(0, f"stopped by {name}", {}, watcher.sim_time, time.monotonic() - t0,
                         self.record)
@@ -409,7 +466,10 @@ class Bringup:
                         os.kill(p.pid, signal.SIGCONT)
                     except ProcessLookupError:
                         pass
-            self._until(watcher, lambda: watcher.recorder_has(watcher.seq, answers=True))
+            # The scripted reference's last samples too: those up to the duration + lead.
+            references = self.expected_references()
+            self._until(watcher, lambda: watcher.recorder_has(watcher.seq, answers=True,
+                                                               references=references))
         for group in (sim, others, rec):
             codes.update(processes.stop([p for p in group if p.name not in codes], grace=5.0))
         return {n: c for n, c in codes.items()

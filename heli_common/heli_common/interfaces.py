@@ -12,10 +12,17 @@ QoS, chosen on purpose:
 - CONTROL_QOS (reliable, keep last 10): the loop's subscriptions. Reliable because
   lockstep must not lose the one message it waits for; a short queue so a slow
   reader works on the newest samples, never an old backlog.
+- REFERENCE_QOS (reliable, keep last 1000): the controller's references. A scripted
+  reference sends the samples of its lead (1 s: 101 of them) at once when it starts;
+  the queue holds them all until the controller takes them.
 - STATUS_QOS (reliable, transient-local, depth 1): the gains in force, so a node or
   recorder that joins late still learns them.
 - RECORD_QOS (reliable, keep last 1000): the recorder's subscriptions; 2 s at 500 Hz
   of headroom before a busy disk could cost a message.
+- LOCKSTEP_RECORD_QOS (reliable, keep all): the recorder's subscriptions on sim time
+  (lockstep). A recorder that falls behind then holds the loop back (the simulator's
+  writers keep all too) instead of losing samples: the bag of a lockstep run does not
+  depend on the machine's load.
 - SCOPE_QOS (best effort, keep last 500): viewers that must never slow the loop (the
   scope, the Foxglove bridge). They take what their readers hold in batches on a timer:
   500 samples are 1 s at 500 Hz between two takes before the oldest is overwritten.
@@ -53,12 +60,18 @@ PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 LOCKSTEP_PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                   reliability=ReliabilityPolicy.RELIABLE,
                                   durability=DurabilityPolicy.VOLATILE)
+REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
+                           reliability=ReliabilityPolicy.RELIABLE,
+                           durability=DurabilityPolicy.VOLATILE)
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+LOCKSTEP_RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                 reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.VOLATILE)
 SCOPE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
