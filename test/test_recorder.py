@@ -264,3 +264,80 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
     times = series["/heli/note"].times
     assert times == [k // RESTAMP_EVERY for k in range(40)]  # the stamp moves on
     assert series["/heli/note"].messages[0].data == "a"
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_each_topic_keeps_its_publishers_qos_in_the_bag(tmp_path, context, executor, storage):
+    """The bag's offered_qos_profiles (metadata.yaml, and the storage file's own record)
+    are the publishers' QoS, one profile per publisher, read back by heli analyze: the
+    status topic stays transient-local, so rosbag2's player would offer it to a late
+    reader again. DDS discovery carries reliability, durability, liveliness and the
+    durations; history and depth it does not (they read as the graph gives them)."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import String
+
+    from heli_analysis.analyze import load_run
+    from heli_bag import bagio
+    from heli_common import interfaces as io
+    from heli_msgs.msg import ControllerStatus, Measurement
+    from heli_record.recorder import Recorder
+
+    bag = tmp_path / "bag"
+    rec = Recorder(context=context, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("storage", value=storage),
+        Parameter("discovery_period", value=0.1)])
+    node = rclpy.create_node("publishers", context=context)
+    profiles = {io.CONTROLLER_STATUS: io.STATUS_QOS, io.MEASUREMENT: io.LOCKSTEP_PUBLISH_QOS,
+                "/heli/debug/scope": io.SCOPE_QOS}
+    pubs = {io.CONTROLLER_STATUS: node.create_publisher(ControllerStatus, io.CONTROLLER_STATUS,
+                                                        io.STATUS_QOS),
+            io.MEASUREMENT: node.create_publisher(Measurement, io.MEASUREMENT,
+                                                  io.LOCKSTEP_PUBLISH_QOS),
+            "/heli/debug/scope": node.create_publisher(String, "/heli/debug/scope",
+                                                       io.SCOPE_QOS)}
+    executor.add_node(rec)
+    executor.add_node(node)
+    messages = {io.CONTROLLER_STATUS: ControllerStatus(), io.MEASUREMENT: Measurement(),
+                "/heli/debug/scope": String(data="x")}
+
+    def recorded():
+        for topic, pub in pubs.items():
+            sub = rec.subscriptions_by_topic.get(topic)
+            if sub is not None and sub.get_publisher_count():
+                pub.publish(messages[topic])
+        return all(rec.recording.counts.get(t, 0) >= 3 for t in pubs)
+
+    assert spin_until(executor, recorded, timeout=15)
+    graph = {t: [i.qos_profile for i in rec.get_publishers_info_by_topic(t)] for t in pubs}
+    rec.close()
+    executor.remove_node(rec)
+    rec.destroy_node()
+    node.destroy_node()
+
+    def expected(topic):
+        return bagio.qos_as_dicts(
+            bagio.qos(p.history.name, p.depth, p.reliability.name, p.durability.name,
+                      deadline_ns=p.deadline.nanoseconds, lifespan_ns=p.lifespan.nanoseconds,
+                      liveliness=p.liveliness.name,
+                      liveliness_lease_duration_ns=p.liveliness_lease_duration.nanoseconds)
+            for p in graph[topic])
+
+    run = load_run(bag)  # heli analyze's reader: the topics it analyzes
+    series, _ = bagio.read_bag(bag)
+    for topic, published in profiles.items():
+        offered = run.offered_qos.get(topic, series[topic].offered_qos)
+        assert offered == expected(topic), topic
+        (one,) = offered  # one publisher
+        assert one["reliability"] == published.reliability.name.lower(), topic
+        assert one["durability"] == published.durability.name.lower(), topic
+        assert one["liveliness"] == "automatic" and one["deadline"]["sec"] == 9223372036
+        assert one["history"] in ("unknown", published.history.name.lower())
+    assert run.offered_qos[io.CONTROLLER_STATUS][0]["durability"] == "transient_local"
+    assert run.offered_qos[io.MEASUREMENT][0]["durability"] == "volatile"
+    # The storage file says the same: a metadata.yaml rebuilt from it keeps the profiles.
+    (bag / "metadata.yaml").unlink()
+    series, notes = bagio.read_bag(bag)
+    assert any("metadata.yaml" in n for n in notes)
+    for topic in profiles:
+        assert series[topic].offered_qos == expected(topic), topic

@@ -23,14 +23,23 @@ from __future__ import annotations
 import shutil
 import struct
 from collections.abc import Callable, Iterable, Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, field
+from io import BytesIO
 from pathlib import Path
 from typing import Any
 
-from rosbags.interfaces import ConnectionExtRosbag2
+from rosbags.interfaces import (
+    ConnectionExtRosbag2,
+    Qos,
+    QosDurability,
+    QosHistory,
+    QosLiveliness,
+    QosReliability,
+    QosTime,
+)
 from rosbags.rosbag2 import Reader, ReaderError, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9
-from rosbags.rosbag2.storage_mcap import McapWriter
+from rosbags.rosbag2.storage_mcap import McapWriter, write_string
 from rosbags.rosbag2.storage_sqlite3 import Sqlite3Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -39,6 +48,8 @@ MCAP_MAGIC = b"\x89MCAP0\r\n"
 BAG_VERSION = 9
 #: read_bag reports its progress every this many messages.
 PROGRESS_EVERY = 2000
+#: A QoS duration that is not set (RMW_DURATION_INFINITE), ns.
+INFINITE_NS = 2**63 - 1
 
 
 class BagError(RuntimeError):
@@ -97,6 +108,42 @@ def bag_typestore(connections) -> Any:
     return typestore
 
 
+# -- QoS --------------------------------------------------------------------------------
+
+def qos(history: str, depth: int, reliability: str, durability: str, *,
+        deadline_ns: int = INFINITE_NS, lifespan_ns: int = INFINITE_NS,
+        liveliness: str = "AUTOMATIC", liveliness_lease_duration_ns: int = INFINITE_NS,
+        avoid_ros_namespace_conventions: bool = False) -> Qos:
+    """A publisher's QoS profile as rosbag2 records it in offered_qos_profiles, from the
+    policies' names (rclpy's, e.g. "KEEP_LAST", "TRANSIENT_LOCAL"; one it does not know is
+    "unknown") and durations in ns (2^63 - 1: not set)."""
+    def policy(enum, name):
+        return enum.__members__.get(str(name).upper(), enum.UNKNOWN)
+
+    def time(ns: int) -> QosTime:
+        return QosTime(int(ns) // 1_000_000_000, int(ns) % 1_000_000_000)
+
+    return Qos(policy(QosHistory, history), int(depth), policy(QosReliability, reliability),
+               policy(QosDurability, durability), time(deadline_ns), time(lifespan_ns),
+               policy(QosLiveliness, liveliness), time(liveliness_lease_duration_ns),
+               bool(avoid_ros_namespace_conventions))
+
+
+def qos_as_dicts(profiles: Iterable[Qos]) -> list[dict]:
+    """The profiles as metadata.yaml (rosbag2 version 9) writes them: history,
+    depth, reliability, durability, deadline, lifespan, liveliness, ..."""
+    return dump_qos_v9(list(profiles))
+
+
+def _qos_text(profiles: list[Qos]) -> str:
+    """The profiles as the YAML text a storage file's offered_qos_profiles holds (the MCAP
+    channel's metadata, the SQLite3 topics table), as rosbags' own writer puts it."""
+    import yaml
+
+    return yaml.safe_dump(dump_qos_v9(profiles), default_flow_style=False,
+                          sort_keys=False).strip()
+
+
 # -- writing ------------------------------------------------------------------------------
 
 class _KeepOpen:
@@ -115,7 +162,8 @@ class _KeepOpen:
 
 
 class CheckpointMcapWriter(McapWriter):
-    """rosbags' MCAP storage plus checkpoint(): pending chunk, summary and footer out.
+    """rosbags' MCAP storage plus checkpoint(): pending chunk, summary and footer out;
+    and offer_qos(): a channel's offered QoS profiles, in the summary's channel record.
 
     After a checkpoint the file position is back at the end of the data: the next
     chunk first cuts the old summary off (so no chunk is ever written over stale
@@ -126,6 +174,13 @@ class CheckpointMcapWriter(McapWriter):
     def close_chunk(self) -> None:
         self.bio.truncate()
         super().close_chunk()
+
+    def offer_qos(self, connection_id: int, text: str) -> None:
+        metadata = BytesIO()
+        write_string(metadata, "offered_qos_profiles")
+        write_string(metadata, text)
+        self.channels = [c._replace(metadata=metadata.getvalue()) if c.id == connection_id
+                         else c for c in self.channels]
 
     def checkpoint(self, version: int, metadata: str) -> None:
         if self._checkpointed and not self.chunk.bio.tell():
@@ -152,10 +207,15 @@ class CheckpointMcapWriter(McapWriter):
 
 
 class CheckpointSqlite3Writer(Sqlite3Writer):
-    """rosbags' SQLite3 storage plus checkpoint(): commit what was written."""
+    """rosbags' SQLite3 storage plus checkpoint(): commit what was written; and
+    offer_qos(): a topic's offered QoS profiles, in the topics table."""
 
     def checkpoint(self, version: int, metadata: str) -> None:
         self.conn.commit()
+
+    def offer_qos(self, connection_id: int, text: str) -> None:
+        self.cursor.execute("UPDATE topics SET offered_qos_profiles = ? WHERE id = ?",
+                            (text, connection_id))
 
 
 class BagWriter(Writer):
@@ -184,6 +244,18 @@ class BagWriter(Writer):
             self.min_timestamp = timestamp
         if timestamp > self.max_timestamp:
             self.max_timestamp = timestamp
+
+    def offer_qos(self, connection, profiles: Iterable[Qos]) -> None:
+        """The QoS profiles the topic's publishers offer, for its offered_qos_profiles:
+        in metadata.yaml from the next checkpoint on, and in an MCAP file's summary (its
+        channel record). rosbag2's player offers them again on playback (a
+        transient-local topic stays transient-local)."""
+        profiles = list(profiles)
+        offered = connection.ext.offered_qos_profiles
+        if offered == profiles:
+            return
+        offered[:] = profiles  # the connection's own list: rosbags' close() writes it too
+        self.storage.offer_qos(connection.id, _qos_text(profiles))
 
     def checkpoint(self) -> None:
         """Make everything written so far durable against a kill of this process."""
@@ -339,12 +411,14 @@ def _rebuild_metadata(bag: Path, storage_file: Path) -> None:
 
 @dataclass
 class Series:
-    """The messages of one topic, decoded: receive times (ns) and messages."""
+    """The messages of one topic, decoded: receive times (ns) and messages, and the QoS
+    profiles its publishers offered (qos_as_dicts; [] when the bag does not say)."""
 
     topic: str
     msgtype: str
     times: list[int]
     messages: list[Any]
+    offered_qos: list[dict] = field(default_factory=list)
 
 
 def read_bag(path, topics: Iterable[str] | None = None,
@@ -365,7 +439,9 @@ def read_bag(path, topics: Iterable[str] | None = None,
             typestore = bag_typestore(reader.connections)
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
             for c in conns:
-                out.setdefault(c.topic, Series(c.topic, c.msgtype, [], []))
+                series = out.setdefault(c.topic, Series(c.topic, c.msgtype, [], []))
+                if isinstance(c.ext, ConnectionExtRosbag2) and not series.offered_qos:
+                    series.offered_qos = qos_as_dicts(c.ext.offered_qos_profiles)
             total = sum(c.msgcount for c in conns)
             done = 0
             for conn, t, raw in reader.messages(connections=conns) if conns else ():

@@ -7,7 +7,9 @@ stamped with their receive time on the node's clock (sim time in lockstep, with
 use_sim_time: the newest /clock, read right before each take). The bag carries its type
 definitions: heli_msgs from their installed .msg files, the rest from rosbags' Jazzy
 store. Topics: the heli topics, any other /heli/* topic as it appears, /joy and
-/parameter_events; or those named in `topics`. Every
+/parameter_events; or those named in `topics`. Each topic's offered_qos_profiles are
+its publishers' QoS as the graph shows them (looked up at every discovery), so that
+rosbag2's player offers them again. Every
 `checkpoint_period` s the bag is made durable (heli_bag.bagio), so a kill loses at most
 that much; Ctrl-C or SIGTERM closes it cleanly.
 """
@@ -128,6 +130,13 @@ class Recorder(Node):
         for topic, msgtype in found:
             self._subscribe(topic, msgtype, self._qos_for(topic))
         self._warn_skipped()
+        self._offers()
+
+    def _offers(self) -> None:
+        """Each recorded topic's publishers' QoS, into the bag (Recording.offer)."""
+        for topic in self.subscriptions_by_topic:
+            self.recording.offer(topic, [i.qos_profile for i in
+                                         self.get_publishers_info_by_topic(topic)])
 
     def _subscribe(self, topic: str, msgtype: str, qos: QoSProfile) -> None:
         cls = self.recording.add(topic, msgtype)
@@ -199,6 +208,10 @@ class Recorder(Node):
             return
         t0 = time.monotonic()
         drained = self._take_all()
+        try:
+            self._offers()
+        except Exception:  # the graph is gone with a shut-down context: the last seen stay
+            pass
         self.recording.close()
         self.get_logger().info(f"closed {self.output}: {self.recording.summary(drained)} "
                                f"in {time.monotonic() - t0:.2f} s")

@@ -1,7 +1,8 @@
 """What the recorder records and how, without rclpy: the topics it records (the heli
 set or those named), which of the graph's topics to add as they appear, the bag it
 writes (an existing one replaced only with overwrite), the take loop that writes what
-a reader holds with its receive stamps, and the counts that `heli up` asks for.
+a reader holds with its receive stamps, the QoS profiles each topic's publishers
+offer (into the bag's offered_qos_profiles), and the counts that `heli up` asks for.
 heli_record.recorder wires this to ROS.
 """
 
@@ -47,6 +48,18 @@ class RecordError(ValueError):
 
 def default_output() -> str:
     return datetime.now().strftime("rosbag2_%Y_%m_%d-%H_%M_%S")
+
+
+def offered_profile(profile):
+    """A publisher's QoS (an rclpy QoSProfile, as get_publishers_info_by_topic gives it)
+    as the bag records it (heli_bag.bagio.qos). DDS discovery carries no history or
+    depth: those read unknown and 0, as in rosbag2's own bags."""
+    return bagio.qos(profile.history.name, profile.depth, profile.reliability.name,
+                     profile.durability.name, deadline_ns=profile.deadline.nanoseconds,
+                     lifespan_ns=profile.lifespan.nanoseconds,
+                     liveliness=profile.liveliness.name,
+                     liveliness_lease_duration_ns=profile.liveliness_lease_duration.nanoseconds,
+                     avoid_ros_namespace_conventions=profile.avoid_ros_namespace_conventions)
 
 
 def message_class(msgtype: str):
@@ -156,6 +169,15 @@ class Recording:
                                                              typestore=self.typestore)
         self.counts[topic] = 0
         return cls
+
+    def offer(self, topic: str, profiles: Iterable) -> None:
+        """The QoS profiles (rclpy QoSProfile, one per publisher) topic's publishers
+        offer, for its offered_qos_profiles in the bag, as rosbag2 records them; a topic
+        not recorded, or with no publisher at the moment, keeps what it had."""
+        conn = self.connections.get(topic)
+        profiles = [offered_profile(p) for p in profiles]
+        if conn is not None and profiles:
+            self.writer.offer_qos(conn, profiles)
 
     def write_all(self, topic: str, take: Callable[[], tuple | None],
                   now: Callable[[], int]) -> int:
