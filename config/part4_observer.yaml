@@ -4,13 +4,14 @@
 #   heli design config/part4_observer.yaml     # L, poles, rank, predicted estimate noise
 #   heli up part4_observer                     # the scenario below
 #
-# Measurement noise (sim.noise_std): one encoder quantum's worth. The encoders are
-# counters: their only error is quantization, uniform over one count q, std q/sqrt(12)
-# (pitch, elevation: q = 2 pi/4096 rad -> 4.43e-4 rad; travel: q = 2 pi/8192 rad ->
-# 2.21e-4 rad). The simulator already quantizes, but on a slowly moving angle that
-# error is a deterministic staircase, not noise; adding white noise of the same std
-# gives the observer the rig's sensor error as noise while keeping the staircase,
-# i.e. a total error of std q/sqrt(6): the real rig's size, not an invented one.
+# Measurement noise (noise_std, in the /** section below): one encoder quantum's worth.
+# The encoders are counters: their only error is quantization, uniform over one count
+# q, std q/sqrt(12) (pitch, elevation: q = 2 pi/4096 rad -> 4.43e-4 rad; travel:
+# q = 2 pi/8192 rad -> 2.21e-4 rad). The simulator already quantizes, but on a slowly
+# moving angle that error is a deterministic staircase, not noise; white noise of the
+# same std on top gives the observer noise of the rig's size while keeping the
+# staircase. The total error then has variance q^2/12 + noise_std^2 = q^2/6 per angle
+# (heli_plant.encoder), the model the simulator and the Kalman filter share.
 heli_scenario:
   ros__parameters:
     nodes: [heli_plant/sim, heli_estimator/estimator, heli_control/controller,
@@ -19,11 +20,16 @@ heli_scenario:
     duration: 25.0
     description: "Part IV.2: LQR with integral action on observer estimates, y = [p, e, travel], fr = 8"
 
+# The sensors' white noise, read by the simulator (added to its quantized angles) and
+# by the estimator (its Kalman filter's R = q^2/12 + noise_std^2): one value for both.
+/**:
+  ros__parameters:
+    noise_std: [0.000443, 0.000443, 0.000221]
+
 sim:
   ros__parameters:
     # At rest on the lower elevation stop, as the real rig before take-off.
     initial_state: [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]
-    noise_std: [0.000443, 0.000443, 0.000221]
     noise_seed: 4
 
 estimator:

@@ -16,10 +16,15 @@ heli_scenario:
     duration: 25.0
     description: "Part IV.3: y = [e, travel], lab's slow tuning and moved observer poles"
 
+# The sensors' white noise, read by the simulator (added to its quantized angles) and
+# by the estimator (its Kalman filter's R = q^2/12 + noise_std^2): one value for both.
+/**:
+  ros__parameters:
+    noise_std: [0.000443, 0.000443, 0.000221]
+
 sim:
   ros__parameters:
     initial_state: [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]
-    noise_std: [0.000443, 0.000443, 0.000221]
     noise_seed: 4
 
 estimator:

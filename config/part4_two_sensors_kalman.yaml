@@ -15,10 +15,15 @@ heli_scenario:
     duration: 30.0
     description: "Beyond the lab: y = [e, travel] with a Kalman filter, the Part IV.2 controller on its estimates"
 
+# The sensors' white noise, read by the simulator (added to its quantized angles) and
+# by the estimator (its Kalman filter's R = q^2/12 + noise_std^2): one value for both.
+/**:
+  ros__parameters:
+    noise_std: [0.000443, 0.000443, 0.000221]
+
 sim:
   ros__parameters:
     initial_state: [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]
-    noise_std: [0.000443, 0.000443, 0.000221]
     noise_seed: 4
 
 estimator:
@@ -29,8 +34,8 @@ estimator:
     # the pitch, elevation and travel rates, (rad/s^2)^2 s; no input-voltage noise.
     process_noise: [0.0, 1.0e-6, 0.0, 1.0e-5, 0.0, 1.0e-5]
     input_noise: [0.0, 0.0]
-    # Empty: each encoder's q^2/12 (what `heli estimate-noise` measures on a still
-    # segment of this simulator: 1.96e-7 rad^2 elevation, 4.9e-8 rad^2 travel).
+    # Empty: the sensors' error variance, q^2/12 + noise_std^2 per measured angle
+    # (3.92e-7 rad^2 elevation, 9.79e-8 rad^2 travel): the simulator's own noise model.
     measurement_noise: []
     initial_estimate: [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]
 
@@ -40,6 +45,9 @@ controller:
     state_source: estimate
     Q: [20.0, 25.0, 90.0, 30.0, 40.0]
     R: [1.0, 1.0]
+    # On estimates the climb overshoots more: with the default T_t = 2 s the rig ends
+    # on the upper stop; 0.3 s keeps it 0.16 rad below (docs/control.md "Anti-windup").
+    anti_windup_time: 0.3
 
 reference:
   ros__parameters:

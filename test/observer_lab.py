@@ -9,7 +9,7 @@ import math
 
 import numpy as np
 
-from heli_bringup.scenario import read_params_file
+from heli_bringup.scenario import node_params, read_params_file
 from heli_plant.model import load_rig, part3_model
 
 RIG = load_rig()
@@ -38,11 +38,30 @@ def as_pairs(poles) -> list[float]:
 
 
 def config_noise_std(name: str = "part4_observer") -> list[float]:
-    """sim.noise_std of a Part IV config (the tests run at the configs' noise level)."""
+    """The simulator's noise_std in a Part IV config (its /** section: the simulator and
+    the estimator read the same value; the tests run at the configs' noise level)."""
     from pathlib import Path
 
     path = Path(__file__).resolve().parents[1] / "config" / f"{name}.yaml"
-    return [float(v) for v in read_params_file(path)["sim"]["noise_std"]]
+    return [float(v) for v in node_params(read_params_file(path), "sim")["noise_std"]]
+
+
+def assert_same_poles(achieved, expected, rtol: float = 1e-6) -> None:
+    """The two pole sets are the same: equal in number and, both sorted by real part then
+    imaginary part (real parts rounded to rtol of the largest modulus, so that a
+    conjugate pair's rounding does not reorder it), allclose to rtol of that modulus.
+    Independent of heli_estimator.design.match_poles, which the designs check with."""
+    a = np.asarray(list(achieved), dtype=complex)
+    b = np.asarray(list(expected), dtype=complex)
+    assert a.shape == b.shape, f"{a.size} poles, expected {b.size}: {a} vs {b}"
+    scale = max(float(np.max(np.abs(b))), 1e-300)
+
+    def ordered(p):
+        key = np.round(p.real / (rtol * scale)) * rtol * scale
+        return p[np.lexsort((p.imag, key))]
+
+    a, b = ordered(a), ordered(b)
+    assert np.allclose(a, b, rtol=0.0, atol=rtol * scale), f"poles {a} differ from {b}"
 
 
 def quantization_std(counts_per_rev: int) -> float:

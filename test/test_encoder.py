@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import yaml
 
-from heli_estimator.kalman import quantization_variance
+from heli_estimator.kalman import measurement_variance
 from heli_plant.encoder import Encoder, Encoders
 from heli_plant.model import ANGLE_NAMES, load_rig
 from heli_plant.plant import SimulatedRig
@@ -59,8 +59,32 @@ def test_the_quantization_variance_is_q_squared_over_12_of_the_rig_files_counts(
 
 
 def test_the_kalman_filter_takes_its_default_r_from_the_same_model():
-    assert tuple(quantization_variance(RIG.params.counts_per_rev, ANGLE_NAMES)) == \
+    std = (4.43e-4, 4.43e-4, 2.21e-4)
+    assert tuple(measurement_variance(RIG.params.counts_per_rev, ANGLE_NAMES)) == \
         Encoders.of_rig(RIG).quantization_variance()
+    assert tuple(measurement_variance(RIG.params.counts_per_rev, ANGLE_NAMES, std)) == \
+        Encoders.of_rig(RIG).measurement_variance(std)
+
+
+def test_the_simulated_rig_makes_the_error_its_noise_model_says():
+    """A moving angle read by the simulated rig: quantization (uniform over a count,
+    q^2/12) plus the white noise_std added after it, independent: the error variance is
+    q^2/12 + noise_std^2 per angle, what SimulatedRig.measurement_variance (and the
+    Kalman filter's default R) says; 1.5 % on 60 000 samples."""
+    from heli_plant.plant import SimulatedRig
+
+    std = (4.43e-4, 4.43e-4, 2.21e-4)
+    # Rates held (V_d = 0, V_s balancing gravity): each angle sweeps some 400 counts.
+    plant = SimulatedRig(RIG, [-0.3, 0.005, -0.3, 0.005, 0.0, 0.1], noise_std=std, seed=3)
+    errors = []
+    for _ in range(60_000):
+        plant.step(6.6 * math.cos(plant.x[2]) / math.cos(plant.x[0]), 0.0)
+        s = plant.sample()
+        errors.append(np.array(s.angles) - np.array(s.state)[[0, 2, 4]])
+    variance = np.var(np.array(errors), axis=0)
+    expected = plant.measurement_variance()
+    assert expected == Encoders.of_rig(RIG).measurement_variance(std)
+    np.testing.assert_allclose(variance, expected, rtol=0.015)
 
 
 def test_the_elevation_encoder_reads_zero_at_the_stop_where_it_was_zeroed():

@@ -21,7 +21,7 @@ from test_estimation import CONTROLLER_POLES, run_lockstep
 from test_estimator_node import Rig, observer_node, set_parameters
 
 from heli_common import interfaces as io
-from heli_estimator.kalman import KalmanDesignError, design_kalman, quantization_variance, van_loan
+from heli_estimator.kalman import KalmanDesignError, design_kalman, measurement_variance, van_loan
 from heli_estimator.observer import zoh
 from heli_plant.model import output_matrix, part4_model
 
@@ -31,6 +31,7 @@ from observer_lab import RIG, as_pairs, quantization_std
 A, B = part4_model(RIG)
 T = RIG.params.sample_time
 ALL = ["pitch", "elevation", "travel"]
+CONFIG = Path(__file__).resolve().parents[1] / "config"
 TWO = ["elevation", "travel"]
 COUNTS = RIG.params.counts_per_rev
 STATES = ("pitch", "pitch_rate", "elevation", "elevation_rate", "travel", "travel_rate")
@@ -42,12 +43,16 @@ def kalman(measured=ALL, **kw):
 
 # -- the math -----------------------------------------------------------------------------
 
-def test_measurement_noise_defaults_to_each_encoders_quantization_variance():
+def test_measurement_noise_defaults_to_the_sensors_quantization_plus_their_white_noise():
     kf = kalman(TWO)
     q_e, q_l = 2 * math.pi / COUNTS[1], 2 * math.pi / COUNTS[2]
     np.testing.assert_allclose(np.diag(kf.design.R), [q_e**2 / 12, q_l**2 / 12])
-    np.testing.assert_allclose(np.sqrt(quantization_variance(COUNTS, ALL)),
+    np.testing.assert_allclose(np.sqrt(measurement_variance(COUNTS, ALL)),
                                [quantization_std(c) for c in COUNTS])
+    std = (4.43e-4, 4.43e-4, 2.21e-4)
+    kf = kalman(TWO, noise_std=std)
+    np.testing.assert_allclose(np.diag(kf.design.R),
+                               [q_e**2 / 12 + std[1]**2, q_l**2 / 12 + std[2]**2])
 
 
 def test_a_kalman_design_says_what_it_is_in_plain_json():
@@ -99,7 +104,7 @@ def test_the_time_varying_filter_starts_from_p0_and_converges_to_the_steady_gain
     # The first correction trusts the measured angles nearly fully (P0 >> R): their
     # variance drops to about R; the rates, uncorrelated with them in P0, keep theirs.
     assert abs(x[0] - 0.01) < 1e-4 and P is not None
-    np.testing.assert_allclose(np.diag(P)[[0, 2, 4]], quantization_variance(COUNTS, ALL),
+    np.testing.assert_allclose(np.diag(P)[[0, 2, 4]], measurement_variance(COUNTS, ALL),
                                rtol=1e-4)
     np.testing.assert_allclose(np.diag(P)[[1, 3, 5]], 1e-2)
     steps = 0
@@ -120,6 +125,70 @@ BAD = {
     "measurement_noise": ([2e-7, 0.0], "positive definite"),
     "initial_covariance": ([1e-2] * 5, "needs 6"),
 }
+
+
+def consistency_run(measurement_noise=(), seconds: float = 25.0, seed: int = 4):
+    """(NIS per sample, measured count): the scenario part4_two_sensors_kalman's filter
+    and controller (the designs its file makes) flown offline with the nodes' classes on
+    the simulated rig with its noise (quantization plus noise_std, seed), from level,
+    on references that keep every measured angle moving through its counts near level
+    (pitch 0.1 rad at 0.4 Hz, elevation rate 0.1 rad/s at 0.3 Hz), where the linear
+    model holds. NIS_k = nu_k^T S^-1 nu_k, nu_k = y_k - C x_k|k-1, S = C P^- C^T + R."""
+    from heli_analysis.design import estimator_for
+    from heli_common.params_file import node_params, read_params_file
+    from heli_control.design import ControllerConfig, design_controller
+    from heli_control.laws import Law, gains_for
+    from heli_estimator.estimation import Estimation
+    from heli_plant.plant import SimulatedRig
+
+    params = read_params_file(CONFIG / "part4_two_sensors_kalman.yaml")
+    if len(measurement_noise):
+        params["estimator"] = dict(params["estimator"],
+                                   measurement_noise=[float(v) for v in measurement_noise])
+    sim = node_params(params, "sim")
+    kf, _ = estimator_for(RIG, params)
+    d = kf.design
+    S_inv = np.linalg.inv(d.C @ d.P_prior @ d.C.T + d.R)
+    controller = ControllerConfig.from_mapping(
+        {k: v for k, v in node_params(params, "controller").items()
+         if k in ControllerConfig.__dataclass_fields__})
+    law = Law(gains_for(design_controller(RIG, controller)))
+    plant = SimulatedRig(RIG, [0.0] * 6, noise_std=sim["noise_std"], seed=seed)
+    estimation = Estimation(kf, [0.0] * 6, RIG.params.pitch_limits, RIG.params.elevation_limits)
+    picked = [ALL.index(m) for m in d.measured]
+    nis, x = [], None
+    for k in range(int(round(seconds / T)) + 1):
+        s = plant.sample()
+        y = np.array(s.angles)[picked]
+        if x is not None:
+            nu = y - d.C @ kf.predict(x, s.v_f, s.v_b)
+            nis.append(nu @ S_inv @ nu)
+        x = estimation.step(k, s.angles, s.v_f, s.v_b)
+        t = k * T
+        r = (0.1 * math.sin(2 * math.pi * 0.4 * t), 0.1 * math.sin(2 * math.pi * 0.3 * t), 0, 0)
+        v_s, v_d = law.step(tuple(float(v) for v in x), r, k * 2_000_000)
+        assert not law.saturated
+        plant.step(v_s, v_d)
+    return np.array(nis), len(d.measured)
+
+
+def test_on_a_simulated_run_the_kalman_filter_is_consistent():
+    """The filter's R is the simulator's own noise model (quantization q^2/12 plus the
+    white noise_std^2): over a run that sweeps the encoders through their counts, the
+    normalized innovation squared averages the number of measured angles, within the
+    chi-square 95 % band of the run's mean. With R the quantization alone (half the
+    variance the simulator makes), it averages about twice that."""
+    from scipy.stats import chi2
+
+    nis, m = consistency_run()
+    n = nis.size
+    lo, hi = chi2.ppf([0.025, 0.975], n * m) / n
+    print(f"\nmean NIS {nis.mean():.4f} over {n} samples, {m} angles; 95 % band "
+          f"[{lo:.4f}, {hi:.4f}]")
+    assert lo <= nis.mean() <= hi
+    q = np.array(measurement_variance(COUNTS, TWO))
+    half, _ = consistency_run(measurement_noise=q)
+    assert half.mean() > 1.8 * m
 
 
 @pytest.mark.parametrize("name", sorted(BAD))
@@ -165,7 +234,7 @@ def test_the_status_carries_method_kalman_gain_and_covariances(rig_and_filter):
     assert s.method == "kalman" and list(s.measured) == ALL
     np.testing.assert_allclose(io.matrix_from_msg(s.l), d.L)
     np.testing.assert_allclose(io.matrix_from_msg(s.q), d.Q)
-    np.testing.assert_allclose(io.matrix_from_msg(s.r), np.diag(quantization_variance(COUNTS, ALL)))
+    np.testing.assert_allclose(io.matrix_from_msg(s.r), np.diag(measurement_variance(COUNTS, ALL)))
     poles = np.array(s.poles_real) + 1j * np.array(s.poles_imag)
     np.testing.assert_allclose(np.exp(poles * T), np.exp(d.poles * T), atol=1e-12)
     # Samples in, estimates out: the filter's own update.

@@ -14,7 +14,6 @@ from heli_estimator.design import (
     ObserverDesignError,
     arc_poles,
     design_observer,
-    match_poles,
     observability,
     triples_to_overrides,
 )
@@ -27,6 +26,7 @@ from observer_lab import (
     TWO_SENSOR_Q,
     TWO_SENSOR_R,
     as_pairs,
+    assert_same_poles,
     config_noise_std,
     lqr_integral_poles,
     quantization_std,
@@ -41,10 +41,6 @@ ALL = ["pitch", "elevation", "travel"]
 @pytest.fixture(scope="module")
 def controller_poles():
     return lqr_integral_poles(PART4_Q, 1.0)
-
-
-def relative_mismatch(achieved, requested):
-    return match_poles(achieved, requested)
 
 
 # -- observability ---------------------------------------------------------------------
@@ -107,7 +103,7 @@ def test_arc_placement_matches_eig_of_A_minus_LC(measured, controller_poles):
     r0 = max(abs(controller_poles))
     expected = -8.0 * r0 * np.exp(1j * (-math.pi / 8 + math.pi / 20 * np.arange(6)))
     achieved = np.linalg.eigvals(A - design.L @ design.C)
-    assert relative_mismatch(achieved, expected) < 1e-6
+    assert_same_poles(achieved, expected)
     assert design.L.shape == (6, len(measured))
     assert design.rank == 6 and design.rule == "arc"
 
@@ -128,7 +124,7 @@ def test_the_labs_two_sensor_overrides_move_the_outer_pair():
     arc = arc_poles(max(abs(controller)), 8.0, math.pi / 8)
     expected = [-1.5 + 0.25j, *arc[1:5], -1.5 - 0.25j]
     achieved = np.linalg.eigvals(A - design.L @ design.C)
-    assert relative_mismatch(achieved, expected) < 1e-6
+    assert_same_poles(achieved, expected)
     assert design.rule == "arc+overrides"
 
 
@@ -136,7 +132,7 @@ def test_explicit_poles_are_placed_as_given():
     poles = [-5, -6, -7 + 2j, -7 - 2j, -9, -10]
     design = design_observer(A, ALL, poles=poles)
     achieved = np.linalg.eigvals(A - design.L @ design.C)
-    assert relative_mismatch(achieved, poles) < 1e-6
+    assert_same_poles(achieved, poles)
     assert design.rule == "explicit"
 
 
@@ -144,7 +140,7 @@ def test_a_pole_repeated_as_often_as_there_are_sensors_is_placed():
     poles = [-10, -10, -10, -20, -20, -20]
     design = design_observer(A, ALL, poles=poles)
     achieved = np.linalg.eigvals(A - design.L @ design.C)
-    assert relative_mismatch(achieved, poles) < 1e-6
+    assert_same_poles(achieved, poles)
 
 
 # -- refusals ------------------------------------------------------------------------------
@@ -196,7 +192,7 @@ def test_discrete_error_poles_are_the_images_exp_sT(measured, controller_poles):
     design = design_observer(A, measured, controller_poles=controller_poles)
     obs = discretize(design, A, B, T, RIG.V_s_star)
     achieved = np.linalg.eigvals((np.eye(6) - obs.L_d @ design.C) @ obs.Phi)
-    assert relative_mismatch(np.log(achieved.astype(complex)) / T, design.poles) < 1e-6
+    assert_same_poles(np.log(achieved.astype(complex)) / T, design.poles)
 
 
 def test_the_update_is_predict_with_the_applied_voltages_then_correct(controller_poles):
@@ -219,7 +215,7 @@ def test_a_design_says_what_it_is_in_plain_json(controller_poles):
     assert json.loads(json.dumps(section)) == section
     assert section["measured"] == ["elevation", "travel"] and section["rule"] == "arc"
     assert section["sample_time"] == T and np.array(section["L_discrete"]).shape == (6, 2)
-    assert relative_mismatch([complex(*p) for p in section["poles"]], design.poles) == 0.0
+    assert_same_poles([complex(*p) for p in section["poles"]], design.poles, rtol=1e-15)
 
 
 def test_poles_beyond_nyquist_are_refused():
@@ -281,8 +277,8 @@ def test_heli_design_reports_the_observer_placed_on_the_arc(tmp_path, controller
     assert section["observability_rank"] == 6 and section["unobservable"] == []
     L = np.array(section["L"])
     poles = [complex(re, im) for re, im in section["poles"]]
-    assert relative_mismatch(np.linalg.eigvals(A - L @ output_matrix(ALL)), poles) < 1e-6
-    assert relative_mismatch(poles, arc_poles(max(abs(controller_poles)))) < 1e-6
+    assert_same_poles(np.linalg.eigvals(A - L @ output_matrix(ALL)), poles)
+    assert_same_poles(poles, arc_poles(max(abs(controller_poles))))
     assert set(section["estimate_noise_std"]) == {"pitch", "pitch_rate", "elevation",
                                                   "elevation_rate", "travel", "travel_rate"}
 
@@ -293,7 +289,7 @@ def test_heli_design_of_the_part4_configs_follows_the_controller():
     assert out.returncode == 0, out.stderr
     section = json.loads(out.stdout)["estimator"]
     poles = [complex(re, im) for re, im in section["poles"]]
-    assert relative_mismatch(poles, arc_poles(max(abs(controller)), 8.0)) < 1e-6
+    assert_same_poles(poles, arc_poles(max(abs(controller)), 8.0))
     two = json.loads(heli_design(CONFIG / "part4_two_sensors.yaml", "--json").stdout)
     two_poles = [complex(re, im) for re, im in two["estimator"]["poles"]]
     assert min(abs(p - (-1.5 + 0.25j)) for p in two_poles) < 1e-6

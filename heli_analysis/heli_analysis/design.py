@@ -1,7 +1,8 @@
 """`heli design <params.yaml> [--json]`: the rig's constants (K_f, K1, K2, K3, ...)
 and, when the file configures them, the controller's and the estimator's designs, each
 the design's own as_dict() (heli_control.design, heli_estimator) plus, for the
-estimator, the estimate noise the file's simulator noise would give.
+estimator, the error of the simulated sensors (quantization plus the file's simulator
+noise_std, heli_plant.encoder) and the estimate noise it would give.
 
 The rig is the one in the file's `rig_file` (default config/helicopter.yaml), with the
 controller's `v_s0` if it sets one: the numbers the controller designs with. The
@@ -37,6 +38,7 @@ from heli_estimator.kalman import (
     design_kalman,
 )
 from heli_estimator.observer import discretize
+from heli_plant.encoder import Encoders
 from heli_plant.model import ANGLE_NAMES, STATE_NAMES, Rig, RigConfigError, load_rig, part4_model
 
 Params = dict[str, dict[str, Any]]
@@ -93,9 +95,25 @@ def controller_section(rig: Rig, params: Params) -> dict | None:
 
 def estimator_section(rig: Rig, params: Params) -> dict | None:
     """The estimator's design (DiscreteObserver or KalmanFilter as_dict) for the file's
-    estimator section, with the estimate noise of the simulator's noise_std, or None
-    when the file has none. An unobservable set or poles that cannot be placed raise
-    DesignError, with the observability reported."""
+    estimator section, with the simulated sensors' error std (sensor_noise_std) and the
+    estimate noise it gives, or None when the file has none. An unobservable set or
+    poles that cannot be placed raise DesignError, with the observability reported."""
+    built = estimator_for(rig, params)
+    if built is None:
+        return None
+    estimator, rig = built
+    out = estimator.as_dict()
+    noise = _sensor_noise(rig, params, estimator.measured)
+    out["sensor_noise_std"] = noise
+    std = estimator.noise_std(noise)
+    out["estimate_noise_std"] = {name: float(v) for name, v in zip(STATE_NAMES, std)}
+    return out
+
+
+def estimator_for(rig: Rig, params: Params):
+    """(the DiscreteObserver or KalmanFilter the file's estimator section designs, the rig
+    it believes in), or None when the file has none; DesignError when refused, with
+    the observability reported."""
     if "estimator" not in params:
         return None
     p = node_params(params, "estimator")
@@ -121,13 +139,7 @@ def estimator_section(rig: Rig, params: Params) -> dict | None:
         head = {"method": "kalman"} if method == "kalman" else {}
         raise _refused(err, rig, **head, measured=measured, observability_rank=obs.rank,
                        unobservable=[]) from None
-    out = estimator.as_dict()
-    noise = _sim_noise(params, measured)
-    if noise is not None:
-        out["sim_noise_std" if method == "kalman" else "measurement_noise_std"] = noise
-        std = estimator.noise_std(noise)
-        out["estimate_noise_std"] = {name: float(v) for name, v in zip(STATE_NAMES, std)}
-    return out
+    return estimator, rig
 
 
 def _refused(err: ObserverDesignError, rig: Rig, **section) -> DesignError:
@@ -152,6 +164,7 @@ def _kalman(rig: Rig, p: dict, A, B, measured):
         process_noise=_floats(p.get("process_noise", DEFAULT_PROCESS_NOISE)),
         input_noise=_floats(p.get("input_noise", DEFAULT_INPUT_NOISE)),
         measurement_noise=_floats(p.get("measurement_noise") or []),
+        noise_std=_floats(p.get("noise_std") or [0.0, 0.0, 0.0]),
         time_varying=bool(p.get("time_varying", False)),
         initial_covariance=_floats(p.get("initial_covariance", DEFAULT_INITIAL_COVARIANCE)))
 
@@ -179,15 +192,15 @@ def _controller_poles(rig: Rig, params: Params, estimator: dict) -> np.ndarray:
     return np.array([complex(re, im) for re, im in controller["closed_loop_poles"]])
 
 
-def _sim_noise(params: Params, measured) -> list[float] | None:
-    """The simulator's noise std on the measured channels, if the file sets one."""
-    std = params.get("sim", {}).get("noise_std")
-    if not isinstance(std, list) or len(std) != 3 or not any(std):
-        return None
-    by_name = dict(zip(ANGLE_NAMES, (float(v) for v in std)))
-    values = [by_name[m] for m in measured]
-    ok = all(math.isfinite(v) and v >= 0 for v in values) and any(v > 0 for v in values)
-    return values if ok else None
+def _sensor_noise(rig: Rig, params: Params, measured) -> list[float]:
+    """The std of the simulated sensors' error on the measured channels, rad:
+    sqrt(q^2/12 + noise_std^2) with the file's simulator noise_std (heli_plant.encoder)."""
+    std = node_params(params, "sim").get("noise_std") or [0.0, 0.0, 0.0]
+    try:
+        variance = Encoders.of_rig(rig).measurement_variance(_floats(std), measured)
+    except ValueError as err:
+        raise DesignError(f"sim: {err}", {"rig": rig.constants()}) from None
+    return [math.sqrt(v) for v in variance]
 
 
 # -- the verb ------------------------------------------------------------------------------

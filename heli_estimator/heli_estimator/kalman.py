@@ -8,6 +8,10 @@ Model, on the exact zero-order-hold discretization the observer uses (Phi, Gamma
                                        w: state noise, intensity W (per state)
     y_k   = C x_k + n_k                n_k: measurement noise, covariance R (rad^2)
 
+R defaults to the sensors' own error, the model the simulator reads its angles with:
+each encoder's quantization q^2/12 plus the white noise of std noise_std added after
+it (heli_plant.encoder), the two independent.
+
 W and S are continuous-time white-noise intensities (independent of the sample time);
 the per-sample process-noise covariance is Q = int_0^T exp(A s) (W + B S B^T)
 exp(A^T s) ds (Van Loan). The steady-state a-priori covariance P^- solves the filter
@@ -63,11 +67,15 @@ def symmetric(M: np.ndarray) -> np.ndarray:
     return 0.5 * (M + M.T)
 
 
-def quantization_variance(counts_per_rev: Sequence[int],
-                          measured: Sequence[str]) -> np.ndarray:
-    """q^2/12 per measured channel, q = 2 pi / counts_per_rev (pitch, elevation,
-    travel): the variance of an encoder's quantization error (heli_plant.encoder)."""
-    return np.array(Encoders.of(counts_per_rev).quantization_variance(measured))
+def measurement_variance(counts_per_rev: Sequence[int], measured: Sequence[str],
+                         noise_std: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
+    """q^2/12 + sigma^2 per measured channel: the error the simulated rig's sensors make,
+    quantization plus the white noise_std (pitch, elevation, travel) added after it
+    (heli_plant.encoder, the model the simulator reads its angles with)."""
+    try:
+        return np.array(Encoders.of(counts_per_rev).measurement_variance(noise_std, measured))
+    except ValueError as err:
+        raise KalmanDesignError(str(err)) from None
 
 
 def _matrix(name: str, values, n: int, strict: bool, what: str) -> np.ndarray:
@@ -254,12 +262,14 @@ def design_kalman(A: np.ndarray, B: np.ndarray, measured: Sequence[str], T: floa
                   process_noise: Sequence[float] = DEFAULT_PROCESS_NOISE,
                   input_noise: Sequence[float] = DEFAULT_INPUT_NOISE,
                   measurement_noise: Sequence[float] = (),
+                  noise_std: Sequence[float] = (0.0, 0.0, 0.0),
                   time_varying: bool = False,
                   initial_covariance: Sequence[float] = DEFAULT_INITIAL_COVARIANCE
                   ) -> KalmanFilter:
     """The steady-state discrete Kalman filter for y = C(measured) x at sample period
     T. measurement_noise: the diagonal of R (one per measured channel), or R row-major;
-    empty: the encoders' quantization variance q^2/12. Raises KalmanDesignError (an
+    empty: the sensors' error variance q^2/12 + noise_std^2 per measured angle
+    (measurement_variance). Raises KalmanDesignError (an
     ObserverDesignError) naming the parameter for covariances of the wrong size, not
     symmetric, Q not >= 0, R not > 0, a set that is not observable, or noise that leaves
     a mode undriven."""
@@ -273,11 +283,12 @@ def design_kalman(A: np.ndarray, B: np.ndarray, measured: Sequence[str], T: floa
     m = C.shape[0]
     W, S, Qc = process_noise_intensity(A, B, process_noise, input_noise)
     if len(measurement_noise) == 0:
-        R = np.diag(quantization_variance(counts_per_rev, measured))
+        R = np.diag(measurement_variance(counts_per_rev, measured, noise_std))
     else:
         R = _matrix("measurement_noise", measurement_noise, m, True,
                     f"covariance of the {m} measured channel(s) {list(measured)} in rad^2, "
-                    f"{m} entries (diagonal) or {m * m}; empty: the encoders' q^2/12")
+                    f"{m} entries (diagonal) or {m * m}; empty: each encoder's q^2/12 "
+                    "plus noise_std^2")
     P0 = _matrix("initial_covariance", initial_covariance, n, False,
                  "covariance of initial_estimate, 6 entries (diagonal) or 36")
     require_excited(A, Qc)

@@ -34,15 +34,15 @@ from heli_plant.model import ANGLE_NAMES, Rig, part4_model
 #: Parameters that change the observer's design (validated by designing it).
 DESIGN_PARAMETERS = ("method", "measured", "fr", "spread", "poles", "pole_overrides",
                      "controller_poles", "process_noise", "input_noise",
-                     "measurement_noise", "time_varying", "initial_covariance")
+                     "measurement_noise", "noise_std", "time_varying", "initial_covariance")
 #: Number arrays declared with dynamic typing: ROS cannot type an empty list (`[]`
 #: arrives as a byte array), a user must be able to clear them, and a YAML list of
 #: whole numbers (`[0, 1, 0]`) arrives as integers; numbers() checks what they hold.
 NUMBER_ARRAYS = ("poles", "pole_overrides", "controller_poles", "process_noise",
-                 "input_noise", "measurement_noise", "initial_covariance")
+                 "input_noise", "measurement_noise", "noise_std", "initial_covariance")
 #: Parameters only the Kalman filter reads (the Luenberger observer ignores them).
-KALMAN_PARAMETERS = ("process_noise", "input_noise", "measurement_noise", "time_varying",
-                     "initial_covariance")
+KALMAN_PARAMETERS = ("process_noise", "input_noise", "measurement_noise", "noise_std",
+                     "time_varying", "initial_covariance")
 
 
 def declare_estimator_parameters(node, base: Rig) -> None:
@@ -93,9 +93,13 @@ def declare_design_parameters(node) -> None:
         "[V_s, V_d], V^2 s: 2 entries (diagonal) or 4; symmetric, >= 0")))
     node.declare_parameter("measurement_noise", None, _any_array(d(
         "kalman: covariance R of the measured angles' noise, rad^2: one entry per "
-        "measured channel (diagonal) or m*m; symmetric, > 0; empty: each encoder's "
-        "quantization variance q^2/12, q = 2 pi/counts_per_rev (`heli estimate-noise "
-        "<bag>` measures it)")))
+        "measured channel (diagonal) or m*m; symmetric, > 0; empty: the sensors' error "
+        "variance q^2/12 + noise_std^2 of each measured angle, q = 2 pi/counts_per_rev "
+        "(`heli estimate-noise <bag>` measures it)")))
+    node.declare_parameter("noise_std", [0.0, 0.0, 0.0], _any_array(d(
+        "kalman: std of the white noise the sensors add on top of encoder quantization, "
+        "pitch, elevation, travel, rad: the simulator's noise_std (a scenario sets both "
+        "in its /** section); with measurement_noise empty, R = q^2/12 + noise_std^2")))
     node.declare_parameter("time_varying", False, d(
         "kalman: run the time-varying filter from initial_covariance at each start "
         "(and after a design change), switching to the steady-state gain once its gain "
@@ -151,6 +155,7 @@ class ObserverDesigner:
                 counts_per_rev=self.rig.params.counts_per_rev,
                 process_noise=arrays["process_noise"], input_noise=arrays["input_noise"],
                 measurement_noise=arrays["measurement_noise"],
+                noise_std=arrays["noise_std"] or (0.0, 0.0, 0.0),
                 time_varying=config["time_varying"],
                 initial_covariance=arrays["initial_covariance"])
         poles = pairs_to_poles("poles", arrays["poles"]) if arrays["poles"] else None

@@ -1,7 +1,9 @@
 """The rig's encoders, the one model of them that the simulated rig, the bridge, the
 emulated board, the Kalman filter and noise estimation share: counts <-> angles, the
-resolution q = 2 pi / counts_per_rev, the quantization variance q^2/12 and the angle
-at count 0 (docs/model.md, "Encoders and the rate filter"). Plain Python, no ROS.
+resolution q = 2 pi / counts_per_rev, the quantization variance q^2/12, the angle
+at count 0, and the measured angle's error variance q^2/12 + sigma^2 with white
+sensor noise of std sigma on top (docs/model.md, "Encoders and the rate filter").
+Plain Python, no ROS.
 """
 
 from __future__ import annotations
@@ -133,3 +135,25 @@ class Encoders:
     def quantization_variance(self, measured: Sequence[str] = ANGLE_NAMES) -> tuple[float, ...]:
         """q^2/12 of each measured angle (by name, in the order given), rad^2."""
         return tuple(self[m].quantization_variance for m in measured)
+
+    def measurement_variance(self, noise_std: Sequence[float] = (0.0, 0.0, 0.0),
+                             measured: Sequence[str] = ANGLE_NAMES) -> tuple[float, ...]:
+        """q^2/12 + sigma^2 of each measured angle, rad^2: the error of an angle read
+        through its encoder with white noise of std sigma added after it (noise_std:
+        pitch, elevation, travel), as the simulated rig reads it. The two are
+        independent; the quantization error is uniform over a count once the angle
+        moves through counts (a still angle's is a constant offset)."""
+        std = noise_std_of(noise_std)
+        by_name = dict(zip(ANGLE_NAMES, std))
+        return tuple(self[m].quantization_variance + by_name[m] ** 2 for m in measured)
+
+
+def noise_std_of(values: Sequence[float]) -> tuple[float, float, float]:
+    """noise_std as three floats >= 0 (pitch, elevation, travel, rad), or ValueError
+    naming the value."""
+    values = list(values)
+    if len(values) != 3 or any(isinstance(v, bool) or not isinstance(v, (int, float))
+                               or not math.isfinite(v) or v < 0 for v in values):
+        raise ValueError(f"noise_std {values} must be three numbers >= 0 "
+                         "(pitch, elevation, travel), in rad")
+    return tuple(float(v) for v in values)

@@ -13,8 +13,8 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from heli_plant.encoder import Encoders
-from heli_plant.model import ANGLE_STATES, Rig
+from heli_plant.encoder import Encoders, noise_std_of
+from heli_plant.model import ANGLE_NAMES, ANGLE_STATES, Rig
 from heli_plant.rate_filter import FilteredDerivative
 
 
@@ -82,9 +82,7 @@ class SimulatedRig:
         if len(x0) != 6 or not all(math.isfinite(v) for v in x0):
             raise ValueError(f"initial state {list(x0)} must be six finite numbers "
                              "[p, p_dot, e, e_dot, travel, travel_rate]")
-        if len(noise_std) != 3 or any(not math.isfinite(s) or s < 0 for s in noise_std):
-            raise ValueError(f"noise_std {list(noise_std)} must be three numbers >= 0 "
-                             "(pitch, elevation, travel), in rad")
+        noise_std = noise_std_of(noise_std)
         if substeps < 1:
             raise ValueError(f"substeps={substeps} must be >= 1")
         self.rig = rig
@@ -100,7 +98,7 @@ class SimulatedRig:
         # Encoders count from where they were at power-up; the elevation encoder from
         # the lower stop (docs/model.md), the others from 0.
         self.encoders = Encoders.of_rig(rig, elevation_zero=self.elevation_limits[0])
-        self.noise_std = tuple(float(s) for s in noise_std)
+        self.noise_std = noise_std
         self._rng = random.Random(seed)
         self.x = [float(v) for v in x0]
         apply_stops(self.x, self.pitch_limits, self.elevation_limits)
@@ -121,6 +119,14 @@ class SimulatedRig:
                 angle += self._rng.gauss(0.0, std)
             out.append(angle)
         return tuple(out)
+
+    def measurement_variance(self, measured: Sequence[str] = ANGLE_NAMES) -> tuple[float, ...]:
+        """The variance of the measured angles' error, rad^2: q^2/12 + noise_std^2
+        (heli_plant.encoder), noise_std^2 alone without quantize."""
+        if self.quantize:
+            return self.encoders.measurement_variance(self.noise_std, measured)
+        by_name = dict(zip(ANGLE_NAMES, self.noise_std))
+        return tuple(by_name[m] ** 2 for m in measured)
 
     @property
     def t(self) -> float:
