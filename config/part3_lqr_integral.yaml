@@ -6,10 +6,11 @@
 #   heli up part3_lqr_integral
 # Same references as part3_lqr: the lab's elevation-rate step (0.5 rad/s, 7-9 s) from
 # the lower stop, held 7 s, then a pitch step (0.2 rad, 16-19 s) held 6 s after. The
-# step saturates the motors (+-5 V each); back-calculation anti-windup keeps the
-# integrators at what the motors can give, so the rig climbs about 0.5 rad during the
-# step, turns back well inside its stops and holds (with anti_windup: none the wound-up
-# integrator flies it into the upper stop).
+# step saturates the motors (+-5 V each); back-calculation anti-windup with T_t = 2 s
+# (chosen by measurement, docs/control.md "Anti-windup") lets the rig reach 0.52 rad/s
+# by the step's end; it turns back 0.013 rad short of the upper stop and sinks back
+# 0.035 rad while the integrators unwind (T_t = 0.05 s: 0.40 rad/s and 0.28 rad; with
+# anti_windup: none the wound-up integrator holds it on the upper stop).
 heli_scenario:
   ros__parameters:
     nodes: [heli_plant/sim, heli_control/controller, heli_joystick/reference]
@@ -27,7 +28,7 @@ controller:
     Q: [90.0, 25.0, 90.0, 50.0, 40.0]
     R: [1.0, 1.0]
     anti_windup: back_calculation
-    anti_windup_time: 0.05
+    anti_windup_time: 2.0
 
 reference:
   ros__parameters:

@@ -46,6 +46,9 @@ controller:
     state_source: estimate
     Q: [20.0, 25.0, 90.0, 30.0, 40.0]
     R: [1.0, 1.0]
+    # On estimates the climb overshoots more: with the default T_t = 2 s the rig ends
+    # on the upper stop; 0.5 s keeps it 0.12 rad below (docs/control.md "Anti-windup").
+    anti_windup_time: 0.5
 
 reference:
   ros__parameters:

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from heli_analysis import metrics
+from heli_analysis import analyze, metrics
 
 DT = 0.002
 
@@ -79,9 +79,11 @@ def test_estimation_rms_per_state():
 
 # -- a synthetic bag --------------------------------------------------------------------
 
-def write_bag(path: Path, *, observer=True, tau=0.25, gain=1.0):
+def write_bag(path: Path, *, observer=True, truth=True, tau=0.25, gain=1.0,
+              measured_gain=1.0):
     """A 12 s run: elevation-rate step 0.5 on [7, 9) answered by a first-order
-    response; truth, an estimate off by 0.01 rad in pitch, voltages with saturation."""
+    response; truth, an estimate off by 0.01 rad in pitch, voltages with saturation;
+    the measured rate is the true one times measured_gain."""
     from heli_bag import bagio
 
     ts = bagio.project_typestore()
@@ -96,11 +98,11 @@ def write_bag(path: Path, *, observer=True, tau=0.25, gain=1.0):
     w.open()
     conn = {topic: w.add_connection(topic, typ, typestore=ts) for topic, typ in [
         ("/heli/measurement", "heli_msgs/msg/Measurement"),
-        ("/heli/state_true", "heli_msgs/msg/State"),
         ("/heli/reference", "heli_msgs/msg/Reference"),
         ("/heli/voltages", "heli_msgs/msg/Voltages"),
         ("/heli/controller/status", "heli_msgs/msg/ControllerStatus")]
-        + ([("/heli/state_estimate", "heli_msgs/msg/State")] if observer else [])}
+        + ([("/heli/state_estimate", "heli_msgs/msg/State")] if observer else [])
+        + ([("/heli/state_true", "heli_msgs/msg/State")] if truth else [])}
 
     def put(topic, t, msg):
         w.write(conn[topic], int(t * 1e9), ts.serialize_cdr(msg, conn[topic].msgtype))
@@ -119,8 +121,9 @@ def write_bag(path: Path, *, observer=True, tau=0.25, gain=1.0):
     for k, tk in enumerate(t):
         v_f = 5.0 if 7.0 <= tk < 7.2 else 3.3
         put("/heli/measurement", tk, T["heli_msgs/msg/Measurement"](
-            hdr(tk), k, 0.0, 0.0, 0.0, 0.0, edot[k], 0.0, v_f, 3.3))
-        put("/heli/state_true", tk, State(hdr(tk), k, 0.0, 0.0, 0.0, edot[k], 0.0, 0.0))
+            hdr(tk), k, 0.0, 0.0, 0.0, 0.0, measured_gain * edot[k], 0.0, v_f, 3.3))
+        if truth:
+            put("/heli/state_true", tk, State(hdr(tk), k, 0.0, 0.0, 0.0, edot[k], 0.0, 0.0))
         if observer:
             put("/heli/state_estimate", tk, State(hdr(tk), k, 0.01, 0.0, 0.0, edot[k], 0.0, 0.0))
         put("/heli/voltages", tk, T["heli_msgs/msg/Voltages"](hdr(tk), k, 6.6, 0.0))
@@ -166,8 +169,61 @@ def test_a_bag_without_the_estimate_says_so_and_draws_the_rest(tmp_path, capsys)
     assert json.loads((out / "metrics.json").read_text())["run"]["estimation_rms"] == {}
 
 
+@pytest.mark.parametrize("truth, observer, source, steady", [
+    (True, True, "truth", 0.0), (False, True, "estimate", 0.0),
+    (False, False, "measurement", -0.05)])
+def test_step_metrics_are_on_the_truth_else_the_estimate_else_the_measurement(
+        tmp_path, capsys, truth, observer, source, steady):
+    """A simulator's bag has the true state: the step metrics are on it, not on the
+    measurement (here 10 % high); without it on the estimate; else on the measurement.
+    The report says which."""
+    from heli_bringup.cli import main
+
+    write_bag(tmp_path / "bag", truth=truth, observer=observer, measured_gain=1.1)
+    out = tmp_path / "figs"
+    assert main(["analyze", str(tmp_path / "bag"), "-o", str(out)]) == 0
+    printed = capsys.readouterr().out
+    report = json.loads((out / "metrics.json").read_text())["run"]
+    assert report["steps_on"] == source
+    assert f"step metrics on the {analyze.SOURCES[source]}" in printed
+    up = report["steps"]["elevation_rate"][0]
+    assert up["steady_state_error"] == pytest.approx(
+        steady + 0.5 * math.exp(-2 / 0.25) * (1.1 if source == "measurement" else 1.0),
+        abs=1e-3)
+
+
+def test_numbers_that_round_to_zero_print_as_zero():
+    assert analyze.number(-1.41e-313) == "0" and analyze.number(0.0, " s") == "0 s"
+    assert analyze.number(None) == "—" and analyze.number(math.nan) == "—"
+    assert analyze.number(0.0123456, " %") == "0.0123 %"
+    assert analyze.number(-2e-6) == "-2e-06"
+
+
 def test_a_path_that_is_no_bag_is_refused(tmp_path, capsys):
     from heli_bringup.cli import main
 
     assert main(["analyze", str(tmp_path / "nothing"), "-o", str(tmp_path / "o")]) == 2
     assert "no such bag" in capsys.readouterr().err
+
+
+def test_the_demo_says_only_what_it_drew_and_each_figure_it_announces_exists(tmp_path, capsys):
+    """`heli demo` after a run: one line naming the run and the figures drawn; a run
+    without an estimator is said to have none (not that its bag "lacks" one), and a
+    run with one draws estimates.png without a word against it."""
+    from heli_bringup import demo
+
+    write_bag(tmp_path / "plain", observer=False)
+    write_bag(tmp_path / "observed")
+    plain = demo._analyze("part3_lqr", tmp_path / "plain", tmp_path / "a", estimator=False)
+    printed = capsys.readouterr().out
+    assert printed.startswith("heli demo: part3_lqr: drew references.png")
+    assert "no estimates.png (the scenario runs no estimator)" in printed
+    assert "lacks" not in printed
+    observed = demo._analyze("part4_observer", tmp_path / "observed", tmp_path / "b",
+                             estimator=True)
+    printed = capsys.readouterr().out
+    assert "estimates.png" in printed and "no estimates" not in printed
+    for report in (plain, observed):
+        assert report["figures"] and all(Path(f).is_file() for f in report["figures"])
+    assert "estimates.png" in {Path(f).name for f in observed["figures"]}
+    assert "estimates.png" not in {Path(f).name for f in plain["figures"]}

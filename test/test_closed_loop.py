@@ -208,8 +208,10 @@ def test_lqr_tracks_pitch_and_elevation_rate_references():
 
 def test_lqr_integral_tracks_the_lab_elevation_rate_step():
     """LQR with integral action (lab III.3) takes the lab's step (0.5 rad/s, 7-9 s)
-    from the lower stop, through saturation, holds an attitude again afterwards (the
-    integral poles near -0.8 rad/s settle within the 7 s hold), then follows a pitch step."""
+    from the lower stop, through saturation, to at least 0.47 rad/s by its end; turns
+    back short of the upper stop and holds an attitude again, sinking back at most
+    0.05 rad (the integral poles near -0.8 rad/s settle within the 7 s hold), then
+    follows a pitch step."""
     refs = PART3_STEP + [(16.0, {"pitch": 0.2}), (19.0, {})]
     flight = fly("lqr_integral", refs, duration=25.0, x0=ON_LOWER_STOP)
     x = flight.x
@@ -217,11 +219,13 @@ def test_lqr_integral_tracks_the_lab_elevation_rate_step():
     climb = flight.at(9.0)[2] - flight.at(7.0)[2]
     assert 0.4 < climb < 0.8, f"climbed {climb:.3f} rad during the step"
     # near the commanded rate by the end of the step (slowed by the saturated motors),
-    assert flight.at(8.99)[3] == pytest.approx(0.5, abs=0.15)
+    assert 0.47 <= flight.at(8.99)[3] < 0.55
     assert flight.controller["saturated_samples"] > 20
     assert np.max(np.maximum(flight.v_f, flight.v_b)) == pytest.approx(5.0)
-    # inside its stops all the time after take-off,
-    assert x[flight.window(7.5, 25.0), 2].max() < hi - 0.1
+    # never on the upper stop after take-off, and little sinking back after the peak,
+    after = x[flight.window(9.0, 16.0), 2]
+    assert x[flight.window(7.5, 25.0), 2].max() < hi - 0.005
+    assert after.max() - after[int(np.argmax(after)):].min() <= 0.05
     # and holding an attitude before the pitch step: the rate back near 0.
     assert np.abs(x[flight.window(15.0, 16.0), 3]).max() < 0.025
     assert np.abs(x[flight.window(18.5, 19.0), 0] - 0.2).max() < 0.04
@@ -256,7 +260,7 @@ def test_anti_windup_keeps_the_saturated_climb_inside_the_stops():
     integrator winds up while the motors saturate and its stored error flies the rig on
     into the upper stop after the step, where it stays pressed (on the stop e_dot = 0,
     so the integrator never unwinds); back-calculation keeps the integrators at what the
-    motors could give: the rig turns back well inside its stops and comes to rest."""
+    motors could give: the rig turns back short of its upper stop and comes to rest."""
     rig = load_rig()
     lo, hi = rig.params.elevation_limits
     runs = {}
@@ -274,7 +278,7 @@ def test_anti_windup_keeps_the_saturated_climb_inside_the_stops():
     assert np.all(np.abs(wound.x[end, 2] - hi) < 1e-9)
     v_s_end = (wound.v_f + wound.v_b)[end]
     assert v_s_end.min() > rig.V_s_star * math.cos(hi) + 0.3
-    # With it: the overshoot after the step stays well inside the stops, and it holds.
+    # With it: the overshoot after the step stays short of the stop, and it holds.
     after = aw.window(9.0, 15.0)
-    assert aw.x[after, 2].max() < hi - 0.3
+    assert aw.x[after, 2].max() < hi - 0.005
     assert np.abs(aw.x[aw.window(14.0, 15.0), 3]).max() < 0.04  # coming to rest

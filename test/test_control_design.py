@@ -14,7 +14,7 @@ import scipy.linalg
 from heli_common.parameters import ParameterError
 from heli_control import design as cd
 from heli_control.laws import Law, affine_matrices, gains_for
-from heli_plant.model import load_rig, part3_model
+from heli_plant.model import load_rig, part3_model, part4_model
 
 
 @pytest.fixture(scope="module")
@@ -131,23 +131,73 @@ def test_integral_design_augments_the_model_and_feeds_forward_the_lab_columns(ri
     assert np.allclose(d.K, K_a, rtol=0, atol=1e-12 * np.abs(K_a).max())
 
 
+def fly_linear(design, r, disturbance, samples: int = 15000):
+    """The production law (heli_control.laws.Law) flown on the exact ZOH discretization of
+    the linear Part IV model, x_(k+1) = Phi x_k + Gamma (u_k + d), u = [V_s - V_s*, V_d]
+    with a constant input disturbance d (a wrong V_s*, a V_d offset). Returns the state
+    after `samples` samples and whether the law ever saturated."""
+    A, B = part4_model(design.rig)
+    T = design.rig.params.sample_time
+    E = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 8))]]) * T)
+    Phi, Gamma = E[:6, :6], E[:6, 6:]
+    law = Law(gains_for(design))
+    x = np.zeros(6)
+    saturated = False
+    for k in range(samples):
+        v_s, v_d = law.step(tuple(x), r, k * int(round(T * 1e9)))
+        saturated |= law.saturated
+        x = Phi @ x + Gamma @ (np.array([v_s - design.V_s_star, v_d]) + disturbance)
+    return x, saturated
+
+
+def part3_loop_eigenvalues(design) -> np.ndarray:
+    """eig of the sampled closed loop of the Part III model and the law's gains,
+    computed here from K: x3 = [p, p_dot, e_dot], u = -K_x x3 - K_z z (+ P r),
+    z_(k+1) = z_k + T C x3_k (gamma_dot = p - p_c, zeta_dot = e_dot - e_dot_c)."""
+    A, B, C = part3_model(design.rig)
+    T = design.rig.params.sample_time
+    E = scipy.linalg.expm(np.block([[A, B], [np.zeros((2, 5))]]) * T)
+    Phi, Gamma = E[:3, :3], E[:3, 3:]
+    K = design.lqr.K
+    loop = np.block([[Phi - Gamma @ K[:, :3], -Gamma @ K[:, 3:]],
+                     [T * C, np.eye(2)]])
+    return np.linalg.eigvals(loop)
+
+
+R_STEP = (0.05, 0.05, 0.0, 0.0)  # p_c = 0.05 rad, e_dot_c = 0.05 rad/s: within +-5 V
+DISTURBANCE = np.array([-0.4, 0.1])  # V of thrust and of difference missing
+
+
 def test_integral_action_removes_the_stationary_error_of_a_constant_disturbance(rig):
-    """Linear model with a constant input disturbance d (a wrong V_s*): without integral
-    action y stays off r; with it y -> r."""
-    A, B, C = part3_model(rig)
-    r = np.array([0.1, 0.2])
-    dist = np.array([-0.4, 0.1])  # V of thrust and difference missing
-    plain = cd.lqr(A, B, C, [90.0, 25.0, 90.0], [1.0, 1.0])
-    x = np.linalg.solve(A - B @ plain.K, -(B @ (plain.P @ r + dist)))
-    assert np.abs(C @ x - r).max() > 0.01
-    integ = cd.lqr(A, B, C, [90.0, 25.0, 90.0, 50.0, 40.0], [1.0, 1.0], integral=True)
-    A_a, B_a = cd.integral_model(A, B, C)
-    Kx = integ.K
-    n = 3
-    # x_a_dot = (A_a - B_a K) x_a + B_a (P r + d) - [0; r]
-    rhs = B_a @ (integ.P @ r + dist) - np.concatenate([np.zeros(n), r])
-    x_a = np.linalg.solve(A_a - B_a @ Kx, -rhs)
-    assert np.allclose(C @ x_a[:n], r, atol=1e-10)
+    """The law that flies, on the sampled linear model with a constant input disturbance:
+    with integral action p -> p_c and e_dot -> e_dot_c, and the sampled loop's
+    eigenvalues are inside the unit circle; the LQR without it stays off."""
+    integ = cd.design_controller(rig, lab("lqr_integral"))
+    assert np.max(np.abs(part3_loop_eigenvalues(integ))) < 1.0
+    x, saturated = fly_linear(integ, R_STEP, DISTURBANCE)
+    assert not saturated
+    assert x[0] == pytest.approx(0.05, abs=1e-6) and x[3] == pytest.approx(0.05, abs=1e-6)
+    plain = cd.design_controller(rig, lab("lqr"))
+    x, _ = fly_linear(plain, R_STEP, DISTURBANCE)
+    assert abs(x[0] - 0.05) > 0.005 or abs(x[3] - 0.05) > 0.005
+
+
+def test_integral_gains_of_the_wrong_sign_are_caught(rig):
+    """The checks above fail for integral gains of the wrong sign: the sampled loop has
+    an eigenvalue outside the unit circle (as s = log(z)/T, Re = +0.39 rad/s) and the
+    flown law does not bring y to r."""
+    from dataclasses import replace
+
+    integ = cd.design_controller(rig, lab("lqr_integral"))
+    K = integ.lqr.K.copy()
+    K[:, 3:] *= -1.0
+    flipped = replace(integ, lqr=replace(integ.lqr, K=K))
+    z = part3_loop_eigenvalues(flipped)
+    s = np.log(z.astype(complex)) / rig.params.sample_time
+    assert np.max(np.abs(z)) > 1.0
+    assert np.max(s.real) == pytest.approx(0.39, abs=0.01)
+    x, _ = fly_linear(flipped, R_STEP, DISTURBANCE, samples=5000)
+    assert not (abs(x[0] - 0.05) < 1e-3 and abs(x[3] - 0.05) < 1e-3)
 
 
 @pytest.mark.parametrize("Q, R, words", [
@@ -252,24 +302,25 @@ def test_each_motor_is_clipped_at_v_max(rig):
 def test_back_calculation_keeps_the_integrators_from_winding_up(rig):
     """Under a demand the motors cannot meet, the integrator without anti-windup grows
     without bound; with back-calculation it settles where the law asks just a little
-    more than the motors give."""
+    more than the motors give, within a few tracking times T_t."""
     finals = {}
     for scheme in ("back_calculation", "none"):
         law = Law(gains_for(cd.design_controller(rig, lab("lqr_integral", anti_windup=scheme))))
         history = []
-        for k in range(5001):  # 10 s of a 1 rad/s climb the rig never makes
+        for k in range(30001):  # 60 s (30 T_t) of a 1 rad/s climb the rig never makes
             law.step(six(), (0.0, 1.0, 0.0, 0.0), k * 2_000_000)
             history.append(law.z[1])
         finals[scheme] = (history, law.demand[0])
     wound, demand_wound = finals["none"]
     held, demand_held = finals["back_calculation"]
-    assert wound[-1] == pytest.approx(-10.0, rel=1e-3)  # zeta = -1 rad/s for 10 s
+    assert wound[-1] == pytest.approx(-60.0, rel=1e-3)  # zeta = -1 rad/s for 60 s
     assert abs(held[-1] - held[-500]) < 1e-6  # settled
     assert demand_wound > 60
     # Settled where the pull-back balances the e_dot error of 1 rad/s:
-    # (1/T_t) excess / k15 = 1, so the law asks k15 T_t = 0.32 V more than the 10 V.
+    # (1/T_t) excess / k15 = 1, so the law asks k15 T_t more than the 10 V.
     k15 = -gains_for(cd.design_controller(rig, lab("lqr_integral"))).G[0, 1]
-    assert demand_held - 10.0 == pytest.approx(k15 * 0.05 * 1.0, rel=1e-3)
+    T_t = cd.ANTI_WINDUP_TIME
+    assert demand_held - 10.0 == pytest.approx(k15 * T_t * 1.0, rel=1e-3)
 
 
 def test_new_gains_carry_the_integral_contribution_over(rig):

@@ -9,8 +9,11 @@ Figures (PNG in DIR), each drawn when the bag has its topics:
 - voltages.png: motor voltages applied (after saturation) and commanded, limits marked;
 - poles.png: closed-loop poles of the controller and observer poles, from the status.
 Metrics (printed, and metrics.json): per reference step rise time, overshoot,
-settling time (2 %), steady-state error (heli_analysis.metrics); RMS estimation
-error per state.
+settling time (2 %), steady-state error (heli_analysis.metrics), measured on the true
+state where the bag has it (a simulator's run), else on the estimate, else on the
+measurement (quantized angles, filtered-derivative rates), the one used named; RMS
+estimation error per state. A printed number below ZERO_BELOW is float dust and
+prints as 0.
 """
 
 from __future__ import annotations
@@ -40,6 +43,11 @@ TOPICS = (MEASUREMENT, STATE_TRUE, STATE_ESTIMATE, REFERENCE, VOLTAGES, CONTROLL
 #: Reference field -> (response signal, unit).
 REFERENCES = {"pitch": ("pitch", "rad"), "elevation_rate": ("elevation_rate", "rad/s"),
               "travel_rate": ("travel_rate", "rad/s"), "elevation": ("elevation", "rad")}
+#: What the step metrics are measured on, best first, and how the report names it.
+SOURCES = {"truth": "true state", "estimate": "estimate", "measurement": "measurement"}
+#: A printed number smaller than this (rad, rad/s, s, %: a three-thousandth of an
+#: encoder count) prints as 0: it is float dust, e.g. a filtered rate decaying on a stop.
+ZERO_BELOW = 5e-7
 
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
@@ -61,6 +69,8 @@ class Run:
     reference: dict[str, np.ndarray] = field(default_factory=dict)    # held, at t
     controller: list = field(default_factory=list)
     estimator: list = field(default_factory=list)
+    #: {topic: the QoS profiles its publishers offered}, as the bag records them.
+    offered_qos: dict[str, list[dict]] = field(default_factory=dict)
 
     def response_time(self) -> np.ndarray | None:
         return self.t
@@ -76,6 +86,7 @@ def load_run(path, label: str | None = None) -> Run:
     present = {t for t, s in series.items() if s.messages}
     p = Path(path)
     run = Run(p, label or (p.parent.name if p.name == "bag" else p.name), present, notes)
+    run.offered_qos = {t: s.offered_qos for t, s in series.items()}
     if MEASUREMENT in present:
         meas = _by_seq(series[MEASUREMENT].messages)
         seqs = np.array(sorted(meas))
@@ -110,15 +121,27 @@ def load_run(path, label: str | None = None) -> Run:
         run.label = f"{run.label} ({run.controller[-1].mode})"
     return run
 
+def response_source(run: Run) -> str:
+    """What the references are compared with: the true state if the bag has it at every
+    sample, else the estimate if it has that at every sample, else the measurement."""
+    for name in ("truth", "estimate"):
+        signals = getattr(run, name)
+        if signals and all(np.all(np.isfinite(v)) for v in signals.values()):
+            return name
+    return "measurement" if run.measured else "truth"
+
+
 def response_signals(run: Run) -> dict[str, np.ndarray]:
-    """What the references are compared with: the measurement, else the truth."""
-    return run.measured or run.truth
+    """The signals of response_source(run), by state name."""
+    source = response_source(run)
+    return run.measured if source == "measurement" else getattr(run, source)
 
 def active_references(run: Run) -> list[str]:
     return [n for n, r in run.reference.items() if np.any(r != 0.0)]
 
 def run_metrics(run: Run) -> dict:
     out: dict = {"bag": str(run.path), "label": run.label, "steps": {},
+                 "steps_on": response_source(run),
                  "estimation_rms": {}, "samples": 0 if run.t is None else int(run.t.size)}
     y = response_signals(run)
     for name in active_references(run):
@@ -131,6 +154,7 @@ def run_metrics(run: Run) -> dict:
         est = np.column_stack([run.estimate[n][ok] for n in STATE_NAMES])
         tru = np.column_stack([run.truth[n][ok] for n in STATE_NAMES])
         out["estimation_rms"] = metrics.estimation_rms(est, tru, STATE_NAMES)
+    out["offered_qos"] = run.offered_qos
     if run.controller:
         c = run.controller[-1]
         out["controller"] = {"mode": c.mode, "state_source": c.state_source,
@@ -162,26 +186,34 @@ def _plt():
     import matplotlib.pyplot as plt
     return plt
 
+def number(v, unit: str = "") -> str:
+    """v to 3 significant digits with its unit; "—" for none, "0" below ZERO_BELOW."""
+    if v is None or not np.isfinite(v):
+        return "—"
+    return ("0" if abs(v) < ZERO_BELOW else f"{v:.3g}") + unit
+
+
 def _fmt_step(s: dict) -> str:
-    def f(v, unit=""):
-        return "—" if v is None else f"{v:.3g}{unit}"
-    return (f"rise {f(s['rise_time'], ' s')}, overshoot {f(s['overshoot_pct'], ' %')}, "
-            f"settling {f(s['settling_time'], ' s')}, sse {f(s['steady_state_error'])}")
+    return (f"rise {number(s['rise_time'], ' s')}, overshoot {number(s['overshoot_pct'], ' %')}, "
+            f"settling {number(s['settling_time'], ' s')}, "
+            f"sse {number(s['steady_state_error'])}")
 
 def fig_references(run: Run, out: Path, plt) -> Path:
     _need(run, REFERENCE, MEASUREMENT)
     names = active_references(run)
     if not names:
         raise Missing([f"{REFERENCE} (all references are 0)"])
+    source = response_source(run)
     y = response_signals(run)
     fig, axes = plt.subplots(len(names), 1, figsize=(9, 2.8 * len(names)), sharex=True,
                              squeeze=False)
     for ax, name in zip(axes[:, 0], names):
         signal, unit = REFERENCES[name]
         ax.plot(run.t, run.reference[name], "k--", lw=1.2, label=f"reference {name}")
-        ax.plot(run.t, y[signal], lw=1.2, label=f"measured {signal}")
-        if signal in run.truth and y is not run.truth:
-            ax.plot(run.t, run.truth[signal], lw=0.8, alpha=0.6, label=f"true {signal}")
+        if source != "measurement" and signal in run.measured:
+            ax.plot(run.t, run.measured[signal], lw=0.8, alpha=0.5, label=f"measured {signal}")
+        ax.plot(run.t, y[signal], lw=1.2, label=f"{signal}, {SOURCES[source]} "
+                "(the step metrics')")
         for s in metrics.step_responses(run.t, run.reference[name], y[signal]):
             ax.axvline(s.t_step, color="0.8", lw=0.8)
         ax.set_ylabel(f"{name} [{unit}]")
@@ -204,7 +236,8 @@ def fig_compare(a: Run, b: Run, out: Path, plt) -> Path:
         signal, unit = REFERENCES[name]
         ax.plot(a.t, a.reference[name], "k--", lw=1.2, label="reference")
         for run in (a, b):
-            ax.plot(run.t, response_signals(run)[signal], lw=1.2, label=run.label)
+            ax.plot(run.t, response_signals(run)[signal], lw=1.2,
+                    label=f"{run.label}, {SOURCES[response_source(run)]}")
         ax.set_ylabel(f"{signal} [{unit}]")
         ax.grid(True, alpha=0.3)
         ax.legend(loc="best", fontsize=8)
@@ -336,7 +369,8 @@ def table(report: dict) -> str:
     lines = []
     runs = [report["run"]] + ([report["compare"]] if "compare" in report else [])
     for r in runs:
-        lines.append(f"{r['label']}  ({r['samples']} samples)")
+        lines.append(f"{r['label']}  ({r['samples']} samples; step metrics on "
+                     f"the {SOURCES[r['steps_on']]})")
         for name, steps in r["steps"].items():
             for s in steps:
                 lines.append(f"  {name:15s} step {s['r_from']:+.3g} -> {s['r_to']:+.3g} "
@@ -345,8 +379,21 @@ def table(report: dict) -> str:
             lines.append("  no reference steps")
         if r["estimation_rms"]:
             lines.append("  estimation RMS: " + ", ".join(
-                f"{k} {v:.3g}" for k, v in r["estimation_rms"].items()))
+                f"{k} {number(v)}" for k, v in r["estimation_rms"].items()))
+        if r.get("offered_qos"):
+            lines.append("  offered QoS: " + qos_summary(r["offered_qos"]))
     return "\n".join(lines)
+
+def qos_summary(offered: dict[str, list[dict]]) -> str:
+    """The topics grouped by the reliability and durability their publishers offered
+    (what decides a late reader's match on playback), e.g. "reliable transient_local:
+    /heli/controller/status; reliable volatile: /heli/measurement, ..."."""
+    groups: dict[str, list[str]] = {}
+    for topic, profiles in sorted(offered.items()):
+        kinds = sorted({f"{p['reliability']} {p['durability']}" for p in profiles})
+        groups.setdefault(" / ".join(kinds) or "not recorded", []).append(topic)
+    return "; ".join(f"{kind}: {', '.join(topics)}" for kind, topics in groups.items())
+
 
 def add_arguments(parser) -> None:
     parser.add_argument("bag", help="bag directory (or .mcap / .db3 file)")

@@ -33,6 +33,29 @@ def add_arguments(parser) -> None:
     parser.add_argument("--duration", type=float, help="override every scenario's duration (s)")
 
 
+def runs_estimator(scenario) -> bool:
+    """Whether the scenario starts an estimator (else its bags have no estimates)."""
+    return any(node.package == "heli_estimator" for node in scenario.nodes)
+
+
+def _analyze(name: str, bag: Path, out: Path, estimator: bool, compare=None) -> dict:
+    """heli analyze of one run, and one line on what it drew: a figure the run cannot
+    have (estimates without an estimator) is said to be so, any other one missing with
+    the reason; the report's figures are the files drawn (each checked to exist)."""
+    skipped: list[str] = []
+    report = analysis.analyze(bag, out, compare=compare, echo=skipped.append)
+    report["figures"] = [f for f in report["figures"] if Path(f).is_file()]
+    notes = []
+    for message in skipped:
+        if message.startswith("no estimates.png") and not estimator:
+            notes.append("no estimates.png (the scenario runs no estimator)")
+        else:
+            notes.append(message)
+    drawn = ", ".join(Path(f).name for f in report["figures"]) or "no figures"
+    print(f"heli demo: {name}: drew {drawn}" + "".join(f"; {n}" for n in notes), flush=True)
+    return report
+
+
 def run(args) -> int:
     t0 = time.monotonic()
     scenarios, missing = {}, []
@@ -70,11 +93,11 @@ def run(args) -> int:
         print(f"heli demo: {name}: {result.sim_time:.1f} s simulated in "
               f"{result.wall_time:.1f} s", flush=True)
         bags[name] = bag
-        reports[name] = analysis.analyze(bag, out / name, echo=lambda m: print(f"  {m}"))
+        reports[name] = _analyze(name, bag, out / name, runs_estimator(scenario))
     for cname, a, b in COMPARISONS:
         if a in bags and b in bags:
-            reports[cname] = analysis.analyze(bags[a], out / cname, compare=bags[b],
-                                              echo=lambda m: print(f"  {m}"))
+            reports[cname] = _analyze(cname, bags[a], out / cname,
+                                      runs_estimator(scenarios[a]), compare=bags[b])
     text = "\n\n".join(f"== {name}\n{analysis.table(r)}" for name, r in reports.items())
     (out / "metrics.txt").write_text(text + "\n")
     (out / "metrics.json").write_text(json.dumps(reports, indent=2,

@@ -29,7 +29,7 @@ from heli_plant.model import Rig, part3_model
 
 MODES = ("pd", "travel_rate", "lqr", "lqr_integral")
 STATE_SOURCES = ("measurement", "estimate")
-ANTI_WINDUP = ("back_calculation", "none")
+ANTI_WINDUP = ("back_calculation", "conditional_integration", "none")
 
 #: The lab's tunings (docs/control.md), the defaults of each mode.
 LAB_Q = {"lqr": (90.0, 25.0, 90.0), "lqr_integral": (90.0, 25.0, 90.0, 50.0, 40.0)}
@@ -38,6 +38,9 @@ LAB_OMEGA0 = 2.5
 LAB_ZETA = 1.0
 LAB_K_RP = -0.5
 LAB_ELEVATION_PID = (15.0, 5.0, 12.0)  # K_ep, K_ei, K_ed: the course's elevation PID
+#: Back-calculation tracking time T_t, s: chosen by measurement on the lab's step
+#: (docs/control.md, "Anti-windup"; heli_analysis.anti_windup prints the comparison).
+ANTI_WINDUP_TIME = 2.0
 
 #: A closed-loop pole counts as stable when its real part is below this (rad/s): the
 #: designs here have their slowest poles near -0.3, so this only catches poles on the
@@ -134,7 +137,7 @@ class ControllerConfig:
     R: tuple[float, ...] = LAB_R
     v_s0: float | None = None  # None: the rig file's
     anti_windup: str = "back_calculation"
-    anti_windup_time: float = 0.05
+    anti_windup_time: float = ANTI_WINDUP_TIME
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> ControllerConfig:

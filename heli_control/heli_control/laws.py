@@ -1,6 +1,6 @@
 """The per-sample control laws: every mode of the controller as one affine law with
-integral states and back-calculation anti-windup. Plain Python floats (no numpy, no ROS)
-in the per-sample path: the node runs it 500 times a second.
+integral states and anti-windup. Plain Python floats (no numpy, no ROS) in the
+per-sample path: the node runs it 500 times a second.
 
 All modes are the same law with different gains (x = the six states
 [p, p_dot, e, e_dot, lam, lam_dot], r = [p_c, e_dot_c, lam_dot_c, e_c],
@@ -11,9 +11,15 @@ u = [V_s~, V_d~], z = the integral states):
 
 The integrators see the state and reference held over the sample (exact for the rig's
 zero-order hold). The motor voltages are then V_s = V_s* + u_s, V_d = u_d, each motor
-(V_f, V_b) clipped to +-v_max. Back-calculation drives the integrators, with time constant
-T_t, toward the values for which the unsaturated law asks what the motors can give;
-G^+ (pseudo-inverse) maps the voltage excess back onto the integral states that caused it.
+(V_f, V_b) clipped to +-v_max. The anti-windup (docs/control.md):
+- back_calculation: the last term drives the integrators, with time constant T_t,
+  toward the values for which the unsaturated law asks what the motors can give;
+  G^+ (pseudo-inverse) maps the voltage excess back onto the integral states that
+  caused it;
+- conditional_integration: no such term; while the motors saturate, an integrator
+  whose motion would push the demand further past what they give is held
+  (z_i,(k+1) = z_i,k), the others integrate;
+- none: neither.
 """
 
 from __future__ import annotations
@@ -59,11 +65,14 @@ class Gains:
     ud_z: Row
     z_x: tuple[Row, ...]
     z_r: tuple[Row, ...]
-    #: (1/T_t) G^+, one (s, d) pair per integral state; None: no anti-windup.
+    #: (1/T_t) G^+, one (s, d) pair per integral state; None: no back-calculation.
     aw: tuple[tuple[float, float], ...] | None
     G: np.ndarray  # 2 x nz, for bumpless gain changes
     G_pinv: np.ndarray  # nz x 2
     report: LawReport  # what the controller's status says of it
+    #: Conditional integration: the columns of G, one (s, d) pair per integral state
+    #: (how it moves u); None: not this scheme.
+    hold: tuple[tuple[float, float], ...] | None = None
 
     @property
     def n_integrators(self) -> int:
@@ -116,10 +125,12 @@ def gains_for(design: ControllerDesign) -> Gains:
     G = M["G"]
     G_pinv = np.linalg.pinv(G) if G.size else np.zeros((0, 2))
     config = design.config
-    aw = None
+    aw = hold = None
     if config.anti_windup == "back_calculation":
         aw = tuple((float(a) / config.anti_windup_time, float(b) / config.anti_windup_time)
                    for a, b in G_pinv)
+    elif config.anti_windup == "conditional_integration":
+        hold = tuple((float(a), float(b)) for a, b in G.T)
     p = design.rig.params
     return Gains(
         mode=design.mode, V_s_star=design.V_s_star, v_max=float(p.v_max),
@@ -127,7 +138,8 @@ def gains_for(design: ControllerDesign) -> Gains:
         us_x=_row(M["Fx"][0]), us_r=_row(M["Fr"][0]), us_z=_row(G[0]),
         ud_x=_row(M["Fx"][1]), ud_r=_row(M["Fr"][1]), ud_z=_row(G[1]),
         z_x=tuple(_row(h) for h in M["Hx"]), z_r=tuple(_row(h) for h in M["Hr"]),
-        aw=aw, G=G, G_pinv=G_pinv, report=report_for(design, bool(M["Hx"].shape[0])))
+        aw=aw, G=G, G_pinv=G_pinv, report=report_for(design, bool(M["Hx"].shape[0])),
+        hold=hold)
 
 
 def report_for(design: ControllerDesign, has_integrators: bool) -> LawReport:
@@ -214,7 +226,7 @@ class Law:
         d_sat = f - b
         if z:
             rate = self._rate
-            aw = g.aw
+            aw, hold = g.aw, g.hold
             ex_s = s_sat - v_s
             ex_d = d_sat - v_d
             for i in range(len(z)):
@@ -222,5 +234,10 @@ class Law:
                 if aw is not None:
                     a, c = aw[i]
                     w += a * ex_s + c * ex_d
+                elif hold is not None:
+                    a, c = hold[i]
+                    # w moves u by (a, c) w; against the excess (u_sat - u) it digs deeper.
+                    if w * (a * ex_s + c * ex_d) < 0.0:
+                        w = 0.0
                 rate[i] = w
         return s_sat, d_sat

@@ -27,10 +27,11 @@ GAIN_PARAMETERS = {
          "symmetric, > 0 (lab: [1,1])",
     "v_s0": "The controller's belief of the hover voltage sum V_s0, V: sets K_f, K1-K3 and "
             "the feed-forward V_s* (default: the rig file's)",
-    "anti_windup": "back_calculation | none: how the integral states are kept from winding "
-                   "up while the motors saturate",
+    "anti_windup": "back_calculation | conditional_integration | none: how the integral "
+                   "states are kept from winding up while the motors saturate",
     "anti_windup_time": "Back-calculation tracking time T_t, s (>= one sample): how fast the "
-                        "integrators are pulled back to what the motors can give",
+                        "integrators are pulled back to what the motors can give (2 s: "
+                        "measured on the lab's step, docs/control.md)",
 }
 #: Numeric gain parameters: integer values are taken too (`Q:=[90, 25, 90]`).
 _NUMERIC_ARRAYS = ("Q", "R")

@@ -1,0 +1,287 @@
+"""The anti-windup comparison of docs/control.md: each lab scenario with integral action
+flown offline under each scheme, and the figures of its elevation-rate step.
+
+A flight runs the nodes' own classes sample by sample, as a lockstep run does:
+heli_plant.plant.SimulatedRig (the scenario's sim section), heli_control.laws.Law (its
+controller section, on the measurement or on the estimate of
+heli_estimator.estimation.Estimation with the estimator the file designs) and its
+reference profile, each sample's reference the profile's value at its stamp. Plain
+numpy, no ROS.
+
+    python -m heli_analysis.anti_windup [SCENARIO ...]      # the tables of docs/control.md
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+import numpy as np
+
+from heli_analysis.design import estimator_for
+from heli_common.params_file import node_params, read_params_file
+from heli_control.design import (
+    ANTI_WINDUP_TIME,
+    ControllerConfig,
+    ControllerDesign,
+    design_controller,
+)
+from heli_control.laws import Gains, Law, affine_matrices, gains_for
+from heli_estimator.estimation import Estimation
+from heli_estimator.observer import zoh
+from heli_joystick.profile import parse_profile
+from heli_plant.model import PART3_STATES, Rig, load_rig, part3_model
+from heli_plant.plant import SimulatedRig, saturate_motors
+
+#: The scenarios whose elevation-rate step saturates the motors (the others never do).
+SCENARIOS = ("part3_lqr_integral", "part4_observer", "part4_two_sensors_kalman")
+#: The scenarios with integral action whose motors never saturate: every scheme flies
+#: them alike (the anti-windup acts only while the motors saturate).
+UNSATURATED = ("part2_pd", "part2_travel_rate", "part4_two_sensors")
+#: The reference fields in Law's order r = (p_c, e_dot_c, lam_dot_c, e_c).
+REFERENCE_FIELDS = ("pitch", "elevation_rate", "travel_rate", "elevation")
+
+LawFactory = Callable[[Gains, ControllerDesign], Law]
+
+
+def config_path(name: str) -> Path:
+    """The repository's config/<name>.yaml (a path is taken as it is)."""
+    p = Path(name)
+    if p.suffix in (".yaml", ".yml"):
+        return p
+    return Path(__file__).resolve().parents[2] / "config" / f"{name}.yaml"
+
+
+# -- schemes ------------------------------------------------------------------------------
+
+def conditioning(gains: Gains, design: ControllerDesign) -> Law:
+    """Hanus's conditioning technique: the integrators see the realizable reference r^r,
+    the one for which the law would ask what the motors give (F_r r^r = u_sat - F_x x -
+    G z), i.e. z_dot = H_x x + H_r r + H_r F_r^+ (u_sat - u): back-calculation with the
+    gain H_r F_r^+ in place of (1/T_t) G^+ (for a PI loop, T_t = T_i = K_p/K_i)."""
+    M = affine_matrices(design)
+    gain = M["Hr"] @ np.linalg.pinv(M["Fr"])
+    return Law(replace(gains, aw=tuple((float(a), float(b)) for a, b in gain), hold=None))
+
+
+class ModelRecovery(Law):
+    """Model-recovery anti-windup (Zaccarian and Teel) on the Part III model: x_aw follows
+    the linear model driven by what saturation took away, x_aw+ = Phi x_aw + Gamma
+    (u_sat - u_c); the law runs on x - x_aw, so it sees the response the unsaturated
+    loop would have, and u = u_c + K_aw x_aw brings x_aw back to 0 (K_aw = -K: the LQR's
+    own state gains). LQR modes only."""
+
+    def __init__(self, gains: Gains, design: ControllerDesign):
+        super().__init__(gains)
+        A, B, _ = part3_model(design.rig)
+        self._Phi, self._Gamma = zoh(A, B, gains.dt)
+        self._K_aw = -design.lqr.K[:, :A.shape[0]]
+        self._x_aw = np.zeros(A.shape[0])
+
+    def reset(self) -> None:
+        super().reset()
+        if hasattr(self, "_x_aw"):
+            self._x_aw[:] = 0.0
+
+    def step(self, x, r, t_ns):
+        x = list(x)
+        for j, i in enumerate(PART3_STATES):
+            x[i] -= self._x_aw[j]
+        super().step(x, r, t_ns)
+        v_s, v_d = self.demand  # u_c: the law on x - x_aw, before saturation
+        u_s, u_d = v_s + self._K_aw[0] @ self._x_aw, v_d + self._K_aw[1] @ self._x_aw
+        f, b = saturate_motors(u_s, u_d, self.gains.v_max)
+        s, d = f + b, f - b
+        self.saturated = abs(s - u_s) > 1e-12 or abs(d - u_d) > 1e-12
+        self._x_aw = self._Phi @ self._x_aw + self._Gamma @ np.array((s - v_s, d - v_d))
+        return s, d
+
+
+@dataclass(frozen=True)
+class Scheme:
+    """An anti-windup to compare: controller parameters over the scenario's, and the law
+    made from the gains (default: heli_control.laws.Law)."""
+
+    label: str
+    controller: dict = field(default_factory=dict)
+    law: LawFactory | None = None
+
+
+def back_calculation(T_t: float) -> Scheme:
+    default = " (the default)" if T_t == ANTI_WINDUP_TIME else ""
+    return Scheme(f"back-calculation, T_t = {T_t:g} s{default}",
+                  {"anti_windup": "back_calculation", "anti_windup_time": T_t})
+
+
+SCHEMES = (
+    *(back_calculation(T_t) for T_t in (0.05, 0.3, 0.5, 0.7, 1.0, 1.5, 1.75, 2.0, 2.25, 2.5)),
+    Scheme("conditioning (Hanus)", {"anti_windup": "none"}, conditioning),
+    Scheme("conditional integration", {"anti_windup": "conditional_integration"}),
+    Scheme("model recovery (MRAW)", {"anti_windup": "none"}, ModelRecovery),
+    Scheme("none", {"anti_windup": "none"}),
+)
+
+
+# -- a flight -----------------------------------------------------------------------------
+
+@dataclass
+class Flight:
+    """One offline run: per sample k (t = k T) the true state, the state the law was given,
+    the reference, whether the motors saturated, and the rig."""
+
+    rig: Rig
+    t: np.ndarray
+    x: np.ndarray          # true states, (samples, 6)
+    x_law: np.ndarray      # what the law was given (measurement or estimate)
+    r: np.ndarray          # (samples, 4), REFERENCE_FIELDS
+    saturated: np.ndarray  # bool per sample
+
+    def index(self, t: float) -> int:
+        return int(round(t / float(self.rig.params.sample_time)))
+
+
+def fly(scenario: str, controller: dict | None = None, law: LawFactory | None = None,
+        duration: float | None = None, plant_rig: dict | None = None) -> Flight:
+    """The scenario flown offline, with controller parameters over its own and the law
+    made by `law` (default: heli_control.laws.Law) from the gains; plant_rig: rig
+    parameters of the simulated rig only (e.g. motor_time_constant), which the
+    controller and the estimator do not know."""
+    params = read_params_file(config_path(scenario))
+    sim = node_params(params, "sim")
+    section = dict(node_params(params, "controller"), **(controller or {}))
+    rig = load_rig(sim.get("rig_file") or None)
+    config = ControllerConfig.from_mapping(
+        {k: v for k, v in section.items() if k in ControllerConfig.__dataclass_fields__})
+    design = design_controller(rig, config)
+    gains = gains_for(design)
+    running = law(gains, design) if law is not None else Law(gains)
+    estimation = None
+    if section.get("state_source") == "estimate":
+        estimator, believed = estimator_for(rig, params)
+        p = believed.params
+        estimation = Estimation(estimator, node_params(params, "estimator").get(
+            "initial_estimate", [0.0] * 6), p.pitch_limits, p.elevation_limits)
+    profile = parse_profile(node_params(params, "reference")["profile"])
+    plant = SimulatedRig(rig.with_params(v_s0=float(sim.get("v_s0", rig.params.v_s0)),
+                                         **(plant_rig or {})),
+                         sim.get("initial_state", [0.0] * 6),
+                         quantize=sim.get("quantize", True),
+                         noise_std=sim.get("noise_std", [0.0, 0.0, 0.0]),
+                         seed=int(sim.get("noise_seed", 0)))
+    period_ns = int(round(plant.dt * 1e9))
+    n = int(round((duration or params["heli_scenario"]["duration"]) / plant.dt)) + 1
+    x, x_law = np.empty((n, 6)), np.empty((n, 6))
+    r, saturated = np.empty((n, 4)), np.zeros(n, dtype=bool)
+    for k in range(n):
+        s = plant.sample()
+        state = (s.angles[0], s.rates[0], s.angles[1], s.rates[1], s.angles[2], s.rates[2])
+        if estimation is not None:
+            state = tuple(float(v) for v in estimation.step(k, s.angles, s.v_f, s.v_b))
+        values = profile.sample_ns(k * period_ns)
+        r[k] = [values[f] for f in REFERENCE_FIELDS]
+        v_s, v_d = running.step(state, r[k], k * period_ns)
+        x[k], x_law[k], saturated[k] = s.state, state, running.saturated
+        if k < n - 1:
+            plant.step(v_s, v_d)
+    return Flight(rig, np.arange(n) * plant.dt, x, x_law, r, saturated)
+
+
+# -- the step's figures -------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StepFigures:
+    """The elevation-rate step [t_start, t_end) of a flight and what followed it, until
+    the next reference change (or the end): the true elevation rate at the step's last
+    sample, the samples saturated during it, the elevation's peak after it and how far
+    the rig then sank back; over the whole flight, the closest approach to the upper
+    stop and the time spent on it; the pitch at each pitch step's last sample and its
+    overshoot."""
+
+    t_start: float
+    t_end: float
+    rate_at_end: float
+    saturated_samples: int
+    peak: float
+    t_peak: float
+    sink: float
+    below_upper_stop: float
+    on_upper_stop: float
+    pitch_steps: tuple[tuple[float, float, float], ...]  # (reference, value at end, overshoot %)
+
+    def as_row(self) -> tuple[str, ...]:
+        pitch = "; ".join(f"{v:.3f} ({o:.1f} %)" for _, v, o in self.pitch_steps)
+        return (f"{self.rate_at_end:.3f}", f"{self.saturated_samples}", f"{self.peak:.3f}",
+                f"{self.sink:.3f}", f"{self.below_upper_stop:.3f}", f"{self.on_upper_stop:.3f}",
+                pitch)
+
+
+def _changes(values: np.ndarray) -> np.ndarray:
+    return np.flatnonzero(np.diff(values) != 0.0) + 1
+
+
+def step_figures(flight: Flight) -> StepFigures:
+    """The figures of the flight's first elevation-rate step (ValueError if none)."""
+    rate_ref = flight.r[:, 1]
+    edges = _changes(rate_ref)
+    if edges.size < 2:
+        raise ValueError("the flight has no elevation-rate step that ends")
+    k0, k1 = int(edges[0]), int(edges[1])
+    changes = np.flatnonzero(np.any(np.diff(flight.r, axis=0) != 0.0, axis=1)) + 1
+    later = changes[changes > k1]
+    k2 = int(later[0]) if later.size else flight.t.size
+    e = flight.x[:, 2]
+    k_peak = k1 + int(np.argmax(e[k1:k2]))
+    hi = flight.rig.params.elevation_limits[1]
+    dt = float(flight.rig.params.sample_time)
+    pitch_steps = []
+    p_ref = flight.r[:, 0]
+    bounds = list(_changes(p_ref)) + [flight.t.size]
+    for a, b in zip(bounds[:-1], bounds[1:]):
+        ref = float(p_ref[a])
+        if ref == 0.0:
+            continue
+        seg = flight.x[a:b, 0]
+        overshoot = (float(np.max(math.copysign(1.0, ref) * seg)) - abs(ref)) / abs(ref) * 100.0
+        pitch_steps.append((ref, float(seg[-1]), overshoot))
+    return StepFigures(
+        t_start=float(flight.t[k0]), t_end=float(flight.t[k1]),
+        rate_at_end=float(flight.x[k1 - 1, 3]),
+        saturated_samples=int(np.sum(flight.saturated[k0:k1])),
+        peak=float(e[k_peak]), t_peak=float(flight.t[k_peak]),
+        sink=float(e[k_peak] - np.min(e[k_peak:k2])),
+        below_upper_stop=float(hi - np.max(e)),
+        on_upper_stop=float(np.sum(e >= hi - 1e-9) * dt),
+        pitch_steps=tuple(pitch_steps))
+
+
+# -- the tables ---------------------------------------------------------------------------
+
+HEADER = ("scheme", "ė at the step's end, rad/s", "saturated samples", "peak e, rad",
+          "sink after the peak, rad", "below the upper stop, rad", "on the upper stop, s",
+          "pitch at the step's end (overshoot)")
+
+
+def rows(scenario: str, schemes: Sequence[Scheme] = SCHEMES) -> list[tuple[str, ...]]:
+    """One row of figures per scheme on the scenario's elevation-rate step."""
+    return [(s.label, *step_figures(fly(scenario, s.controller, s.law)).as_row())
+            for s in schemes]
+
+
+def markdown(table_rows: Sequence[Sequence[str]]) -> str:
+    lines = ["| " + " | ".join(HEADER) + " |", "|" + "---|" * len(HEADER)]
+    lines += ["| " + " | ".join(row) + " |" for row in table_rows]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    names = (sys.argv[1:] if argv is None else argv) or list(SCENARIOS)
+    for name in names:
+        print(f"{name}:\n\n{markdown(rows(name))}\n", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
