@@ -16,3 +16,7 @@ rig:
   rate_filter_bandwidth: 50.0             # rad/s, rates are 50 s / (s + 50) of the angles
   sample_time: 0.002                      # s, 500 Hz as on the rig
   joystick_sample_time: 0.01              # s, the rig reads the joystick at 100 Hz
+  # Dynamics the lab's model leaves out, off here (docs/model.md, "Unmodeled dynamics").
+  friction: [0.0, 0.0, 0.0]               # N m s/rad, viscous: pitch, elevation, travel
+  motor_time_constant: 0.0                # s, first-order lag of each motor
+  delay_samples: 0                        # samples, command to motors

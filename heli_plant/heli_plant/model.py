@@ -56,6 +56,14 @@ class RigParameters:
     J_p: float | None = None
     J_e: float | None = None
     J_lambda: float | None = None
+    # Dynamics the lab's model leaves out, each off by default (docs/model.md,
+    # "Unmodeled dynamics"): viscous friction per axis (N m s/rad: pitch, elevation,
+    # travel), in the equations of motion; the motors' first-order lag (s) and a
+    # transport delay of whole samples between command and motors, in the simulated
+    # rig only (the 6-state model cannot hold them).
+    friction: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    motor_time_constant: float = 0.0
+    delay_samples: int = 0
 
     def __post_init__(self) -> None:
         positive = ("g", "l_c", "l_h", "l_p", "m_c", "m_p", "v_s0", "v_max",
@@ -77,6 +85,23 @@ class RigParameters:
                 f"rig value counts_per_rev={list(counts)} must be three positive integers "
                 "(pitch, elevation, travel)")
         object.__setattr__(self, "counts_per_rev", tuple(int(c) for c in counts))
+        friction = tuple(self.friction)
+        if len(friction) != 3 or any(isinstance(b, bool) or not isinstance(b, (int, float))
+                                     or not math.isfinite(b) or b < 0 for b in friction):
+            raise RigConfigError(
+                f"rig value friction={list(friction)} must be three numbers >= 0 "
+                "(pitch, elevation, travel viscous friction, N m s/rad)")
+        object.__setattr__(self, "friction", tuple(float(b) for b in friction))
+        tau = self.motor_time_constant
+        if isinstance(tau, bool) or not isinstance(tau, (int, float)) \
+                or not math.isfinite(tau) or tau < 0:
+            raise RigConfigError(f"rig value motor_time_constant={tau!r} must be a number "
+                                 ">= 0 (s; 0: the motors follow their voltage at once)")
+        delay = self.delay_samples
+        if isinstance(delay, bool) or not float(delay).is_integer() or delay < 0:
+            raise RigConfigError(f"rig value delay_samples={delay!r} must be a whole number "
+                                 ">= 0 of samples")
+        object.__setattr__(self, "delay_samples", int(delay))
         if self.m_c * self.l_c >= 2 * self.m_p * self.l_h:
             raise RigConfigError(
                 f"rig with m_c*l_c={self.m_c * self.l_c:.4f} >= 2*m_p*l_h="
@@ -119,6 +144,7 @@ class Rig:
     K1: float = field(init=False)
     K2: float = field(init=False)
     K3: float = field(init=False)
+    _frictionless: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         p = self.params
@@ -136,6 +162,7 @@ class Rig:
                       K3=L4 * V_s_star / J_lambda)
         for name, value in values.items():
             object.__setattr__(self, name, value)
+        object.__setattr__(self, "_frictionless", not any(p.friction))
 
     def with_params(self, **changes) -> Rig:
         """The same rig with some parameters changed (e.g. another rig's v_s0)."""
@@ -150,16 +177,25 @@ class Rig:
     # -- dynamics ---------------------------------------------------------------------
 
     def derivatives(self, x: Sequence[float], v_s: float, v_d: float) -> tuple[float, ...]:
-        """x_dot of the nonlinear equations of motion (docs/model.md), friction neglected:
-        J_p p'' = L1 V_d, J_e e'' = L2 cos e + L3 V_s cos p, J_l l'' = L4 V_s cos e sin p."""
+        """x_dot of the nonlinear equations of motion (docs/model.md):
+        J_p p'' = L1 V_d, J_e e'' = L2 cos e + L3 V_s cos p, J_l l'' = L4 V_s cos e sin p,
+        each less b_i times its rate with the rig's viscous friction b (default 0)."""
         p, pd, e, ed, _, ld = x
         cos_e = math.cos(e)
+        if self._frictionless:
+            return (pd,
+                    self.L1 * v_d / self.J_p,
+                    ed,
+                    (self.L2 * cos_e + self.L3 * v_s * math.cos(p)) / self.J_e,
+                    ld,
+                    self.L4 * v_s * cos_e * math.sin(p) / self.J_lambda)
+        b_p, b_e, b_l = self.params.friction
         return (pd,
-                self.L1 * v_d / self.J_p,
+                (self.L1 * v_d - b_p * pd) / self.J_p,
                 ed,
-                (self.L2 * cos_e + self.L3 * v_s * math.cos(p)) / self.J_e,
+                (self.L2 * cos_e + self.L3 * v_s * math.cos(p) - b_e * ed) / self.J_e,
                 ld,
-                self.L4 * v_s * cos_e * math.sin(p) / self.J_lambda)
+                (self.L4 * v_s * cos_e * math.sin(p) - b_l * ld) / self.J_lambda)
 
     def equilibrium(self) -> tuple[np.ndarray, np.ndarray]:
         """(x*, u*): level rig at rest, V_s = V_s*, V_d = 0."""

@@ -1,6 +1,8 @@
 """The simulated rig, one sample at a time: motor saturation, RK4 under a zero-order
 hold, inelastic mechanical stops, and the rig's sensors (encoder quantization, the
-filtered derivative 50 s/(s + 50), optional seeded Gaussian noise). Plain Python, no ROS.
+filtered derivative 50 s/(s + 50), optional seeded Gaussian noise); with the rig's
+optional unmodeled dynamics (a transport delay of whole samples, a first-order motor
+lag; friction is in the model's equations). Plain Python, no ROS.
 
 Scalar math on floats on purpose: for six states, math.* beats numpy's per-call cost
 by an order of magnitude, and the simulator runs this 500 times a second.
@@ -8,6 +10,7 @@ by an order of magnitude, and the simulator runs this 500 times a second.
 
 from __future__ import annotations
 
+import collections
 import math
 import random
 from collections.abc import Sequence
@@ -34,6 +37,31 @@ def rk4_step(rig: Rig, x: Sequence[float], v_s: float, v_d: float, dt: float) ->
     k4 = f([xi + dt * ki for xi, ki in zip(x, k3)], v_s, v_d)
     return [xi + dt / 6.0 * (a + 2.0 * b + 2.0 * c + d)
             for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
+
+
+def rk4_lag_step(rig: Rig, x: Sequence[float], motors: Sequence[float], v_f: float,
+                 v_b: float, tau: float, dt: float) -> tuple[list[float], list[float]]:
+    """One RK4 step of the model with first-order motors, tau m' = v - m per motor
+    (m: the voltages the motors act with, v = (v_f, v_b) held over dt): (x, m) at the
+    step's end."""
+    f = rig.derivatives
+
+    def g(xs, ms):
+        return (f(xs, ms[0] + ms[1], ms[0] - ms[1]),
+                ((v_f - ms[0]) / tau, (v_b - ms[1]) / tau))
+
+    def at(xs, ms, kx, km, h):
+        return ([a + h * k for a, k in zip(xs, kx)], [a + h * k for a, k in zip(ms, km)])
+
+    k1 = g(x, motors)
+    k2 = g(*at(x, motors, *k1, 0.5 * dt))
+    k3 = g(*at(x, motors, *k2, 0.5 * dt))
+    k4 = g(*at(x, motors, *k3, dt))
+    out = []
+    for y, i in ((x, 0), (motors, 1)):
+        out.append([a + dt / 6.0 * (p + 2.0 * q + 2.0 * r + s)
+                    for a, p, q, r, s in zip(y, k1[i], k2[i], k3[i], k4[i])])
+    return out[0], out[1]
 
 
 def apply_stops(x: list[float], pitch_limits: tuple[float, float],
@@ -105,6 +133,11 @@ class SimulatedRig:
         self.seq = 0
         self.v_f = 0.0
         self.v_b = 0.0
+        # Unmodeled dynamics (rig parameters, off by default): the voltages still on
+        # their way to the motors, and the voltages the lagging motors act with.
+        self._delay = collections.deque([(0.0, 0.0)] * p.delay_samples)
+        self._tau = float(p.motor_time_constant)
+        self.motors = [0.0, 0.0]
         # Filtered derivative 50 s/(s+50) by Tustin at dt, shared with the bridge.
         self._rate_filter = FilteredDerivative(p.rate_filter_bandwidth, self.dt,
                                                self._read_angles())
@@ -144,11 +177,19 @@ class SimulatedRig:
         if not (math.isfinite(v_s) and math.isfinite(v_d)):
             raise ValueError(f"voltages v_s={v_s}, v_d={v_d} must be finite")
         v_f, v_b = saturate_motors(v_s, v_d, self.v_max)
-        s, d = v_f + v_b, v_f - v_b
+        a_f, a_b = v_f, v_b  # what reaches the motors this sample
+        if self._delay:
+            self._delay.append((v_f, v_b))
+            a_f, a_b = self._delay.popleft()
+        s, d = a_f + a_b, a_f - a_b
         h = self.dt / self.substeps
         x = self.x
         for _ in range(self.substeps):
-            x = rk4_step(self.rig, x, s, d, h)
+            if self._tau > 0.0:
+                x, self.motors = rk4_lag_step(self.rig, x, self.motors, a_f, a_b,
+                                              self._tau, h)
+            else:
+                x = rk4_step(self.rig, x, s, d, h)
             apply_stops(x, self.pitch_limits, self.elevation_limits)
         self.x = x
         self.v_f, self.v_b = v_f, v_b
