@@ -1,6 +1,8 @@
 """The simulated rig, one sample at a time: motor saturation, RK4 under a zero-order
 hold, inelastic mechanical stops, and the rig's sensors (encoder quantization, the
-filtered derivative 50 s/(s + 50), optional seeded Gaussian noise). Plain Python, no ROS.
+filtered derivative 50 s/(s + 50), optional seeded Gaussian noise); with the rig's
+optional unmodeled dynamics (a transport delay of whole samples, a first-order motor
+lag; friction is in the model's equations). Plain Python, no ROS.
 
 Scalar math on floats on purpose: for six states, math.* beats numpy's per-call cost
 by an order of magnitude, and the simulator runs this 500 times a second.
@@ -8,13 +10,14 @@ by an order of magnitude, and the simulator runs this 500 times a second.
 
 from __future__ import annotations
 
+import collections
 import math
 import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from heli_plant.encoder import Encoders
-from heli_plant.model import ANGLE_STATES, Rig
+from heli_plant.encoder import Encoders, noise_std_of
+from heli_plant.model import ANGLE_NAMES, ANGLE_STATES, Rig
 from heli_plant.rate_filter import FilteredDerivative
 
 
@@ -75,6 +78,31 @@ def rk4_reference(rig: Rig, x: Sequence[float], v_s: float, v_d: float,
             for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
 
 
+def rk4_lag_step(rig: Rig, x: Sequence[float], motors: Sequence[float], v_f: float,
+                 v_b: float, tau: float, dt: float) -> tuple[list[float], list[float]]:
+    """One RK4 step of the model with first-order motors, tau m' = v - m per motor
+    (m: the voltages the motors act with, v = (v_f, v_b) held over dt): (x, m) at the
+    step's end."""
+    f = rig.derivatives
+
+    def g(xs, ms):
+        return (f(xs, ms[0] + ms[1], ms[0] - ms[1]),
+                ((v_f - ms[0]) / tau, (v_b - ms[1]) / tau))
+
+    def at(xs, ms, kx, km, h):
+        return ([a + h * k for a, k in zip(xs, kx)], [a + h * k for a, k in zip(ms, km)])
+
+    k1 = g(x, motors)
+    k2 = g(*at(x, motors, *k1, 0.5 * dt))
+    k3 = g(*at(x, motors, *k2, 0.5 * dt))
+    k4 = g(*at(x, motors, *k3, dt))
+    out = []
+    for y, i in ((x, 0), (motors, 1)):
+        out.append([a + dt / 6.0 * (p + 2.0 * q + 2.0 * r + s)
+                    for a, p, q, r, s in zip(y, k1[i], k2[i], k3[i], k4[i])])
+    return out[0], out[1]
+
+
 def apply_stops(x: list[float], pitch_limits: tuple[float, float],
                 elevation_limits: tuple[float, float]) -> bool:
     """Inelastic stops, in place: an angle past its stop is put on it and its rate
@@ -121,9 +149,7 @@ class SimulatedRig:
         if len(x0) != 6 or not all(math.isfinite(v) for v in x0):
             raise ValueError(f"initial state {list(x0)} must be six finite numbers "
                              "[p, p_dot, e, e_dot, travel, travel_rate]")
-        if len(noise_std) != 3 or any(not math.isfinite(s) or s < 0 for s in noise_std):
-            raise ValueError(f"noise_std {list(noise_std)} must be three numbers >= 0 "
-                             "(pitch, elevation, travel), in rad")
+        noise_std = noise_std_of(noise_std)
         if substeps < 1:
             raise ValueError(f"substeps={substeps} must be >= 1")
         self.rig = rig
@@ -139,13 +165,18 @@ class SimulatedRig:
         # Encoders count from where they were at power-up; the elevation encoder from
         # the lower stop (docs/model.md), the others from 0.
         self.encoders = Encoders.of_rig(rig, elevation_zero=self.elevation_limits[0])
-        self.noise_std = tuple(float(s) for s in noise_std)
+        self.noise_std = noise_std
         self._rng = random.Random(seed)
         self.x = [float(v) for v in x0]
         apply_stops(self.x, self.pitch_limits, self.elevation_limits)
         self.seq = 0
         self.v_f = 0.0
         self.v_b = 0.0
+        # Unmodeled dynamics (rig parameters, off by default): the voltages still on
+        # their way to the motors, and the voltages the lagging motors act with.
+        self._delay = collections.deque([(0.0, 0.0)] * p.delay_samples)
+        self._tau = float(p.motor_time_constant)
+        self.motors = [0.0, 0.0]
         # Filtered derivative 50 s/(s+50) by Tustin at dt, shared with the bridge.
         self._rate_filter = FilteredDerivative(p.rate_filter_bandwidth, self.dt,
                                                self._read_angles())
@@ -160,6 +191,14 @@ class SimulatedRig:
                 angle += self._rng.gauss(0.0, std)
             out.append(angle)
         return tuple(out)
+
+    def measurement_variance(self, measured: Sequence[str] = ANGLE_NAMES) -> tuple[float, ...]:
+        """The variance of the measured angles' error, rad^2: q^2/12 + noise_std^2
+        (heli_plant.encoder), noise_std^2 alone without quantize."""
+        if self.quantize:
+            return self.encoders.measurement_variance(self.noise_std, measured)
+        by_name = dict(zip(ANGLE_NAMES, self.noise_std))
+        return tuple(by_name[m] ** 2 for m in measured)
 
     @property
     def t(self) -> float:
@@ -177,11 +216,19 @@ class SimulatedRig:
         if not (math.isfinite(v_s) and math.isfinite(v_d)):
             raise ValueError(f"voltages v_s={v_s}, v_d={v_d} must be finite")
         v_f, v_b = saturate_motors(v_s, v_d, self.v_max)
-        s, d = v_f + v_b, v_f - v_b
+        a_f, a_b = v_f, v_b  # what reaches the motors this sample
+        if self._delay:
+            self._delay.append((v_f, v_b))
+            a_f, a_b = self._delay.popleft()
+        s, d = a_f + a_b, a_f - a_b
         h = self.dt / self.substeps
         x = self.x
         for _ in range(self.substeps):
-            x = rk4_step(self.rig, x, s, d, h)
+            if self._tau > 0.0:
+                x, self.motors = rk4_lag_step(self.rig, x, self.motors, a_f, a_b,
+                                              self._tau, h)
+            else:
+                x = rk4_step(self.rig, x, s, d, h)
             apply_stops(x, self.pitch_limits, self.elevation_limits)
         self.x = x
         self.v_f, self.v_b = v_f, v_b
