@@ -46,8 +46,9 @@ controller:
     Q: [20.0, 25.0, 90.0, 30.0, 40.0]
     R: [1.0, 1.0]
     # On estimates the climb overshoots more: with the default T_t = 2 s the rig ends
-    # on the upper stop; 0.3 s keeps it 0.16 rad below (docs/control.md "Anti-windup").
-    anti_windup_time: 0.3
+    # on the upper stop, and any longer T_t than 0.05 s hurts the pitch step (0.3 s:
+    # 35 % overshoot); 0.05 s keeps it 0.28 rad below (docs/control.md "Anti-windup").
+    anti_windup_time: 0.05
 
 reference:
   ros__parameters:

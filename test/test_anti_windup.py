@@ -84,12 +84,14 @@ def test_the_pitch_step_is_the_same_whatever_the_elevation_step_left(default):
 
 @pytest.mark.parametrize("scenario, T_t, least_rate, margin", [
     ("part4_observer", 0.5, 0.47, 0.1),
-    ("part4_two_sensors_kalman", 0.3, 0.45, 0.1),
+    ("part4_two_sensors_kalman", 0.05, 0.40, 0.25),
 ])
 def test_the_part4_scenarios_tracking_times_keep_their_climb_off_the_stop(
         scenario, T_t, least_rate, margin):
     """On estimates the climb overshoots more: with the default T_t the rig ends on the
     upper stop; each part4 file's own T_t keeps it at least `margin` rad below."""
+    # (part4_two_sensors_kalman's pitch step is its reason to stay at 0.05 s:
+    # test_kalman's hold test asserts the pitch step it flies.)
     assert aw.node_params(aw.read_params_file(aw.config_path(scenario)),
                           "controller")["anti_windup_time"] == T_t
     own = figures(scenario)
