@@ -264,3 +264,54 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
     times = series["/heli/note"].times
     assert times == [k // RESTAMP_EVERY for k in range(40)]  # the stamp moves on
     assert series["/heli/note"].messages[0].data == "a"
+
+
+def test_on_the_wall_clock_each_message_is_stamped_with_its_reception_not_its_take(
+        tmp_path, context, executor):
+    """Five messages 20 ms apart, taken in one batch (take_period 0.1 s): their stamps
+    are their reception times, spread as they were sent, not the one time of the take."""
+    import rclpy
+    from rclpy.parameter import Parameter
+
+    from heli_bag import bagio
+    from heli_common import interfaces as io
+    from heli_msgs.msg import Reference
+    from heli_record.recorder import Recorder
+
+    bag = tmp_path / "bag"
+    rec = Recorder(context=context, parameter_overrides=[
+        Parameter("output", value=str(bag)), Parameter("take_period", value=0.1)])
+    pub_node = rclpy.create_node("talker", context=context)
+    pub = pub_node.create_publisher(Reference, io.REFERENCE, io.PUBLISH_QOS)
+    executor.add_node(rec)
+    executor.add_node(pub_node)
+    assert spin_until(executor, lambda: pub.get_subscription_count() >= 1, timeout=15)
+    sent = []
+    for _ in range(5):
+        pub.publish(Reference())
+        sent.append(time.time_ns())
+        time.sleep(0.02)
+    assert spin_until(executor, lambda: rec.recording.counts[io.REFERENCE] >= 5, timeout=15)
+    rec.close()
+    times = bagio.read_bag(bag)[0][io.REFERENCE].times
+    assert len(times) == 5 and times == sorted(times)
+    # spread as sent (80 ms), where the take's time would be one stamp for all five
+    assert times[-1] - times[0] >= 60_000_000, [(t - times[0]) * 1e-6 for t in times]
+    for t, s in zip(times, sent):  # each received around its sending
+        assert s - 5_000_000 <= t <= s + 40_000_000, (t - s) * 1e-6
+    executor.remove_node(rec)
+    rec.destroy_node()
+    pub_node.destroy_node()
+
+
+def test_a_take_period_the_readers_history_cannot_hold_is_refused_naming_both(context):
+    from rclpy.parameter import Parameter
+
+    from heli_common.runtime import NodeExit
+    from heli_record.recorder import Recorder
+
+    with pytest.raises(NodeExit) as err:
+        Recorder(context=context, parameter_overrides=[Parameter("take_period", value=0.2)])
+    assert err.value.status == 2
+    assert "take_period=0.2 s" in err.value.message and "depth 1000" in err.value.message
+    assert "at most 0.1 s" in err.value.message

@@ -257,3 +257,30 @@ def test_the_graph_stops_at_0_volts_when_heli_up_dies_or_loses_its_terminal(tmp_
     data = json.loads(record.read_text())
     assert data["max_abs_written"] == 4.0  # the motors ran...
     assert data["last_analog"] == [0.0, 0.0] and data["closed"]  # ...and were left at 0 V
+
+
+def test_a_realtime_recording_holds_every_measurement_from_the_simulators_first():
+    """The clean start: in realtime the simulator's sample 0 waits until the scenario's
+    nodes and the recorder have matched its topics, so the bag starts at seq 0 and no
+    recorded voltage answers a measurement missing from it."""
+    import tempfile
+
+    from heli_bag.bagio import read_bag
+
+    from bagtools import unique_seqs
+
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "bag"
+        proc = heli("up", "part4_observer", "--realtime", "--duration", "3",
+                    "--record", str(bag))
+        code, out = finish(proc, timeout=90)
+        assert code == 0, out
+        assert "sim waits for" in out and "graph ready after" in out, out
+        series, _notes = read_bag(bag)
+    measured = set(unique_seqs(series["/heli/measurement"].messages))
+    answered = set(unique_seqs(series["/heli/voltages"].messages))
+    assert min(measured) == 0, sorted(measured)[:5]
+    assert len(measured) > 1000, len(measured)
+    missing = sorted(answered - measured)
+    assert not missing, f"voltages answer measurements not in the bag: {missing[:10]}"
+    assert min(unique_seqs(series["/heli/state_true"].messages)) == 0

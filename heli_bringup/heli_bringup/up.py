@@ -3,8 +3,11 @@ scenario's nodes, each its own process (the executables `ros2 run` starts, with 
 scenario file as --params-file), until Ctrl-C, the duration, or a node dying.
 
 Start order, so that nothing published is missed: the recorder first (when recording);
-then every node but the simulator; once they are all in the graph, the simulator, told
-how many readers of /heli/measurement to wait for (those now in the graph); the
+then every node but the simulator; once they are all in the graph (and the recorder
+has matched their publishers), the simulator, told how many readers of
+/heli/measurement to wait for (those now in the graph): in both modes its sample 0 goes
+out only once they, a publisher of /heli/voltages and every reader of the truth have
+matched, or after its start_timeout it fails the run naming what is short; the
 Foxglove bridge (--foxglove) last, so that its on-demand readers are never counted. In
 lockstep the other nodes run on sim time and the duration is sim time, read from
 the measurement's stamp by a small node in this process (one of the readers the
@@ -313,9 +316,9 @@ class Bringup:
                                      "overwrite": self.overwrite}
             if self.mode == "lockstep":
                 params[RECORDER.name]["use_sim_time"] = True
-        if SIM in params and self.mode == "lockstep":
+        if SIM in params:
             readers = sum(s.name in MEASUREMENT_READERS for s in specs) + 1
-            params[SIM].setdefault("lockstep_min_subscribers", readers)
+            params[SIM].setdefault(_min_readers_parameter(self.mode), readers)
         argv = [str(processes.executable_path("heli_bringup", "composed"))]
         argv += [s.name for s in specs]
         argv += ["--ros-args", "--params-file", str(self.scenario.path)]
@@ -353,23 +356,31 @@ class Bringup:
             self._wait_matched(watcher)
         if sim is not None:
             params = self._params(sim)
-            if self.mode == "lockstep":
-                params.setdefault("lockstep_min_subscribers", max(1, watcher.measurement_readers()))
-                self.say(f"sim waits for {params['lockstep_min_subscribers']} readers of "
-                         "/heli/measurement")
+            # Both modes: sample 0 waits for these readers (and the other rules of
+            # heli_plant.clocking.StartGate), so nothing misses the run's start.
+            key = _min_readers_parameter(self.mode)
+            params.setdefault(key, max(1, watcher.measurement_readers()))
+            self.say(f"sim waits for {params[key]} readers of /heli/measurement")
             self._start(sim, params)
         if self.foxglove is not None:
             self._start(FOXGLOVE, {"port": self.foxglove,
                                    "use_sim_time": self.mode == "lockstep"})
-        start = time.monotonic()
-        lockstep = self.mode == "lockstep" and any(s.name == SIM for s in specs)
+        start = None if any(s.name == SIM for s in specs) else time.monotonic()
+        lockstep = self.mode == "lockstep" and start is None
         while self._interrupted is None:
             self._check_alive()
             # The newest sample (depth 1), then a pause: taking every sample would cost
             # this process as much CPU as the recorder, on a machine the loop shares.
             watcher.spin(0.0)
             time.sleep(POLL)
-            elapsed = watcher.sim_time if lockstep else time.monotonic() - start
+            if start is None and watcher.seq >= 0:
+                # realtime: the duration counts from the simulator's first sample,
+                # which waits for the graph (its start rule)
+                start = time.monotonic()
+            if lockstep:
+                elapsed = watcher.sim_time
+            else:
+                elapsed = 0.0 if start is None else time.monotonic() - start
             if elapsed >= self.duration:
                 return UpResult(0, f"duration {self.duration:g} s reached", {},
                                 watcher.sim_time, time.monotonic() - t0, self.record)
@@ -414,6 +425,11 @@ class Bringup:
             codes.update(processes.stop([p for p in group if p.name not in codes], grace=5.0))
         return {n: c for n, c in codes.items()
                 if n not in already and c not in (0, -signal.SIGINT, 130)}
+
+
+def _min_readers_parameter(mode: str) -> str:
+    """The simulator's parameter for the readers sample 0 waits for, in this mode."""
+    return f"{mode}_min_subscribers"
 
 
 class _Died(Exception):

@@ -16,6 +16,9 @@ QoS, chosen on purpose:
   recorder that joins late still learns them.
 - RECORD_QOS (reliable, keep last 1000): the recorder's subscriptions; 2 s at 500 Hz
   of headroom before a busy disk could cost a message.
+- WATCH_QOS (reliable, keep last 100): a reader taken in batches every few ms instead
+  of woken per message (heli_common.runtime.TakenReaders), e.g. the controller's watch
+  on the measurements: 100 samples are 0.2 s at 500 Hz between two takes.
 - SCOPE_QOS (best effort, keep last 500): viewers that must never slow the loop (the
   scope, the Foxglove bridge). They take what their readers hold in batches on a timer:
   500 samples are 1 s at 500 Hz between two takes before the oldest is overwritten.
@@ -59,6 +62,9 @@ STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+WATCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
+                       reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
 SCOPE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)

@@ -188,3 +188,36 @@ def main_for(node_class, args: Sequence[str] | None = None) -> None:
     The class is called as node_class(context=..., stop=...); a NodeExit raised in
     its constructor (a refused configuration) ends the process with its status."""
     sys.exit(run_nodes([lambda context, stop: node_class(context=context, stop=stop)], args))
+
+
+class TakenReaders:
+    """Subscriptions that wake no executor: they live on a hidden node of their own that
+    nothing spins (`_<owner>_taken`), and the owner takes what they hold in batches,
+    from a timer of its own, with take_all(). A message then costs a take, not an
+    executor wake-up: for what a node needs to look at, not to answer each time."""
+
+    def __init__(self, owner: Node, context: Context | None = None):
+        self.node = Node(f"_{owner.get_name()}_taken", context=context,
+                         start_parameter_services=False, use_global_arguments=False,
+                         enable_rosout=False)
+
+    def subscribe(self, msg_type, topic: str, qos, raw: bool = False):
+        return self.node.create_subscription(msg_type, topic, _never_spun, qos, raw=raw)
+
+    @staticmethod
+    def take_all(subscription) -> list[tuple[object, dict]]:
+        """Every (message, message info) the subscription holds, oldest first (info:
+        rmw's source_timestamp and received_timestamp in ns, among others)."""
+        out = []
+        handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
+        with handle:
+            while (got := handle.take_message(msg_type, raw)) is not None:
+                out.append(got)
+        return out
+
+    def destroy(self) -> None:
+        self.node.destroy_node()
+
+
+def _never_spun(_msg) -> None:
+    raise AssertionError("a TakenReaders node is never spun")

@@ -19,7 +19,7 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, positive, refused
 from heli_common.plugins import PluginError
-from heli_common.runtime import NodeExit, StopFlag, main_for
+from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for
 from heli_common.sequence import Arrival, SeqRule
 from heli_control.design import STATE_SOURCES, ControllerConfig, design_controller
 from heli_control.interface import LawReport, describe, load_law
@@ -35,6 +35,10 @@ from heli_control.safety import SAFE_OUTPUT, EstimateWatch, SafeLaw
 from heli_control.schedule import ReferenceSchedule
 from heli_msgs.msg import ControllerStatus, Measurement, Reference, State, Voltages
 from heli_plant.rig_parameter import declare_rig
+
+#: state_source=estimate: wall-clock seconds between two looks at the measurements for
+#: estimates that fell behind (heli_control.safety.EstimateWatch).
+WATCH_PERIOD = 0.01
 
 
 class Controller(Node):
@@ -85,8 +89,7 @@ class Controller(Node):
         else:
             self.watch = EstimateWatch(self.estimate_timeout_ns)
             self._safe = Voltages()  # v_s = v_d = 0
-            self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement_seq,
-                                     io.CONTROL_QOS)
+            self._watch_measurements(context)
             self.create_subscription(State, io.STATE_ESTIMATE, self._on_estimate,
                                      io.CONTROL_QOS)
         self.publish_status()
@@ -225,6 +228,27 @@ class Controller(Node):
         self._answer(msg.seq, msg.header.stamp,
                      (msg.pitch, msg.pitch_rate, msg.elevation, msg.elevation_rate,
                       msg.travel, msg.travel_rate))
+
+    def _watch_measurements(self, context) -> None:
+        """state_source=estimate: the measurements are looked at, not answered, so they
+        are taken in batches every WATCH_PERIOD s (wall clock) from a reader that wakes
+        no one; the controller is woken once a sample, by its estimate. The safe output
+        then reaches the motors up to WATCH_PERIOD later than the stale sample."""
+        from rclpy.clock import Clock, ClockType
+
+        self._taken = TakenReaders(self, context)
+        self._measurements = self._taken.subscribe(Measurement, io.MEASUREMENT, io.WATCH_QOS)
+        self.create_timer(WATCH_PERIOD, self._take_measurements,
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _take_measurements(self) -> None:
+        for msg, _info in TakenReaders.take_all(self._measurements):
+            self._on_measurement_seq(msg)
+
+    def destroy_node(self):
+        if getattr(self, "_taken", None) is not None:
+            self._taken.destroy()
+        return super().destroy_node()
 
     def _on_measurement_seq(self, msg: Measurement) -> None:
         """state_source=estimate: a measurement too far ahead of the newest estimate is

@@ -8,7 +8,8 @@ lockstep: sample k+1 is integrated only on the answer to sample k; an answer to
 another sample is counted and not taken; once the last sample (stop_at) is out, the
 loop holds there.
 Both hold the last finite command over each sample (zero-order hold), 0 V until the
-first; a command holding NaN or Inf is dropped and counted, never applied.
+first; a command holding NaN or Inf is dropped and counted, never applied. Both start
+by the same rule (StartGate): sample 0 goes out once the graph it feeds is matched.
 """
 
 from __future__ import annotations
@@ -16,6 +17,7 @@ from __future__ import annotations
 import enum
 import math
 from collections.abc import Callable
+from dataclasses import dataclass
 
 from heli_common.timing import LatencyHistogram
 from heli_plant.plant import SimulatedRig
@@ -29,6 +31,47 @@ class Answer(enum.Flag):
     RESUMED = enum.auto()  # realtime: the first good command after a time-out
     STALE = enum.auto()  # lockstep: it answers another sample than the waiting one
     HOLDING = enum.auto()  # lockstep: the last sample is out; the loop holds (said once)
+
+
+@dataclass(frozen=True)
+class GraphCounts:
+    """What the simulator's endpoints see of the graph at one look."""
+
+    readers: int  # readers of the measurement matched
+    writers: int  # publishers of the voltages matched
+    truth_readers: int  # readers of the true state matched
+    truth_in_graph: int  # readers of the true state in the graph (discovered)
+
+
+class StartGate:
+    """The start rule of both modes: sample 0 waits until at least min_readers readers
+    of the measurement have matched, a publisher of the voltages has (when need_writer:
+    always in lockstep; in realtime when a loop is to close, min_readers > 0), and every
+    reader of the true state in the graph has, so that none of them misses sample 0.
+    Waiting longer than timeout s fails the run with what was short (why())."""
+
+    def __init__(self, min_readers: int, need_writer: bool, timeout: float):
+        self.min_readers = int(min_readers)
+        self.need_writer = bool(need_writer)
+        self.timeout = float(timeout)
+
+    def ready(self, g: GraphCounts) -> bool:
+        return (g.readers >= self.min_readers and (g.writers >= 1 or not self.need_writer)
+                and g.truth_readers >= g.truth_in_graph)
+
+    def timed_out(self, waited: float) -> bool:
+        return waited > self.timeout
+
+    def why(self, mode: str, g: GraphCounts, reader_nodes: tuple[str, ...],
+            measurement: str, voltages: str, truth: str) -> str:
+        """What is short, by topic, with the nodes that read the measurement."""
+        nodes = ", ".join(reader_nodes) or "none"
+        text = (f"{mode}: graph not ready after {self.timeout:g} s: {g.readers} of "
+                f"{self.min_readers} readers on {measurement} matched (readers in the "
+                f"graph: {nodes}), {g.writers} publishers on {voltages}")
+        if g.truth_readers < g.truth_in_graph:
+            text += f", {g.truth_readers} of {g.truth_in_graph} readers on {truth} matched"
+        return text
 
 
 class LoopLatency:

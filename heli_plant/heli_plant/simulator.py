@@ -5,6 +5,9 @@ realtime: a wall-clock timer at rate_hz integrates one sample under the last vol
 when no voltage came for command_timeout.
 lockstep: publishes /clock and measurement k, then waits for the Voltages answering
 k before integrating to k+1; runs are deterministic and as fast as the loop allows.
+Both send sample 0 once the graph is matched (clocking.StartGate: the readers of the
+measurement asked for, a publisher of the voltages, every reader of the truth); the
+truth goes out only while someone reads it (looked at every TRUTH_LOOK samples).
 """
 
 from __future__ import annotations
@@ -20,11 +23,14 @@ from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, descriptor, positive, refused
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
-from heli_plant.clocking import Answer, LockstepLoop, RealtimeLoop
+from heli_plant.clocking import Answer, GraphCounts, LockstepLoop, RealtimeLoop, StartGate
 from heli_plant.plant import SimulatedRig
 from heli_plant.rig_parameter import declare_rig
 
 MODES = ("realtime", "lockstep")
+#: Samples between two looks at whether anyone reads /heli/state_true (a reader that
+#: joins mid-run misses at most this many; the start rule waits for those in the graph).
+TRUTH_LOOK = 25
 
 
 class Simulator(Node):
@@ -58,6 +64,13 @@ class Simulator(Node):
         self.declare_parameter("lockstep_min_subscribers", 1, d(
             "lockstep: matched readers of /heli/measurement needed before sample 0",
             0, 100, integer=True, read_only=True))
+        self.declare_parameter("realtime_min_subscribers", 0, d(
+            "realtime: matched readers of /heli/measurement (and a publisher of "
+            "/heli/voltages) needed before sample 0; 0: start at once", 0, 100,
+            integer=True, read_only=True))
+        self.declare_parameter("start_timeout", 20.0, d(
+            "realtime: wall-clock seconds to wait for that graph before giving up with an "
+            "error naming what did not match", 0.01, 3600.0, read_only=True))
         self.declare_parameter("noise_std", [0.0, 0.0, 0.0], d(
             "Gaussian measurement noise on pitch, elevation, travel, rad (after the encoder)",
             read_only=True))
@@ -98,6 +111,7 @@ class Simulator(Node):
                                                     io.CONTROL_QOS)
         self._measurement = Measurement()
         self._state = State()
+        self._truth_read = False  # whether /heli/state_true had a reader at the last look
         self.resent = 0
         self._started_at = time.monotonic()
         self._last_progress = self._last_send = self._started_at
@@ -105,15 +119,22 @@ class Simulator(Node):
             stop_at = float(gp("stop_at"))
             # The last sample's seq: the loop holds once it is out (0: no end).
             last_seq = int(round(stop_at / self.dt)) if stop_at > 0 else None
+            self.gate = StartGate(self.min_subscribers, True, self.lockstep_timeout)
             self.loop = LockstepLoop(self.plant, self._publish_step, last_seq)
             self.clock_pub = self.create_publisher(ClockMsg, io.CLOCK, pub_qos)
             self._clock = ClockMsg()
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self._watch = self.create_timer(0.01, self._lockstep_watch, clock=wall)
         else:
+            min_readers = int(gp("realtime_min_subscribers"))
+            self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
             self.loop = RealtimeLoop(self.plant, lambda stamp_ns: self._publish_sample(
                 io.stamp_from_nanoseconds(stamp_ns)))
-            self._timer = self.create_timer(self.dt, self._realtime_tick)
+            self._timer = None
+            self._gate_watch = None
+            if not self._realtime_start():
+                wall = Clock(clock_type=ClockType.STEADY_TIME)
+                self._gate_watch = self.create_timer(0.01, self._realtime_start, clock=wall)
         self.get_logger().info(
             f"{self.mode} at {rate_hz:g} Hz, true V_s0={rig.params.v_s0:g} V, "
             f"x0={list(self.plant.x)}")
@@ -146,6 +167,8 @@ class Simulator(Node):
         for p in params:
             if p.name in ("command_timeout", "lockstep_timeout", "lockstep_resend"):
                 setattr(self, p.name, float(p.value))
+            if p.name == "lockstep_timeout" and self.mode == "lockstep":
+                self.gate.timeout = float(p.value)
 
     # -- publishing ---------------------------------------------------------------------
 
@@ -157,17 +180,20 @@ class Simulator(Node):
         m.pitch, m.elevation, m.travel = s.angles
         m.pitch_rate, m.elevation_rate, m.travel_rate = s.rates
         m.v_f, m.v_b = s.v_f, s.v_b
-        st = self._state
-        st.header.stamp = stamp
-        st.seq = s.seq
-        io.state_to_msg(st, s.state)
         # The measurement first: it is the loop's critical path; the controller works
         # on it while the truth and the clock follow.
         self.measurement_pub.publish(m)
         if self.mode == "lockstep":
             self._clock.clock = stamp
             self.clock_pub.publish(self._clock)
-        self.state_pub.publish(st)
+        if s.seq % TRUTH_LOOK == 0:
+            self._truth_read = self.state_pub.get_subscription_count() > 0
+        if self._truth_read:
+            st = self._state
+            st.header.stamp = stamp
+            st.seq = s.seq
+            io.state_to_msg(st, s.state)
+            self.state_pub.publish(st)
         self._last_send = time.monotonic()
 
     def _publish_step(self) -> None:
@@ -194,7 +220,51 @@ class Simulator(Node):
             log.info(f"lockstep: stop_at {self.plant.t:g} s reached; holding at seq "
                      f"{self.plant.seq}")
 
+    # -- the start rule -----------------------------------------------------------------
+
+    def _graph(self) -> GraphCounts:
+        writers = self.voltage_sub.get_publisher_count() if hasattr(
+            self.voltage_sub, "get_publisher_count") else self.count_publishers(io.VOLTAGES)
+        return GraphCounts(self.measurement_pub.get_subscription_count(), writers,
+                           self.state_pub.get_subscription_count(),
+                           self.count_subscribers(io.STATE_TRUE))
+
+    def _not_ready(self, graph: GraphCounts) -> str:
+        nodes = tuple(sorted({i.node_name for i in
+                              self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
+        return self.gate.why(self.mode, graph, nodes, io.MEASUREMENT, io.VOLTAGES,
+                             io.STATE_TRUE)
+
+    def _gate_open(self) -> bool | None:
+        """Whether the graph is ready for sample 0 (the start rule of both modes); None
+        once the wait has timed out (the run then fails, naming what is short)."""
+        graph = self._graph()
+        if self.gate.ready(graph):
+            self._truth_read = graph.truth_readers > 0
+            self._started_at = time.monotonic()
+            return True
+        if self.gate.timed_out(time.monotonic() - self._last_progress):
+            self._stop.fail(1, self._not_ready(graph))
+            return None
+        return False
+
     # -- realtime ---------------------------------------------------------------------
+
+    def _realtime_start(self) -> bool:
+        """Start the sample timer once the graph is ready; True when it runs."""
+        if self._timer is not None:
+            return True
+        waited = time.monotonic() - self._started_at
+        if not self._gate_open():
+            return False
+        if self._gate_watch is not None:
+            self._gate_watch.cancel()
+            self.destroy_timer(self._gate_watch)
+            self.get_logger().info(
+                f"realtime: graph ready after {waited:.2f} s ({self.gate.min_readers} "
+                f"readers of {io.MEASUREMENT}): sample 0 out")
+        self._timer = self.create_timer(self.dt, self._realtime_tick)
+        return True
 
     def _realtime_tick(self) -> None:
         if self.loop.tick(self.get_clock().now().nanoseconds, time.monotonic(),
@@ -209,17 +279,8 @@ class Simulator(Node):
             return  # holding at stop_at: waiting is what it should do
         waited = time.monotonic() - self._last_progress
         if not self.loop.started:
-            readers = self.measurement_pub.get_subscription_count()
-            writers = self.voltage_sub.get_publisher_count() if hasattr(
-                self.voltage_sub, "get_publisher_count") else self.count_publishers(io.VOLTAGES)
-            if readers >= self.min_subscribers and writers >= 1:
-                self._started_at = time.monotonic()
+            if self._gate_open():
                 self.loop.start()
-            elif waited > self.lockstep_timeout:
-                self._stop.fail(1, (
-                    f"lockstep: graph not ready after {self.lockstep_timeout:g} s: "
-                    f"{readers} of {self.min_subscribers} readers on {io.MEASUREMENT}, "
-                    f"{writers} publishers on {io.VOLTAGES}"))
             return
         if time.monotonic() - self._last_send > self.lockstep_resend:
             self.resent += 1

@@ -2,9 +2,11 @@
 bag, MCAP by default or SQLite3, with rosbags; what it records and how is
 heli_record.recording, this is the ROS wiring.
 
-Messages are taken raw (the serialized CDR bytes, stored as they came, no decode) and
-stamped with their receive time on the node's clock (sim time in lockstep, with
-use_sim_time: the newest /clock, read right before each take). The bag carries its type
+Messages are taken raw (the serialized CDR bytes, stored as they came, no decode) in
+batches every take_period, and stamped with their receive time: on the wall clock the
+reception time the middleware reports with each message (not the time of the take);
+on sim time (lockstep, use_sim_time) the newest /clock, read right before each take,
+which keeps lockstep bags deterministic. The bag carries its type
 definitions: heli_msgs from their installed .msg files, the rest from rosbags' Jazzy
 store. Topics: the heli topics, any other /heli/* topic as it appears, /joy and
 /parameter_events; or those named in `topics`. Every
@@ -29,6 +31,7 @@ from heli_record.recording import (
     RecordError,
     Recording,
     TopicSelection,
+    check_take_period,
     default_output,
 )
 
@@ -57,15 +60,16 @@ class Recorder(Node):
         self.declare_parameter("discovery_period", 0.5, d(
             "Wall-clock seconds between looks for new topics to record", 0.05, 60.0,
             read_only=True))
-        self.declare_parameter("take_period", 0.005, d(
-            "Wall-clock seconds between takes of what the readers hold (the receive-time "
-            "stamps' resolution); RECORD_QOS keeps 1000 messages a topic meanwhile",
+        self.declare_parameter("take_period", 0.015, d(
+            "Wall-clock seconds between takes of what the readers hold (on sim time, the "
+            "receive stamps' resolution); at most RECORD_QOS's depth / (1 kHz x 10)",
             0.001, 0.5, read_only=True))
         self.declare_parameter("executor", "events", d(
             "events | single_threaded (read from the command line at start)", read_only=True))
         gp = lambda name: self.get_parameter(name).value  # noqa: E731
 
         try:
+            check_take_period(float(gp("take_period")), io.RECORD_QOS.depth)
             self.recording = Recording(Path(gp("output") or default_output()), gp("storage"),
                                        TopicSelection.from_parameter(gp("topics")),
                                        overwrite=gp("overwrite"))
@@ -86,7 +90,8 @@ class Recorder(Node):
         # until a lost packet was repaired.
         self._clock_reader = None
         self._clock_ns: int | None = None
-        if self.get_parameter("use_sim_time").value:
+        self._sim_time = bool(self.get_parameter("use_sim_time").value)
+        if self._sim_time:
             from rosgraph_msgs.msg import Clock as ClockMsg
             self._clock_reader = self._readers.create_subscription(
                 ClockMsg, io.CLOCK, _never_called,
@@ -145,18 +150,22 @@ class Recorder(Node):
                 self.get_logger().warn(f"not recording {topic}: {why}")
 
     def _take_all(self) -> int:
-        """Take every message the readers hold and write it, stamped now. A message
+        """Take every message the readers hold and write it, stamped. A message
         costs a take and a write here, not an executor callback (~6x as much): what
         lets the recorder keep up with a lockstep loop on a busy machine."""
         if self.recording.closed:
             return 0
         n = 0
+        # On the wall clock each message has its reception time; on sim time the
+        # newest /clock (deterministic: the middleware's times are wall-clock).
+        write = self.recording.write_all if self._sim_time else \
+            self.recording.write_all_received
         for topic, sub in list(self.subscriptions_by_topic.items()):
             handle, msg_type = sub.handle, sub.msg_type
             try:
                 with handle:
-                    n += self.recording.write_all(
-                        topic, partial(handle.take_message, msg_type, True), self._now_ns)
+                    n += write(topic, partial(handle.take_message, msg_type, True),
+                               self._now_ns)
             except Exception as err:  # a destroyed handle: nothing left to take
                 self.get_logger().warn(f"could not take from {topic}: {err}")
         return n

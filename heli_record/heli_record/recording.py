@@ -1,7 +1,9 @@
 """What the recorder records and how, without rclpy: the topics it records (the heli
 set or those named), which of the graph's topics to add as they appear, the bag it
 writes (an existing one replaced only with overwrite), the take loop that writes what
-a reader holds with its receive stamps, and the counts that `heli up` asks for.
+a reader holds with its receive stamps (reception times from the middleware on the
+wall clock; the newest /clock on sim time), the take period checked against the
+readers' depth, and the counts that `heli up` asks for.
 heli_record.recorder wires this to ROS.
 """
 
@@ -39,6 +41,11 @@ DEFAULT_EXTRA = (topics.JOY,)
 STORAGES = tuple(bagio.STORAGES)
 #: Messages taken from one topic between two readings of the clock.
 RESTAMP_EVERY = 16
+#: The highest rate a recorded topic runs at (the rig's loop at 1 kHz), Hz, and how
+#: many take periods a reader's history must hold at it: a take can come that many
+#: periods late on a busy machine before a message would be overwritten.
+HIGHEST_RATE_HZ = 1000.0
+TAKE_MARGIN = 10.0
 
 
 class RecordError(ValueError):
@@ -74,6 +81,24 @@ class TopicSelection:
 
     def __str__(self) -> str:
         return "the heli topics" if self.named is None else str(list(self.named))
+
+
+def check_take_period(take_period: float, depth: int) -> None:
+    """RecordError unless a reader of this history depth holds TAKE_MARGIN take periods
+    at HIGHEST_RATE_HZ (depth >= rate x take_period x margin), naming both."""
+    needed = HIGHEST_RATE_HZ * take_period * TAKE_MARGIN
+    if needed > depth:
+        raise RecordError(
+            f"take_period={take_period:g} s is too long for readers of depth {depth}: "
+            f"{HIGHEST_RATE_HZ:g} Hz x {take_period:g} s x {TAKE_MARGIN:g} (margin) = "
+            f"{needed:g} messages; take_period must be at most "
+            f"{depth / (HIGHEST_RATE_HZ * TAKE_MARGIN):g} s")
+
+
+def received_ns(info: dict) -> int | None:
+    """The reception time (ns, the system clock) rmw reports in a take's message info;
+    None when it reports none."""
+    return info.get("received_timestamp") or None
 
 
 class Recording:
@@ -172,6 +197,20 @@ class Recording:
                 taken += 1
                 if not taken % RESTAMP_EVERY:
                     stamp = now()
+        finally:
+            self.counts[topic] += taken
+        return taken
+
+    def write_all_received(self, topic: str, take: Callable[[], tuple | None],
+                           now: Callable[[], int]) -> int:
+        """As write_all, each message stamped with its reception time from its message
+        info (received_ns), not the time of the take; now() where rmw gives none."""
+        conn, write = self.connections[topic], self.writer.write
+        taken = 0
+        try:
+            while (got := take()) is not None:
+                write(conn, received_ns(got[1]) or now(), got[0])
+                taken += 1
         finally:
             self.counts[topic] += taken
         return taken
