@@ -284,3 +284,62 @@ def test_a_realtime_recording_holds_every_measurement_from_the_simulators_first(
     missing = sorted(answered - measured)
     assert not missing, f"voltages answer measurements not in the bag: {missing[:10]}"
     assert min(unique_seqs(series["/heli/state_true"].messages)) == 0
+
+
+def _scheduling(pid: int) -> tuple[set[tuple[int, int]], int, int]:
+    """({(policy, priority)} of every thread of pid, its nice, its locked memory in kB)."""
+    threads = set()
+    for tid in os.listdir(f"/proc/{pid}/task"):
+        try:
+            threads.add((os.sched_getscheduler(int(tid)),
+                         os.sched_getparam(int(tid)).sched_priority))
+        except OSError:
+            continue  # a thread that ended meanwhile
+    status = Path(f"/proc/{pid}/status").read_text()
+    locked = int(next(ln for ln in status.splitlines() if ln.startswith("VmLck:")).split()[1])
+    return threads, os.getpriority(os.PRIO_PROCESS, pid), locked
+
+
+def _rt_run(tmp_path, *prefix):
+    proc = subprocess.Popen(
+        [*prefix, "heli", "up", "open_loop", "--realtime", "--rt", "--rt-priority", "70",
+         "--duration", "3", "--record", str(tmp_path / "bag")],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+        env=dict(os.environ, HELI_CONFIG_PATH=str(SCENARIOS)), start_new_session=True)
+    pids = node_pids(proc, ("sim", "open_loop", "record"))
+    time.sleep(1.0)  # every thread started
+    seen = {name: _scheduling(pid) for name, pid in pids.items()}
+    code, out = finish(proc)
+    return code, out, seen
+
+
+def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_and_the_recorder_beside_it(
+        tmp_path):
+    code, out, seen = _rt_run(tmp_path)
+    assert code == 0, out
+    for name in ("sim", "open_loop"):
+        threads, _nice, locked = seen[name]
+        assert threads == {(os.SCHED_FIFO, 70)}, (name, threads)
+        assert locked > 0, (name, "memory not locked")
+    threads, nice, _ = seen["record"]
+    assert threads == {(os.SCHED_OTHER, 0)} and nice == 10, (threads, nice)
+    assert "refused" not in out, out
+
+
+def test_rt_where_the_machine_refuses_says_how_to_allow_it_and_the_run_goes_on(tmp_path):
+    # Without CAP_SYS_NICE and with an rtprio limit of 0, as for a user by default.
+    code, out, seen = _rt_run(tmp_path, "setpriv", "--bounding-set=-sys_nice",
+                              "--inh-caps=-sys_nice", "prlimit", "--rtprio=0", "--")
+    assert code == 0, out
+    assert "duration 3 s reached" in out
+    for name in ("sim", "open_loop"):
+        line = next(ln for ln in out.splitlines()
+                    if ln.startswith(f"[{name}]") and "SCHED_FIFO" in ln)
+        assert "priority 70 refused" in line and "rtprio limit 0" in line, line
+        assert "ulimit -r" in line and "CAP_SYS_NICE" in line, line
+        assert seen[name][0] == {(os.SCHED_OTHER, 0)}, seen[name]
+
+
+def test_rt_is_refused_in_lockstep():
+    code, out = finish(heli("up", "open_loop", "--rt"))
+    assert code == 2 and "--rt is for realtime runs" in out, out

@@ -36,6 +36,12 @@ from heli_common.command_line import param_text
 SIM = "sim"
 RECORDER = NodeSpec("heli_record", "record", "record")
 FOXGLOVE = NodeSpec("heli_foxglove", "bridge", "foxglove")
+#: The nodes of the loop (package, executable): with --rt, SCHED_FIFO and locked memory;
+#: every other node then runs beside them at BESIDE_NICE (heli_common.priority).
+LOOP_NODES = {("heli_plant", "sim"), ("heli_plant", "bridge"), ("heli_estimator", "estimator"),
+              ("heli_control", "controller"), ("heli_control", "open_loop")}
+BESIDE_NICE = 10
+RT_PRIORITY = 80
 #: Wall-clock bound on nodes appearing in the graph before the simulator starts.
 READY_TIMEOUT = 20.0
 #: Seconds between looks at the sim time and the processes while a scenario runs.
@@ -165,11 +171,18 @@ class Bringup:
                  storage: str = "mcap", overwrite: bool = False,
                  echo: TextIO | None = sys.stdout, extra_params: dict | None = None,
                  composed: bool = False, cpus: dict[str, set[int]] | None = None,
-                 foxglove: int | None = None):
+                 foxglove: int | None = None, rt_priority: int | None = None):
         self.scenario = scenario
         self.mode = mode or scenario.mode
         if self.mode not in ("lockstep", "realtime"):
             raise UpError(f"mode={self.mode!r} must be lockstep or realtime")
+        if rt_priority is not None and self.mode == "lockstep":
+            raise UpError("--rt is for realtime runs: lockstep has no deadlines, and at "
+                          "real-time priority its loop would take the CPUs from "
+                          "everything else; add --realtime")
+        if rt_priority is not None and not 1 <= rt_priority <= 99:
+            raise UpError(f"--rt-priority {rt_priority} must be 1-99")
+        self.rt_priority = rt_priority
         self.duration = scenario.duration if duration is None else float(duration)
         self.record = Path(record) if record else None
         self.storage = storage
@@ -212,11 +225,26 @@ class Bringup:
             proc = processes.start_node(spec.package, spec.executable, name=spec.name,
                                         params_files=[str(self.scenario.path)],
                                         params=params, echo=self.echo,
-                                        cpus=self.cpus.get(spec.name))
+                                        cpus=self.cpus.get(spec.name),
+                                        env=self._scheduling_env(spec))
         except processes.ExecutableNotFound as err:
             raise UpError(f"node {spec.name!r}: {err}") from None
         self.procs.append(proc)
         return proc
+
+    def _scheduling_env(self, spec: NodeSpec | None) -> dict | None:
+        """With --rt, the environment asking a loop node (spec None: the composed
+        process) for SCHED_FIFO and locked memory, any other for BESIDE_NICE."""
+        if self.rt_priority is None:
+            return None
+        from heli_common.priority import NICE_ENV, RT_ENV
+
+        env = {k: v for k, v in os.environ.items() if k not in (RT_ENV, NICE_ENV)}
+        if spec is None or (spec.package, spec.executable) in LOOP_NODES:
+            env[RT_ENV] = str(self.rt_priority)
+        else:
+            env[NICE_ENV] = str(BESIDE_NICE)
+        return env
 
     def _wait(self, watcher: _Watcher, ready, what: str) -> None:
         deadline = time.monotonic() + READY_TIMEOUT
@@ -326,7 +354,8 @@ class Bringup:
             for key, value in values.items():
                 argv += ["-p", f"{name}:{key}:={param_text(value)}"]
         self.procs.append(processes.start("composed", argv, echo=self.echo,
-                                          cpus=self.cpus.get("composed")))
+                                          cpus=self.cpus.get("composed"),
+                                          env=self._scheduling_env(None)))
 
     def _run(self, watcher: _Watcher, t0: float) -> UpResult:
         specs = self.scenario.nodes
@@ -336,7 +365,8 @@ class Bringup:
                  f"{self.duration:g} s{' (sim time)' if self.mode == 'lockstep' else ''}, "
                  f"nodes {[s.name for s in specs]}"
                  + (f", recording to {self.record}" if self.record else "")
-                 + (", all in one process" if self.composed else ""))
+                 + (", all in one process" if self.composed else "")
+                 + (f", loop at SCHED_FIFO {self.rt_priority}" if self.rt_priority else ""))
         if self.composed:
             self._start_composed(watcher)
             sim = None
@@ -467,6 +497,13 @@ def add_arguments(parser) -> None:
                         help="also start the Foxglove bridge (heli foxglove), last")
     parser.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                         help="its port (default 8765; 0: any free port, logged)")
+    parser.add_argument("--rt", action="store_true",
+                        help="realtime: the loop's nodes (simulator or bridge, estimator, "
+                        "controller) at SCHED_FIFO with locked memory, the others at nice "
+                        f"{BESIDE_NICE}; where the machine refuses, one line says how to "
+                        "allow it and the run goes on with normal scheduling")
+    parser.add_argument("--rt-priority", type=int, default=RT_PRIORITY, metavar="N",
+                        help=f"their SCHED_FIFO priority with --rt, 1-99 (default {RT_PRIORITY})")
     parser.add_argument("--cpu", action="append", default=[], metavar="NODE=CPUS",
                         help="run NODE's process on these CPUs only (taskset's list: 0 or "
                         "0,2-3); repeat per node, e.g. --cpu sim=0 --cpu controller=0 "
@@ -539,7 +576,8 @@ def run(args) -> int:
         up = Bringup(scenario, mode=args.mode, duration=args.duration, record=args.record,
                      storage=args.storage, overwrite=args.overwrite,
                      composed=args.composed, cpus=parse_cpus(args.cpu),
-                     foxglove=args.foxglove_port if args.foxglove else None)
+                     foxglove=args.foxglove_port if args.foxglove else None,
+                     rt_priority=args.rt_priority if args.rt else None)
     except (ScenarioError, UpError) as err:
         print(f"heli up: {err}", file=sys.stderr)
         return 2

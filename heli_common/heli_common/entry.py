@@ -14,7 +14,10 @@ Set-up, in this order:
   heli_bringup.processes sets HELI_SUPERVISOR_PID to its PID), the kernel sends this
   process SIGTERM when the supervisor dies, however it dies (SIGKILL, out of memory),
   and the node stops as on Ctrl-C (motors at 0 V, bag closed). A supervisor that died
-  before this was set up is seen as a parent that is no longer it: the process ends.
+  before this was set up is seen as a parent that is no longer it: the process ends;
+- scheduling: the real-time priority and locked memory of a loop node, or the
+  niceness of one beside it, when its supervisor asks (`heli up --rt`,
+  heli_common.priority), with one line for each thing the machine refuses.
 Nothing happens on import of this module; `run()` does it.
 """
 
@@ -85,6 +88,11 @@ def prepare_process() -> None:
         print(f"{os.path.basename(sys.argv[0] or 'heli')}: {err}: not starting",
               file=sys.stderr, flush=True)
         os._exit(1)
+    from heli_common.priority import scheduling_from_environment
+
+    for line in scheduling_from_environment():
+        print(f"{os.path.basename(sys.argv[0] or 'heli')}: {line}", file=sys.stderr,
+              flush=True)
 
 
 def run(target: str) -> None:

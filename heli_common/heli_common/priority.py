@@ -1,11 +1,20 @@
 """Running below the loop: a viewer's process (the scope, the Foxglove bridge) lowers its
 CPU priority, so that when a node of the loop wakes, the kernel runs that node first and
 the viewer gets what is left. A viewer that falls behind only draws or sends later.
+
+And the loop first (`heli up --rt`): a supervisor names, in the environment of each
+process it starts, the real-time priority of a loop node (RT_ENV: SCHED_FIFO at that
+priority and its memory locked) or the niceness of a node beside the loop (NICE_ENV);
+heli_common.entry applies them before the node imports anything, so every thread the
+process starts (DDS's, numpy's) inherits them. Where the machine refuses, one line says
+what and how to allow it, and the node runs with normal scheduling.
 """
 
 from __future__ import annotations
 
+import ctypes
 import os
+import resource
 
 #: idle: SCHED_IDLE, only CPU the loop's processes leave idle; batch: SCHED_BATCH at
 #: nice 10, a smaller share and no wake-up preemption of the loop; normal: as started.
@@ -39,3 +48,68 @@ def run_below_the_loop(policy: str = "idle") -> str:
     except OSError:
         return "normal priority"
     return "SCHED_IDLE" if policy == "idle" else f"SCHED_BATCH, nice {BATCH_NICE}"
+
+
+#: Set by a supervisor for a loop node: its SCHED_FIFO priority (1-99).
+RT_ENV = "HELI_RT_PRIORITY"
+#: Set by a supervisor for a node beside a real-time loop: its niceness (0-19).
+NICE_ENV = "HELI_NICE"
+#: mlockall(2) flags: the pages mapped now and later, each locked once touched (a
+#: thread's stack is not pinned whole up front).
+MCL_CURRENT, MCL_FUTURE, MCL_ONFAULT = 1, 2, 4
+HOW_TO_ALLOW = ("allow it with `ulimit -r 99` in the starting shell, an `rtprio 99` line "
+                "for your user in /etc/security/limits.d/, or CAP_SYS_NICE")
+
+
+def _mlockall() -> None:
+    libc = ctypes.CDLL(None, use_errno=True)
+    if libc.mlockall(MCL_CURRENT | MCL_FUTURE | MCL_ONFAULT) != 0:
+        err = ctypes.get_errno()
+        raise OSError(err, os.strerror(err))
+
+
+def run_in_the_loop(priority: int, setscheduler=os.sched_setscheduler,
+                    lock=_mlockall) -> list[str]:
+    """SCHED_FIFO at priority for this process (the threads it starts inherit it) and
+    its memory locked (mlockall): the loop preempts every normal process and never
+    waits for a page to come back from swap. Returns one line per refusal (what was
+    refused, the limit, how to allow it); empty when both are in force."""
+    refused = []
+    try:
+        setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))
+    except OSError as err:
+        soft = resource.getrlimit(resource.RLIMIT_RTPRIO)[0]
+        limit = "unlimited" if soft == resource.RLIM_INFINITY else soft
+        refused.append(f"--rt: SCHED_FIFO priority {priority} refused ({err.strerror}; "
+                       f"rtprio limit {limit}); {HOW_TO_ALLOW}; running with normal "
+                       "scheduling")
+    try:
+        lock()
+    except OSError as err:
+        soft = resource.getrlimit(resource.RLIMIT_MEMLOCK)[0]
+        limit = "unlimited" if soft == resource.RLIM_INFINITY else f"{soft} bytes"
+        refused.append(f"--rt: locking the memory refused ({err.strerror}; memlock limit "
+                       f"{limit}); allow it with `ulimit -l unlimited` or a `memlock "
+                       "unlimited` line in /etc/security/limits.d/; running unlocked")
+    return refused
+
+
+def scheduling_from_environment(environ=os.environ) -> list[str]:
+    """What RT_ENV or NICE_ENV ask for, applied to this process; the refusals' lines."""
+    text = environ.get(RT_ENV)
+    if text:
+        try:
+            priority = int(text)
+            if not 1 <= priority <= 99:
+                raise ValueError
+        except ValueError:
+            return [f"{RT_ENV}={text!r} must be a priority 1-99; running with normal "
+                    "scheduling"]
+        return run_in_the_loop(priority)
+    text = environ.get(NICE_ENV)
+    if text:
+        try:
+            os.setpriority(os.PRIO_PROCESS, 0, int(text))
+        except (ValueError, OSError) as err:
+            return [f"{NICE_ENV}={text!r}: not applied ({err})"]
+    return []
