@@ -16,6 +16,11 @@ same graph with the Foxglove bridge and one connected client subscribed to every
 channel (the protocol's reference client, test/foxglove_client, on this machine), and
 with `heli scope` open in a real X window (Xvfb). A row that cannot run here (no node,
 no Xvfb) says why instead of its figures.
+
+The loop first (`heli up --rt`), in the same run: the 500 Hz graph with its loop nodes
+at SCHED_FIFO (memory locked, the recorder at nice 10) quiet, and beside two busy-loop
+CPU hogs with and without it. Where the machine refuses real-time scheduling, the row
+says so (`..._rt_refused`) beside its figures (then measured at normal priority).
 """
 
 from __future__ import annotations
@@ -78,6 +83,33 @@ def _summary(sim_output: str, tag: str) -> dict:
 PINNED = {"sim": {0}, "controller": {0}, "estimator": {1}, "record": {1}}
 
 
+#: The SCHED_FIFO priority of the --rt rows (heli up's default).
+RT_PRIORITY = 80
+#: A CPU hog: a busy loop at normal priority that ends when its starter does.
+HOG = "import os\np = os.getppid()\nwhile os.getppid() == p:\n    pass\n"
+
+
+def _hogs(n: int) -> list[processes.NodeProcess]:
+    import sys
+
+    return [processes.start(f"hog{i}", [sys.executable, "-c", HOG]) for i in range(n)]
+
+
+def _scheduling_env(name: str, rt: int | None) -> dict | None:
+    """As heli up --rt: the loop's nodes at SCHED_FIFO rt, the recorder beside them."""
+    if rt is None:
+        return None
+    from heli_bringup.up import BESIDE_NICE
+    from heli_common.priority import NICE_ENV, RT_ENV
+
+    env = dict(os.environ)
+    if name == "record":
+        env[NICE_ENV] = str(BESIDE_NICE)
+    else:
+        env[RT_ENV] = str(rt)
+    return env
+
+
 class Skipped(RuntimeError):
     """A viewer row that cannot run on this machine; the message says why."""
 
@@ -122,14 +154,17 @@ def _scope_viewer(seconds: float) -> list[processes.NodeProcess]:
 
 
 def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
-                   cpus: dict[str, set[int]] | None = None, beside: str | None = None) -> dict:
+                   cpus: dict[str, set[int]] | None = None, beside: str | None = None,
+                   rt: int | None = None, hogs: int = 0) -> dict:
     """The Part IV graph in realtime at rate_hz, each node its own process (on the
     CPUs named in cpus, if any); beside it a viewer: 'foxglove' (the bridge and one
-    client) or 'scope' (heli scope in an Xvfb window)."""
+    client) or 'scope' (heli scope in an Xvfb window); rt: the loop's nodes at
+    SCHED_FIFO rt as with heli up --rt; hogs: busy-loop processes beside it."""
     params_file = str(find_scenario(SCENARIO))
     cpus = cpus or {}
     tag = f"realtime_{rate_hz:g}hz" + ("_pinned" if cpus else "") \
-        + (f"_with_{beside}" if beside else "")
+        + (f"_with_{beside}" if beside else "") + ("_rt" if rt else "") \
+        + (f"_beside_{hogs}_hogs" if hogs else "")
     with tempfile.TemporaryDirectory(prefix="heli-bench-") as tmp:
         nodes = []
         try:
@@ -141,17 +176,19 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
             processes.stop(nodes)
             return {f"{tag}_skipped": str(why)}
         try:
+            nodes += _hogs(hogs)
             for package, exe, name in GRAPH:
                 params = {"sample_time": 1.0 / rate_hz} if name == "estimator" else {}
                 if name == "record":
                     params = {"output": str(Path(tmp) / "bag")}
                 nodes.append(processes.start_node(package, exe, name=name,
                                                   params_files=[params_file], params=params,
-                                                  cpus=cpus.get(name)))
+                                                  cpus=cpus.get(name),
+                                                  env=_scheduling_env(name, rt)))
             sim = processes.start_node("heli_plant", "sim", name="sim",
                                        params_files=[params_file],
                                        params={"rate_hz": rate_hz, "mode": "realtime"},
-                                       cpus=cpus.get("sim"))
+                                       cpus=cpus.get("sim"), env=_scheduling_env("sim", rt))
             nodes.append(sim)
             _wait_for(sim, "realtime at", 60)
             time.sleep(WARMUP_S)
@@ -168,7 +205,11 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
     out[f"{tag}_achieved_hz"] = out.pop(f"{tag}_samples_per_s")
     out.pop(f"{tag}_realtime_factor", None)
     for name, pct in cpu.items():
-        out[f"{tag}_cpu_{name}_pct"] = pct
+        if not name.startswith("hog"):
+            out[f"{tag}_cpu_{name}_pct"] = pct
+    refused = [ln for p in nodes for ln in p.lines if "--rt:" in ln and "refused" in ln]
+    if refused:
+        out[f"{tag}_rt_refused"] = refused[0]
     return out
 
 
@@ -285,6 +326,10 @@ def run() -> dict:
     out.update(realtime_graph(500.0, beside="scope"))
     if {0, 1} <= os.sched_getaffinity(0):
         out.update(realtime_graph(500.0, cpus=PINNED))
+    # the loop first: quiet, and beside two CPU hogs without and with it
+    out.update(realtime_graph(500.0, rt=RT_PRIORITY))
+    out.update(realtime_graph(500.0, hogs=2))
+    out.update(realtime_graph(500.0, rt=RT_PRIORITY, hogs=2))
     out.update(lockstep_graph())
     out.update(composed_lockstep())
     for rate in (500.0, 1000.0):
