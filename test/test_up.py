@@ -338,8 +338,3 @@ def test_rt_where_the_machine_refuses_says_how_to_allow_it_and_the_run_goes_on(t
         assert "priority 70 refused" in line and "rtprio limit 0" in line, line
         assert "ulimit -r" in line and "CAP_SYS_NICE" in line, line
         assert seen[name][0] == {(os.SCHED_OTHER, 0)}, seen[name]
-
-
-def test_rt_is_refused_in_lockstep():
-    code, out = finish(heli("up", "open_loop", "--rt"))
-    assert code == 2 and "--rt is for realtime runs" in out, out

@@ -19,7 +19,8 @@ no Xvfb) says why instead of its figures.
 
 The loop first (`heli up --rt`), in the same run: the 500 Hz graph with its loop nodes
 at SCHED_FIFO (memory locked, the recorder at nice 10) quiet, and beside two busy-loop
-CPU hogs with and without it. Where the machine refuses real-time scheduling, the row
+CPU hogs with and without it; and the lockstep graph with it (`lockstep_part4_rt`, and
+its ratio to the row without). Where the machine refuses real-time scheduling, the row
 says so (`..._rt_refused`) beside its figures (then measured at normal priority).
 """
 
@@ -213,9 +214,11 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
     return out
 
 
-def lockstep_graph(seconds: float = WINDOW_S) -> dict:
-    """The Part IV graph in lockstep (recorder included): sim seconds per wall second."""
+def lockstep_graph(seconds: float = WINDOW_S, rt: int | None = None) -> dict:
+    """The Part IV graph in lockstep (recorder included): sim seconds per wall second;
+    rt: the loop's nodes at SCHED_FIFO rt as with heli up --rt."""
     params_file = str(find_scenario(SCENARIO))
+    tag = "lockstep_part4" + ("_rt" if rt else "")
     with tempfile.TemporaryDirectory(prefix="heli-bench-") as tmp:
         nodes = []
         try:
@@ -224,20 +227,28 @@ def lockstep_graph(seconds: float = WINDOW_S) -> dict:
                 if name == "record":
                     params["output"] = str(Path(tmp) / "bag")
                 nodes.append(processes.start_node(package, exe, name=name,
-                                                  params_files=[params_file], params=params))
-            # Readers of the measurement: estimator and recorder.
+                                                  params_files=[params_file], params=params,
+                                                  env=_scheduling_env(name, rt)))
+            # The observer placed (its first design imports scipy: seconds on a busy
+            # machine), so that the window times the loop, not the start.
+            _wait_for(next(p for p in nodes if p.name == "estimator"), "poles:", 60)
+            # Readers of the measurement: estimator, recorder, the controller's watch.
             sim = processes.start_node("heli_plant", "sim", name="sim",
                                        params_files=[params_file],
                                        params={"mode": "lockstep",
-                                               "lockstep_min_subscribers": 2})
+                                               "lockstep_min_subscribers": 3},
+                                       env=_scheduling_env("sim", rt))
             nodes.append(sim)
             _wait_for(sim, "lockstep at", 60)
             time.sleep(seconds)
         finally:
             processes.stop(nodes)
-    out = _summary(sim.output(), "lockstep_part4")
+    out = _summary(sim.output(), tag)
     if not out:
         raise RuntimeError(f"lockstep: no summary from the simulator:\n{sim.output()}")
+    refused = [ln for p in nodes for ln in p.lines if "--rt:" in ln and "refused" in ln]
+    if refused:
+        out[f"{tag}_rt_refused"] = refused[0]
     return out
 
 
@@ -330,7 +341,12 @@ def run() -> dict:
     out.update(realtime_graph(500.0, rt=RT_PRIORITY))
     out.update(realtime_graph(500.0, hogs=2))
     out.update(realtime_graph(500.0, rt=RT_PRIORITY, hogs=2))
-    out.update(lockstep_graph())
+    plain, fifo = lockstep_graph(), lockstep_graph(rt=RT_PRIORITY)
+    out.update(plain)
+    out.update(fifo)
+    if plain.get("lockstep_part4_samples_per_s") and fifo.get("lockstep_part4_rt_samples_per_s"):
+        out["lockstep_part4_rt_over_plain_ratio"] = (fifo["lockstep_part4_rt_samples_per_s"]
+                                                     / plain["lockstep_part4_samples_per_s"])
     out.update(composed_lockstep())
     for rate in (500.0, 1000.0):
         figures = composed_graph(rate)

@@ -176,10 +176,6 @@ class Bringup:
         self.mode = mode or scenario.mode
         if self.mode not in ("lockstep", "realtime"):
             raise UpError(f"mode={self.mode!r} must be lockstep or realtime")
-        if rt_priority is not None and self.mode == "lockstep":
-            raise UpError("--rt is for realtime runs: lockstep has no deadlines, and at "
-                          "real-time priority its loop would take the CPUs from "
-                          "everything else; add --realtime")
         if rt_priority is not None and not 1 <= rt_priority <= 99:
             raise UpError(f"--rt-priority {rt_priority} must be 1-99")
         self.rt_priority = rt_priority
