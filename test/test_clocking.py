@@ -149,3 +149,21 @@ def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
     assert loop.answer(2, 7.0, 0.0) == Answer.HOLDING and loop.holding
     assert loop.answer(2, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2
+
+
+def test_sample_0_waits_for_the_readers_a_publisher_of_voltages_and_every_truth_reader():
+    from heli_plant.clocking import GraphCounts, StartGate
+
+    gate = StartGate(3, need_writer=True, timeout=20.0)
+    assert not gate.ready(GraphCounts(readers=2, writers=1, truth_readers=1, truth_in_graph=1))
+    assert not gate.ready(GraphCounts(3, 0, 1, 1))  # nobody to answer yet
+    assert not gate.ready(GraphCounts(3, 1, 0, 1))  # the recorder's truth reader unmatched
+    assert gate.ready(GraphCounts(3, 1, 1, 1))
+    # realtime with nobody asked for: at once, as a simulator started by hand
+    assert StartGate(0, need_writer=False, timeout=20.0).ready(GraphCounts(0, 0, 0, 0))
+    assert not gate.timed_out(19.9) and gate.timed_out(20.1)
+    why = gate.why("realtime", GraphCounts(2, 0, 0, 1), ("controller", "estimator"),
+                   "/heli/measurement", "/heli/voltages", "/heli/state_true")
+    assert why == ("realtime: graph not ready after 20 s: 2 of 3 readers on /heli/measurement "
+                   "matched (readers in the graph: controller, estimator), 0 publishers on "
+                   "/heli/voltages, 0 of 1 readers on /heli/state_true matched")

@@ -150,6 +150,19 @@ def test_lockstep_without_an_answer_names_the_stalled_topic_and_fails(processes,
     assert "/heli/voltages" in sim.output()
 
 
+def test_realtime_sample_0_waits_for_the_graph_and_a_graph_that_never_comes_is_named(
+        processes, run_env):
+    sim = procs.start_node("heli_plant", "sim", params={
+        "mode": "realtime", "realtime_min_subscribers": 3, "start_timeout": 1.0},
+        env=run_env)
+    processes.append(sim)
+    code = sim.popen.wait(timeout=30)
+    assert code == 1, sim.output()
+    assert "realtime: graph not ready after 1 s: 0 of 3 readers on /heli/measurement" \
+        in sim.output() and "0 publishers on /heli/voltages" in sim.output()
+    assert "0 samples" in sim.output()  # nothing went out meanwhile
+
+
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_sigint_and_sigterm_end_the_simulator_cleanly(processes, run_env, sig):
     sim = procs.start_node("heli_plant", "sim", env=run_env)
