@@ -16,6 +16,12 @@ same graph with the Foxglove bridge and one connected client subscribed to every
 channel (the protocol's reference client, test/foxglove_client, on this machine), and
 with `heli scope` open in a real X window (Xvfb). A row that cannot run here (no node,
 no Xvfb) says why instead of its figures.
+
+The loop first (`heli up --rt`), in the same run: the 500 Hz graph with its loop nodes
+at SCHED_FIFO (memory locked, the recorder at nice 10) quiet, and beside two busy-loop
+CPU hogs with and without it; and the lockstep graph with it (`lockstep_part4_rt`, and
+its ratio to the row without). Where the machine refuses real-time scheduling, the row
+says so (`..._rt_refused`) beside its figures (then measured at normal priority).
 """
 
 from __future__ import annotations
@@ -78,6 +84,33 @@ def _summary(sim_output: str, tag: str) -> dict:
 PINNED = {"sim": {0}, "controller": {0}, "estimator": {1}, "record": {1}}
 
 
+#: The SCHED_FIFO priority of the --rt rows (heli up's default).
+RT_PRIORITY = 80
+#: A CPU hog: a busy loop at normal priority that ends when its starter does.
+HOG = "import os\np = os.getppid()\nwhile os.getppid() == p:\n    pass\n"
+
+
+def _hogs(n: int) -> list[processes.NodeProcess]:
+    import sys
+
+    return [processes.start(f"hog{i}", [sys.executable, "-c", HOG]) for i in range(n)]
+
+
+def _scheduling_env(name: str, rt: int | None) -> dict | None:
+    """As heli up --rt: the loop's nodes at SCHED_FIFO rt, the recorder beside them."""
+    if rt is None:
+        return None
+    from heli_bringup.up import BESIDE_NICE
+    from heli_common.priority import NICE_ENV, RT_ENV
+
+    env = dict(os.environ)
+    if name == "record":
+        env[NICE_ENV] = str(BESIDE_NICE)
+    else:
+        env[RT_ENV] = str(rt)
+    return env
+
+
 class Skipped(RuntimeError):
     """A viewer row that cannot run on this machine; the message says why."""
 
@@ -122,14 +155,17 @@ def _scope_viewer(seconds: float) -> list[processes.NodeProcess]:
 
 
 def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
-                   cpus: dict[str, set[int]] | None = None, beside: str | None = None) -> dict:
+                   cpus: dict[str, set[int]] | None = None, beside: str | None = None,
+                   rt: int | None = None, hogs: int = 0) -> dict:
     """The Part IV graph in realtime at rate_hz, each node its own process (on the
     CPUs named in cpus, if any); beside it a viewer: 'foxglove' (the bridge and one
-    client) or 'scope' (heli scope in an Xvfb window)."""
+    client) or 'scope' (heli scope in an Xvfb window); rt: the loop's nodes at
+    SCHED_FIFO rt as with heli up --rt; hogs: busy-loop processes beside it."""
     params_file = str(find_scenario(SCENARIO))
     cpus = cpus or {}
     tag = f"realtime_{rate_hz:g}hz" + ("_pinned" if cpus else "") \
-        + (f"_with_{beside}" if beside else "")
+        + (f"_with_{beside}" if beside else "") + ("_rt" if rt else "") \
+        + (f"_beside_{hogs}_hogs" if hogs else "")
     with tempfile.TemporaryDirectory(prefix="heli-bench-") as tmp:
         nodes = []
         try:
@@ -141,17 +177,19 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
             processes.stop(nodes)
             return {f"{tag}_skipped": str(why)}
         try:
+            nodes += _hogs(hogs)
             for package, exe, name in GRAPH:
                 params = {"sample_time": 1.0 / rate_hz} if name == "estimator" else {}
                 if name == "record":
                     params = {"output": str(Path(tmp) / "bag")}
                 nodes.append(processes.start_node(package, exe, name=name,
                                                   params_files=[params_file], params=params,
-                                                  cpus=cpus.get(name)))
+                                                  cpus=cpus.get(name),
+                                                  env=_scheduling_env(name, rt)))
             sim = processes.start_node("heli_plant", "sim", name="sim",
                                        params_files=[params_file],
                                        params={"rate_hz": rate_hz, "mode": "realtime"},
-                                       cpus=cpus.get("sim"))
+                                       cpus=cpus.get("sim"), env=_scheduling_env("sim", rt))
             nodes.append(sim)
             _wait_for(sim, "realtime at", 60)
             time.sleep(WARMUP_S)
@@ -168,13 +206,19 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
     out[f"{tag}_achieved_hz"] = out.pop(f"{tag}_samples_per_s")
     out.pop(f"{tag}_realtime_factor", None)
     for name, pct in cpu.items():
-        out[f"{tag}_cpu_{name}_pct"] = pct
+        if not name.startswith("hog"):
+            out[f"{tag}_cpu_{name}_pct"] = pct
+    refused = [ln for p in nodes for ln in p.lines if "--rt:" in ln and "refused" in ln]
+    if refused:
+        out[f"{tag}_rt_refused"] = refused[0]
     return out
 
 
-def lockstep_graph(seconds: float = WINDOW_S) -> dict:
-    """The Part IV graph in lockstep (recorder included): sim seconds per wall second."""
+def lockstep_graph(seconds: float = WINDOW_S, rt: int | None = None) -> dict:
+    """The Part IV graph in lockstep (recorder included): sim seconds per wall second;
+    rt: the loop's nodes at SCHED_FIFO rt as with heli up --rt."""
     params_file = str(find_scenario(SCENARIO))
+    tag = "lockstep_part4" + ("_rt" if rt else "")
     with tempfile.TemporaryDirectory(prefix="heli-bench-") as tmp:
         nodes = []
         try:
@@ -183,20 +227,28 @@ def lockstep_graph(seconds: float = WINDOW_S) -> dict:
                 if name == "record":
                     params["output"] = str(Path(tmp) / "bag")
                 nodes.append(processes.start_node(package, exe, name=name,
-                                                  params_files=[params_file], params=params))
-            # Readers of the measurement: estimator and recorder.
+                                                  params_files=[params_file], params=params,
+                                                  env=_scheduling_env(name, rt)))
+            # The observer placed (its first design imports scipy: seconds on a busy
+            # machine), so that the window times the loop, not the start.
+            _wait_for(next(p for p in nodes if p.name == "estimator"), "poles:", 60)
+            # Readers of the measurement: estimator, recorder, the controller's watch.
             sim = processes.start_node("heli_plant", "sim", name="sim",
                                        params_files=[params_file],
                                        params={"mode": "lockstep",
-                                               "lockstep_min_subscribers": 2})
+                                               "lockstep_min_subscribers": 3},
+                                       env=_scheduling_env("sim", rt))
             nodes.append(sim)
             _wait_for(sim, "lockstep at", 60)
             time.sleep(seconds)
         finally:
             processes.stop(nodes)
-    out = _summary(sim.output(), "lockstep_part4")
+    out = _summary(sim.output(), tag)
     if not out:
         raise RuntimeError(f"lockstep: no summary from the simulator:\n{sim.output()}")
+    refused = [ln for p in nodes for ln in p.lines if "--rt:" in ln and "refused" in ln]
+    if refused:
+        out[f"{tag}_rt_refused"] = refused[0]
     return out
 
 
@@ -285,7 +337,16 @@ def run() -> dict:
     out.update(realtime_graph(500.0, beside="scope"))
     if {0, 1} <= os.sched_getaffinity(0):
         out.update(realtime_graph(500.0, cpus=PINNED))
-    out.update(lockstep_graph())
+    # the loop first: quiet, and beside two CPU hogs without and with it
+    out.update(realtime_graph(500.0, rt=RT_PRIORITY))
+    out.update(realtime_graph(500.0, hogs=2))
+    out.update(realtime_graph(500.0, rt=RT_PRIORITY, hogs=2))
+    plain, fifo = lockstep_graph(), lockstep_graph(rt=RT_PRIORITY)
+    out.update(plain)
+    out.update(fifo)
+    if plain.get("lockstep_part4_samples_per_s") and fifo.get("lockstep_part4_rt_samples_per_s"):
+        out["lockstep_part4_rt_over_plain_ratio"] = (fifo["lockstep_part4_rt_samples_per_s"]
+                                                     / plain["lockstep_part4_samples_per_s"])
     out.update(composed_lockstep())
     for rate in (500.0, 1000.0):
         figures = composed_graph(rate)

@@ -3,8 +3,11 @@ scenario's nodes, each its own process (the executables `ros2 run` starts, with 
 scenario file as --params-file), until Ctrl-C, the duration, or a node dying.
 
 Start order, so that nothing published is missed: the recorder first (when recording);
-then every node but the simulator; once they are all in the graph, the simulator, told
-how many readers of /heli/measurement to wait for (those now in the graph); the
+then every node but the simulator; once they are all in the graph (and the recorder
+has matched their publishers), the simulator, told how many readers of
+/heli/measurement to wait for (those now in the graph): in both modes its sample 0 goes
+out only once they, a publisher of /heli/voltages and every reader of the truth have
+matched, or after its start_timeout it fails the run naming what is short; the
 Foxglove bridge (--foxglove) last, so that its on-demand readers are never counted. In
 lockstep the other nodes run on sim time and the duration is sim time, read from
 the measurement's stamp by a small node in this process (one of the readers the
@@ -36,6 +39,12 @@ SCRIPTED_REFERENCE = ("heli_joystick", "reference")
 REFERENCE_READERS = {("heli_control", "controller")}
 RECORDER = NodeSpec("heli_record", "record", "record")
 FOXGLOVE = NodeSpec("heli_foxglove", "bridge", "foxglove")
+#: The nodes of the loop (package, executable): with --rt, SCHED_FIFO and locked memory;
+#: every other node then runs beside them at BESIDE_NICE (heli_common.priority).
+LOOP_NODES = {("heli_plant", "sim"), ("heli_plant", "bridge"), ("heli_estimator", "estimator"),
+              ("heli_control", "controller"), ("heli_control", "open_loop")}
+BESIDE_NICE = 10
+RT_PRIORITY = 80
 #: Wall-clock bound on nodes appearing in the graph before the simulator starts.
 READY_TIMEOUT = 20.0
 #: s at most that a lockstep run's stop waits for a recorder still receiving.
@@ -169,11 +178,14 @@ class Bringup:
                  storage: str = "mcap", overwrite: bool = False,
                  echo: TextIO | None = sys.stdout, extra_params: dict | None = None,
                  composed: bool = False, cpus: dict[str, set[int]] | None = None,
-                 foxglove: int | None = None):
+                 foxglove: int | None = None, rt_priority: int | None = None):
         self.scenario = scenario
         self.mode = mode or scenario.mode
         if self.mode not in ("lockstep", "realtime"):
             raise UpError(f"mode={self.mode!r} must be lockstep or realtime")
+        if rt_priority is not None and not 1 <= rt_priority <= 99:
+            raise UpError(f"--rt-priority {rt_priority} must be 1-99")
+        self.rt_priority = rt_priority
         self.duration = scenario.duration if duration is None else float(duration)
         self.record = Path(record) if record else None
         self.storage = storage
@@ -251,11 +263,26 @@ class Bringup:
             proc = processes.start_node(spec.package, spec.executable, name=spec.name,
                                         params_files=[str(self.scenario.path)],
                                         params=params, echo=self.echo,
-                                        cpus=self.cpus.get(spec.name))
+                                        cpus=self.cpus.get(spec.name),
+                                        env=self._scheduling_env(spec))
         except processes.ExecutableNotFound as err:
             raise UpError(f"node {spec.name!r}: {err}") from None
         self.procs.append(proc)
         return proc
+
+    def _scheduling_env(self, spec: NodeSpec | None) -> dict | None:
+        """With --rt, the environment asking a loop node (spec None: the composed
+        process) for SCHED_FIFO and locked memory, any other for BESIDE_NICE."""
+        if self.rt_priority is None:
+            return None
+        from heli_common.priority import NICE_ENV, RT_ENV
+
+        env = {k: v for k, v in os.environ.items() if k not in (RT_ENV, NICE_ENV)}
+        if spec is None or (spec.package, spec.executable) in LOOP_NODES:
+            env[RT_ENV] = str(self.rt_priority)
+        else:
+            env[NICE_ENV] = str(BESIDE_NICE)
+        return env
 
     def _wait(self, watcher: _Watcher, ready, what: str) -> None:
         deadline = time.monotonic() + READY_TIMEOUT
@@ -363,9 +390,9 @@ class Bringup:
                                      "overwrite": self.overwrite}
             if self.mode == "lockstep":
                 params[RECORDER.name]["use_sim_time"] = True
-        if SIM in params and self.mode == "lockstep":
+        if SIM in params:
             readers = sum(s.name in MEASUREMENT_READERS for s in specs) + 1
-            params[SIM].setdefault("lockstep_min_subscribers", readers)
+            params[SIM].setdefault(_min_readers_parameter(self.mode), readers)
         argv = [str(processes.executable_path("heli_bringup", "composed"))]
         argv += [s.name for s in specs]
         argv += ["--ros-args", "--params-file", str(self.scenario.path)]
@@ -373,7 +400,8 @@ class Bringup:
             for key, value in values.items():
                 argv += ["-p", f"{name}:{key}:={param_text(value)}"]
         self.procs.append(processes.start("composed", argv, echo=self.echo,
-                                          cpus=self.cpus.get("composed")))
+                                          cpus=self.cpus.get("composed"),
+                                          env=self._scheduling_env(None)))
 
     def _run(self, watcher: _Watcher, t0: float) -> UpResult:
         specs = self.scenario.nodes
@@ -383,7 +411,8 @@ class Bringup:
                  f"{self.duration:g} s{' (sim time)' if self.mode == 'lockstep' else ''}, "
                  f"nodes {[s.name for s in specs]}"
                  + (f", recording to {self.record}" if self.record else "")
-                 + (", all in one process" if self.composed else ""))
+                 + (", all in one process" if self.composed else "")
+                 + (f", loop at SCHED_FIFO {self.rt_priority}" if self.rt_priority else ""))
         if self.composed:
             self._start_composed(watcher)
             sim = None
@@ -403,16 +432,17 @@ class Bringup:
             self._wait_matched(watcher)
         if sim is not None:
             params = self._params(sim)
-            if self.mode == "lockstep":
-                params.setdefault("lockstep_min_subscribers", max(1, watcher.measurement_readers()))
-                self.say(f"sim waits for {params['lockstep_min_subscribers']} readers of "
-                         "/heli/measurement")
+            # Both modes: sample 0 waits for these readers (and the other rules of
+            # heli_plant.clocking.StartGate), so nothing misses the run's start.
+            key = _min_readers_parameter(self.mode)
+            params.setdefault(key, max(1, watcher.measurement_readers()))
+            self.say(f"sim waits for {params[key]} readers of /heli/measurement")
             self._start(sim, params)
         if self.foxglove is not None:
             self._start(FOXGLOVE, {"port": self.foxglove,
                                    "use_sim_time": self.mode == "lockstep"})
-        start = time.monotonic()
-        lockstep = self.mode == "lockstep" and any(s.name == SIM for s in specs)
+        start = None if any(s.name == SIM for s in specs) else time.monotonic()
+        lockstep = self.mode == "lockstep" and start is None
         from heli_analysis.progress import Progress
 
         # On a terminal only (stderr), so the nodes' log and a test's capture stay clean.
@@ -425,7 +455,14 @@ class Bringup:
                 # shares.
                 watcher.spin(0.0)
                 time.sleep(POLL)
-                elapsed = watcher.sim_time if lockstep else time.monotonic() - start
+                if start is None and watcher.seq >= 0:
+                    # realtime: the duration counts from the simulator's first sample,
+                    # which waits for the graph (its start rule)
+                    start = time.monotonic()
+                if lockstep:
+                    elapsed = watcher.sim_time
+                else:
+                    elapsed = 0.0 if start is None else time.monotonic() - start
                 bar.to(round(min(elapsed, self.duration), 2))
                 if elapsed >= self.duration:
                     return UpResult(0, f"duration {self.duration:g} s reached", {},
@@ -476,6 +513,11 @@ class Bringup:
                 if n not in already and c not in (0, -signal.SIGINT, 130)}
 
 
+def _min_readers_parameter(mode: str) -> str:
+    """The simulator's parameter for the readers sample 0 waits for, in this mode."""
+    return f"{mode}_min_subscribers"
+
+
 class _Died(Exception):
     def __init__(self, codes: dict[str, int]):
         self.codes = codes
@@ -511,6 +553,13 @@ def add_arguments(parser) -> None:
                         help="also start the Foxglove bridge (heli foxglove), last")
     parser.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                         help="its port (default 8765; 0: any free port, logged)")
+    parser.add_argument("--rt", action="store_true",
+                        help="realtime: the loop's nodes (simulator or bridge, estimator, "
+                        "controller) at SCHED_FIFO with locked memory, the others at nice "
+                        f"{BESIDE_NICE}; where the machine refuses, one line says how to "
+                        "allow it and the run goes on with normal scheduling")
+    parser.add_argument("--rt-priority", type=int, default=RT_PRIORITY, metavar="N",
+                        help=f"their SCHED_FIFO priority with --rt, 1-99 (default {RT_PRIORITY})")
     parser.add_argument("--cpu", action="append", default=[], metavar="NODE=CPUS",
                         help="run NODE's process on these CPUs only (taskset's list: 0 or "
                         "0,2-3); repeat per node, e.g. --cpu sim=0 --cpu controller=0 "
@@ -583,7 +632,8 @@ def run(args) -> int:
         up = Bringup(scenario, mode=args.mode, duration=args.duration, record=args.record,
                      storage=args.storage, overwrite=args.overwrite,
                      composed=args.composed, cpus=parse_cpus(args.cpu),
-                     foxglove=args.foxglove_port if args.foxglove else None)
+                     foxglove=args.foxglove_port if args.foxglove else None,
+                     rt_priority=args.rt_priority if args.rt else None)
     except (ScenarioError, UpError) as err:
         print(f"heli up: {err}", file=sys.stderr)
         return 2
