@@ -150,6 +150,18 @@ def test_lockstep_repeats_resend_the_answer_without_integrating_twice(bench):
     assert v.seq == 0 and bench.controller.law.z == [0.0, 0.0]
 
 
+@pytest.mark.parametrize("bench", [{"mode": "lqr_integral"}], indirect=True)
+def test_one_sample_with_seq_2_63_does_not_wedge_the_controller(bench):
+    for seq in range(5):
+        bench.sample(seq, seq * 0.002, pitch=0.1)
+    bench.sample(2**63, 0.010, pitch=0.1)  # answered, as any new seq
+    # The run's next samples: resynchronised, answered, the law started over.
+    for seq in range(5, 10):
+        v = bench.sample(seq, seq * 0.002, pitch=0.1)
+        assert v.seq == seq and math.isfinite(v.v_s) and math.isfinite(v.v_d)
+    assert bench.controller.seq.resyncs == 1 and bench.controller.seq.last == 9
+
+
 def test_references_hold_from_their_stamp(bench):
     bench.reference(0.0, pitch=0.0)
     bench.reference(0.004, pitch=0.2)  # published ahead of the clock

@@ -93,6 +93,17 @@ def test_a_measurement_with_nan_is_skipped_counted_and_never_folded_in(rig_and_o
     assert obs.skipped == 2 and np.all(np.isfinite(x4))
 
 
+def test_one_sample_with_seq_2_63_does_not_wedge_the_observer(rig_and_observer):
+    rig, obs = rig_and_observer
+    for seq in range(5):
+        rig.send(seq)
+    rig.send(2**63)
+    for seq in range(5, 10):  # resynchronised: each answered, the estimate started over
+        x, msg = rig.send(seq)
+        assert msg.seq == seq and np.all(np.isfinite(x))
+    assert obs.seq.resyncs == 1 and obs.seq.last == 9
+
+
 def test_predictions_across_lost_samples_stay_within_the_rigs_stops(rig_and_observer):
     """A rig resting on its lower stop at 0 V: the linear model, knowing no stop, sinks
     it through; across samples lost (a descheduled observer) or skipped (NaN) the

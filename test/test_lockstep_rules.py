@@ -7,7 +7,7 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from heli_common.sequence import Arrival, SeqRule
+from heli_common.sequence import SEQ_WINDOW, Arrival, SeqRule, resync_message
 from heli_control.schedule import ZERO_REFERENCE, ReferenceSchedule
 
 MS = 1_000_000  # ns
@@ -16,7 +16,7 @@ MS = 1_000_000  # ns
 def answer(rule: SeqRule, seq: int) -> Arrival:
     """What a node does: sort the arrival, answer it if it is to be answered."""
     arrival = rule.arrival(seq)
-    if arrival in (Arrival.NEW, Arrival.RESTART):
+    if arrival is Arrival.NEW or arrival.starts_over:
         rule.answered(seq)
     return arrival
 
@@ -47,6 +47,22 @@ def test_seq_0_after_a_higher_one_is_a_restarted_simulator():
     assert rule.restarts == 1 and rule.last == 0
     assert answer(rule, 1) is Arrival.NEW  # the new run goes on from there
     assert answer(rule, 0) is Arrival.RESTART
+
+
+def test_a_sample_far_ahead_of_the_count_never_wedges_the_rule():
+    """One sample with seq 2**63 (a bad writer, another plant's count): the samples of
+    the run after it resynchronise the rule and are answered, and the jump is told."""
+    rule = SeqRule()
+    for s in range(100):
+        answer(rule, s)
+    assert answer(rule, 2**63) is Arrival.NEW
+    assert answer(rule, 100) is Arrival.RESYNC
+    assert (rule.resyncs, rule.jumped_from, rule.last) == (1, 2**63, 100)
+    assert [answer(rule, s) for s in range(101, 110)] == [Arrival.NEW] * 9
+    assert "jumped back from 9223372036854775808 to 100" in resync_message(rule, 100)
+    # A few samples back is still stale, not a jump: within SEQ_WINDOW.
+    assert answer(rule, 109 - SEQ_WINDOW) is Arrival.STALE
+    assert answer(rule, 108 - SEQ_WINDOW) is Arrival.RESYNC
 
 
 def test_a_sample_not_answered_leaves_the_next_one_new():

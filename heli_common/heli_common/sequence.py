@@ -4,17 +4,25 @@ A lockstep simulator re-sends measurement k when no answer came, and starts agai
 seq 0 when it is restarted. So a node keeps the seq it answered last and sorts each
 arrival:
 
-    seq > last (or nothing answered yet)   NEW      answer it
-    seq == last                            REPEAT   send the cached answer again, update nothing
-    seq < last, seq != 0                   STALE    ignore it
-    seq == 0 < last                        RESTART  a restarted simulator: start over, answer it
+    seq > last (or nothing answered yet)     NEW      answer it
+    seq == last                              REPEAT   send the cached answer again, update nothing
+    last - SEQ_WINDOW <= seq < last, != 0    STALE    ignore it
+    seq == 0 < last                          RESTART  a restarted simulator: start over, answer it
+    seq < last - SEQ_WINDOW                  RESYNC   a jump (one sample far ahead, a foreign
+                                                      plant): start over from it, answer it
 
+A stale sample can only be a few behind (the loop's queues hold 10): a seq further back
+means the one answered last was not of this run's count (seq 2**63 from a bad writer),
+and waiting for the count to pass it again would wedge the node for good.
 Plain Python, no ROS.
 """
 
 from __future__ import annotations
 
 from enum import Enum
+
+#: How far behind the seq answered last a sample may be and still count as stale.
+SEQ_WINDOW = 500
 
 
 class Arrival(Enum):
@@ -24,17 +32,25 @@ class Arrival(Enum):
     REPEAT = "repeat"
     STALE = "stale"
     RESTART = "restart"
+    RESYNC = "resync"
+
+    @property
+    def starts_over(self) -> bool:
+        """RESTART or RESYNC: the node starts over from this sample and answers it."""
+        return self is Arrival.RESTART or self is Arrival.RESYNC
 
 
 class SeqRule:
-    """The seq answered last and the counts of repeats, stale samples and restarts.
+    """The seq answered last and the counts of repeats, stale samples, restarts and
+    resyncs.
 
     `arrival(seq)` sorts a sample (see the module docstring); `answered(seq)` records
     that it was answered. The two are apart because a node may not answer a new sample
-    (no gain yet, stale estimates), and then its next arrival is still new.
+    (no gain yet, stale estimates), and then its next arrival is still new. After a
+    RESYNC, `jumped_from` is the seq answered before it (for the node to say so).
     """
 
-    __slots__ = ("last", "repeats", "stale", "restarts")
+    __slots__ = ("last", "repeats", "stale", "restarts", "resyncs", "jumped_from")
 
     def __init__(self) -> None:
         #: The seq answered last; None: none since the start (or the restart).
@@ -42,6 +58,8 @@ class SeqRule:
         self.repeats = 0
         self.stale = 0
         self.restarts = 0
+        self.resyncs = 0
+        self.jumped_from: int | None = None
 
     def arrival(self, seq: int) -> Arrival:
         last = self.last
@@ -50,12 +68,24 @@ class SeqRule:
         if seq == last:
             self.repeats += 1
             return Arrival.REPEAT
-        if seq != 0:
+        if seq == 0:
+            self.restarts += 1
+            self.last = None
+            return Arrival.RESTART
+        if last - seq <= SEQ_WINDOW:
             self.stale += 1
             return Arrival.STALE
-        self.restarts += 1
+        self.resyncs += 1
+        self.jumped_from = last
         self.last = None
-        return Arrival.RESTART
+        return Arrival.RESYNC
 
     def answered(self, seq: int) -> None:
         self.last = seq
+
+
+def resync_message(rule: SeqRule, seq: int) -> str:
+    """What a node says on a RESYNC to seq."""
+    return (f"seq jumped back from {rule.jumped_from} to {seq}: starting over from seq "
+            f"{seq} (the sample answered before was not of this run's count; "
+            f"{rule.resyncs} resync(s) so far)")

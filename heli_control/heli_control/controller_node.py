@@ -20,7 +20,7 @@ from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, positive, refused
 from heli_common.plugins import PluginError
 from heli_common.runtime import NodeExit, StopFlag, main_for
-from heli_common.sequence import Arrival, SeqRule
+from heli_common.sequence import Arrival, SeqRule, resync_message
 from heli_control.design import STATE_SOURCES, ControllerConfig, design_controller
 from heli_control.interface import LawReport, describe, load_law
 from heli_control.laws import Law, gains_for
@@ -170,14 +170,20 @@ class Controller(Node):
                             (msg.pitch, msg.elevation_rate, msg.travel_rate, msg.elevation))
 
     def _is_new(self, seq: int) -> bool:
-        """The seq rule: a repeat re-sends the cached answer; a restarted simulator
-        starts the law and the reference lookup over."""
+        """The seq rule: a repeat re-sends the cached answer; a restarted simulator, or
+        a jump of the count, starts the law and the reference lookup over."""
         arrival = self.seq.arrival(seq)
+        if arrival is Arrival.NEW:
+            return True
         if arrival is Arrival.REPEAT:
             self.voltage_pub.publish(self._out)
-        elif arrival is Arrival.RESTART:
+        elif arrival.starts_over:
+            if arrival is Arrival.RESYNC:
+                self.get_logger().warn(resync_message(self.seq, seq),
+                                       throttle_duration_sec=1.0)
             self.restart()
-        return arrival is Arrival.NEW or arrival is Arrival.RESTART
+            return True
+        return False
 
     def restart(self) -> None:
         """Integrators to zero and references looked up afresh (a restarted simulator)."""

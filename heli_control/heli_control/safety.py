@@ -106,7 +106,7 @@ class EstimateWatch:
         arrival = self._seq.arrival(seq)
         if arrival is Arrival.STALE:
             return False
-        if arrival is Arrival.RESTART or self.estimate_ns is None:
+        if arrival.starts_over or self.estimate_ns is None:
             self.estimate_ns = t_ns  # the first sample, or a restarted simulator
         self._seq.answered(seq)
         if t_ns - self.estimate_ns <= self.timeout_ns:

@@ -27,7 +27,7 @@ from heli_common import interfaces as io
 from heli_common.parameters import accepted, refused
 from heli_common.plugins import PluginError
 from heli_common.runtime import NodeExit, StopFlag, main_for
-from heli_common.sequence import Arrival, SeqRule
+from heli_common.sequence import Arrival, SeqRule, resync_message
 from heli_estimator.design import ObserverDesignError
 from heli_estimator.estimation import Estimation, initial_estimate
 from heli_estimator.interface import SafeEstimator, load_estimator
@@ -198,13 +198,17 @@ class Estimator(Node):
     def _on_measurement(self, msg: Measurement) -> None:
         seq = msg.seq
         arrival = self.seq.arrival(seq)
-        if arrival is Arrival.REPEAT:
-            self.estimate_pub.publish(self._estimate)  # a lockstep repeat: same answer
-            return
-        if arrival is Arrival.STALE:
-            return
-        if arrival is Arrival.RESTART and not self.guard.reset():
-            self.get_logger().warn(f"{self.estimator_spec}: {self.guard.error}")
+        if arrival is not Arrival.NEW:
+            if arrival is Arrival.REPEAT:
+                self.estimate_pub.publish(self._estimate)  # a lockstep repeat: same answer
+                return
+            if arrival is Arrival.STALE:
+                return
+            if arrival is Arrival.RESYNC:
+                self.get_logger().warn(resync_message(self.seq, seq),
+                                       throttle_duration_sec=1.0)
+            if not self.guard.reset():  # a restarted simulator, or a jump of the count
+                self.get_logger().warn(f"{self.estimator_spec}: {self.guard.error}")
         if self.estimation is not None and self.estimation.observer is None:
             self.waiting += 1
             self.get_logger().warn(
