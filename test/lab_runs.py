@@ -15,6 +15,9 @@ import numpy as np
 from heli_plant.model import Rig
 from heli_plant.plant import SimulatedRig
 
+#: The run id of the bags written here.
+RUN = 1
+
 #: Reference segments (start s, elevation rad, pitch rad), each held until the next.
 #: Hover, an elevation step up and back, pitch steps either way (the travel answers).
 EXCITING = ((0.0, 0.0, 0.0), (4.0, 0.15, 0.0), (7.0, 0.0, 0.0), (10.0, 0.0, 0.12),
@@ -118,17 +121,17 @@ def write_bag(path: Path, flight: Flight, *, truth: bool = True, estimator: bool
                                                           -25.0]),
             np.zeros(6), 6, [], mat(np.zeros((0, 0))), mat(np.zeros((0, 0)))))
     for t0, e_c, p_c in flight.segments:
-        put("/heli/reference", t0, T["heli_msgs/msg/Reference"](hdr(t0), p_c, 0.0, 0.0, e_c))
+        put("/heli/reference", t0, T["heli_msgs/msg/Reference"](hdr(t0), p_c, 0.0, 0.0, e_c, RUN))
     State = T["heli_msgs/msg/State"]
     for s, (v_s, v_d) in zip(flight.samples, flight.answers):
         t = s.t
         put("/heli/measurement", t, T["heli_msgs/msg/Measurement"](
-            hdr(t), s.seq, *s.angles, *s.rates, s.v_f, s.v_b))
-        put("/heli/state_true", t, State(hdr(t), s.seq, *s.state))
+            hdr(t), s.seq, *s.angles, *s.rates, s.v_f, s.v_b, RUN))
+        put("/heli/state_true", t, State(hdr(t), s.seq, *s.state, RUN))
         if estimator:
             x = list(s.state)
             x[0] += 0.001
-            put("/heli/state_estimate", t, State(hdr(t), s.seq, *x))
-        put("/heli/voltages", t, T["heli_msgs/msg/Voltages"](hdr(t), s.seq, v_s, v_d))
+            put("/heli/state_estimate", t, State(hdr(t), s.seq, *x, RUN))
+        put("/heli/voltages", t, T["heli_msgs/msg/Voltages"](hdr(t), s.seq, v_s, v_d, RUN))
     w.close()
     return path

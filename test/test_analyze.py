@@ -12,6 +12,7 @@ import pytest
 from heli_analysis import metrics
 
 DT = 0.002
+RUN = 1  # the run id of the bags written here
 
 
 def first_order(t, t0, tau, k=1.0):
@@ -112,18 +113,20 @@ def write_bag(path: Path, *, observer=True, tau=0.25, gain=1.0):
         np.array([-2.0, -3.0, -3.0]), np.array([0.0, 1.0, -1.0]), 3,
         *[math.nan] * 7, 6.6, "none"))
     for t_ref, value in ((0.0, 0.0), (7.0, 0.5), (9.0, 0.0)):
-        put("/heli/reference", 0.0, T["heli_msgs/msg/Reference"](hdr(t_ref), 0.0, value, 0.0, 0.0))
+        put("/heli/reference", 0.0,
+            T["heli_msgs/msg/Reference"](hdr(t_ref), 0.0, value, 0.0, 0.0, RUN))
     t = np.arange(0, 12, DT)
     edot = gain * (first_order(t, 7.0, tau, 0.5) - first_order(t, 9.0, tau, 0.5))
     State = T["heli_msgs/msg/State"]
     for k, tk in enumerate(t):
         v_f = 5.0 if 7.0 <= tk < 7.2 else 3.3
         put("/heli/measurement", tk, T["heli_msgs/msg/Measurement"](
-            hdr(tk), k, 0.0, 0.0, 0.0, 0.0, edot[k], 0.0, v_f, 3.3))
-        put("/heli/state_true", tk, State(hdr(tk), k, 0.0, 0.0, 0.0, edot[k], 0.0, 0.0))
+            hdr(tk), k, 0.0, 0.0, 0.0, 0.0, edot[k], 0.0, v_f, 3.3, RUN))
+        put("/heli/state_true", tk, State(hdr(tk), k, 0.0, 0.0, 0.0, edot[k], 0.0, 0.0, RUN))
         if observer:
-            put("/heli/state_estimate", tk, State(hdr(tk), k, 0.01, 0.0, 0.0, edot[k], 0.0, 0.0))
-        put("/heli/voltages", tk, T["heli_msgs/msg/Voltages"](hdr(tk), k, 6.6, 0.0))
+            put("/heli/state_estimate", tk,
+                State(hdr(tk), k, 0.01, 0.0, 0.0, edot[k], 0.0, 0.0, RUN))
+        put("/heli/voltages", tk, T["heli_msgs/msg/Voltages"](hdr(tk), k, 6.6, 0.0, RUN))
     w.close()
 
 

@@ -19,6 +19,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 
+from heli_control.design import K_MAX
+
 #: Bounded examples, no per-example deadline (a design can take a few ms, more on a
 #: busy machine): each property stays well under a minute.
 SETTINGS = settings(max_examples=150, deadline=None, derandomize=True,
@@ -120,10 +122,15 @@ def check_controller_design(c) -> None:
     assert all(math.isfinite(p.real) and p.real < 0 for p in d.poles), d.poles
     if d.lqr is not None:
         Q, R = d.lqr.Q, d.lqr.R
-        assert np.allclose(Q, Q.T) and np.linalg.eigvalsh(Q).min() >= -1e-9 * max(
-            1.0, np.abs(Q).max()), Q
-        assert np.allclose(R, R.T) and np.linalg.eigvalsh(R).min() > 0, R
+        # The weights as given (the design symmetrizes them: its Q would always pass).
+        for name, M in (("Q", Q), ("R", R)):
+            given = np.asarray(c.get_parameter(name).value, dtype=float)
+            given = np.diag(given) if given.size == len(M) else given.reshape(M.shape)
+            assert np.allclose(given, given.T, rtol=1e-9, atol=1e-12), (name, given)
+        assert np.linalg.eigvalsh(Q).min() >= -1e-9 * max(1.0, np.abs(Q).max()), Q
+        assert np.linalg.eigvalsh(R).min() > 0, R
         assert np.all(np.isfinite(d.lqr.K)) and np.all(np.isfinite(d.lqr.P))
+        assert np.abs(d.lqr.K).max() <= K_MAX, d.lqr.K  # what a +-5 V rig can use
     for name in ("omega0", "zeta", "K_rp", "K_ep", "K_ei", "K_ed", "v_s0",
                  "anti_windup_time"):
         assert math.isfinite(float(getattr(d.config, name))), name
@@ -176,6 +183,20 @@ def test_the_controller_refuses_bad_gains_and_keeps_the_ones_in_force(context, m
     assert seen["refused"] > 0 and seen["accepted"] > 0, seen
 
 
+@pytest.mark.parametrize("mode", ["lqr", "lqr_integral"])
+def test_gains_beyond_what_a_5_V_rig_can_use_are_refused_with_the_reason(context, mode):
+    from heli_control.controller_node import Controller
+
+    c = Controller(context=context, parameter_overrides=[Parameter("mode", value=mode)])
+    try:
+        design = c.design
+        result = c.set_parameters([Parameter("R", value=[1e-9, 1e-9])])[0]
+        assert not result.successful and c.design is design
+        assert "R=[1e-09, 1e-09]" in result.reason and "raise R or lower Q" in result.reason
+    finally:
+        c.destroy_node()
+
+
 def test_the_controller_never_takes_an_indefinite_Q_or_R(context):
     from heli_control.controller_node import Controller
 
@@ -201,9 +222,11 @@ def test_the_controller_never_takes_an_indefinite_Q_or_R(context):
         else:
             assert c.design is design, result.reason
             assert ("Q" in result.reason) or ("R" in result.reason), result.reason
-        # A well-scaled definite pair (the lab's range of weights) is taken.
+        # A well-scaled definite pair (the lab's range of weights, gains a +-5 V rig can
+        # use: Q over R within 1e4) is taken.
         if q_ok and r_ok and max(np.abs(Qm).max(), np.abs(Rm).max()) <= 1e4 and min(
-                np.linalg.eigvalsh(Qm).min(), np.linalg.eigvalsh(Rm).min()) >= 1e-3:
+                np.linalg.eigvalsh(Qm).min(), np.linalg.eigvalsh(Rm).min()) >= 1e-3 and (
+                np.abs(Qm).max() <= 1e4 * np.linalg.eigvalsh(Rm).min()):
             assert result.successful, (Q, R, result.reason)
     try:
         check()

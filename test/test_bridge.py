@@ -25,7 +25,7 @@ from heli_plant.hardware import HardwareRig, open_board
 from heli_plant.model import ANGLE_STATES, load_rig
 from heli_plant.plant import SimulatedRig
 from heli_plant.rate_filter import FilteredDerivative
-from heli_plant.safety import MotorGuard, mechanical_range
+from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
 
 from graph import Collector, spin_until
 
@@ -43,6 +43,9 @@ class Answerer:
     def __init__(self, node, law):
         self.law = law
         self.on = True
+        #: How the answer is sent: (seq, run_id) of the measurement answered -> those
+        #: it carries (a late queue, another graph's controller).
+        self.address = lambda seq, run_id: (seq, run_id)
         self.pub = node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
         self.sub = node.create_subscription(Measurement, io.MEASUREMENT, self.answer,
                                             io.CONTROL_QOS)
@@ -55,7 +58,8 @@ class Answerer:
         if not self.on:
             return
         v_s, v_d = self.law(m)
-        out = Voltages(seq=m.seq, v_s=float(v_s), v_d=float(v_d))
+        seq, run_id = self.address(m.seq, m.run_id)
+        out = Voltages(seq=seq, v_s=float(v_s), v_d=float(v_d), run_id=run_id)
         out.header.stamp = m.header.stamp
         self.pub.publish(out)
 
@@ -79,7 +83,13 @@ def assert_samples_in_order(ms, delivered=0.9):
                for ta, tb, sa, sb in zip(stamps, stamps[1:], seqs, seqs[1:]))
 
 
+#: The board watchdog of the bridges here, s: the rig's 0.1 s suits the rig's host, not a
+#: loaded test machine (the watchdog tests set their own).
+WATCHDOG = 1.0
+
+
 def emulated_bridge(context, stop=None, **params):
+    params.setdefault("board_watchdog", WATCHDOG)
     overrides = [Parameter("board_type", value="emulated")]
     overrides += [Parameter(k, value=v) for k, v in params.items()]
     return Bridge(context=context, stop=stop, parameter_overrides=overrides)
@@ -176,6 +186,25 @@ def test_the_watchdog_cuts_both_motors_after_command_timeout_and_follows_again()
     assert g.output(1.11) == (0.0, 0.0) and g.state(1.11) == g.TIMED_OUT
     g.command(7.0, 1.0, now=1.2)
     assert g.output(1.21) == (4.0, 3.0) and g.state(1.21) == g.FOLLOWING
+
+
+def test_a_plant_takes_only_its_runs_commands_answering_its_recent_samples():
+    fresh = FreshCommands(run_id=7, dt=DT, command_timeout=0.1)
+    assert fresh.window == 50  # 0.1 s of samples at 500 Hz
+    assert fresh.check(7, 0, -1) is Verdict.FUTURE  # nothing published yet
+    assert fresh.check(7, 100, 100) is Verdict.TAKEN
+    assert fresh.check(8, 100, 100) is Verdict.FOREIGN  # another graph on the domain
+    assert fresh.check(0, 100, 100) is Verdict.FOREIGN  # a publisher that knows no run
+    assert fresh.check(7, 2**63, 100) is Verdict.FUTURE
+    assert fresh.check(7, 99, 100) is Verdict.STALE  # older than the command in force
+    assert fresh.check(7, 100, 150) is Verdict.TAKEN  # command_timeout old: still fresh
+    assert fresh.check(7, 100, 151) is Verdict.STALE  # older: a late queue
+    assert (fresh.foreign, fresh.future, fresh.stale) == (2, 2, 2)
+    fresh.set_timeout(0.01)
+    assert fresh.window == 5 and fresh.check(7, 145, 151) is Verdict.STALE
+    assert fresh.check(7, 146, 151) is Verdict.TAKEN
+    assert "another graph on this ROS domain" in fresh.dropped_message(
+        Verdict.FOREIGN, 8, 100, 151, 0.01)
 
 
 def test_an_angle_beyond_the_stops_latches_zero_volts_and_names_the_channel():
@@ -367,6 +396,34 @@ def test_without_voltages_for_command_timeout_both_motors_go_to_zero(context, ex
     assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=2)
 
 
+def test_only_fresh_commands_of_its_own_run_reach_the_board(context, executor, bridges):
+    """A late queue (commands answering samples older than command_timeout) does not
+    hold the motors on, and a second graph's controller (another run id) never drives
+    them; each kind is counted."""
+    bridge = emulated_bridge(context, command_timeout=0.05)
+    bridges.append(bridge)
+    card = bridge.board.card
+    node = rclpy.create_node("tester", context=context)
+    answer = Answerer(node, lambda m: (8.0, 0.0))
+    executor.add_node(bridge)
+    executor.add_node(node)
+    assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=10)
+    # Every answer from now on 0.2 s late: stale, so the command timeout cuts the motors.
+    answer.address = lambda seq, run_id: (max(0, seq - 100), run_id)
+    assert spin_until(executor, lambda: card.last_analog == [0.0, 0.0], timeout=2)
+    n = len(answer.measurements)
+    assert spin_until(executor, lambda: len(answer.measurements) > n + 100, timeout=5)
+    assert card.last_analog == [0.0, 0.0] and bridge.fresh.stale > 50
+    # Another run's answers, fresh as they come: never taken.
+    answer.address = lambda seq, run_id: (seq, run_id ^ 1)
+    n = len(answer.measurements)
+    assert spin_until(executor, lambda: len(answer.measurements) > n + 100, timeout=5)
+    assert card.last_analog == [0.0, 0.0] and bridge.fresh.foreign > 50
+    assert all(m.v_f == 0.0 for m in answer.measurements[-50:])
+    answer.address = lambda seq, run_id: (seq, run_id)  # its own, fresh: flies again
+    assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=2)
+
+
 def test_nan_voltages_never_reach_the_board(context, executor, bridges):
     bridge = emulated_bridge(context)
     bridges.append(bridge)
@@ -422,6 +479,74 @@ def test_a_failing_board_stops_the_node_with_zero_volts_and_is_closed(
     again.close()
 
 
+def test_an_encoder_task_stopped_under_the_loop_leaves_0_V_and_ends_the_node_named(
+        context, executor, bridges):
+    """The task stops while the motors run at 4 V (not by close()): the loop does not
+    end silently holding the last command, it writes 0 V and the node ends with
+    status 1 saying why."""
+    stop = StopFlag()
+    bridge = emulated_bridge(context, stop=stop)
+    bridges.append(bridge)
+    card = bridge.board.card
+    node = rclpy.create_node("tester", context=context)
+    Answerer(node, lambda m: (8.0, 0.0))
+    executor.add_node(bridge)
+    executor.add_node(node)
+    assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=10)
+    card.task_stop("emulated-encoder-task")
+    assert spin_until(executor, lambda: stop.exit is not None, timeout=5)
+    assert stop.exit.status == 1 and "encoder task stopped" in stop.exit.message
+    assert "motors at 0 V" in stop.exit.message
+    assert card.last_analog == [0.0, 0.0]
+    bridge.close()
+    assert card.closed
+
+
+def test_the_board_watchdog_puts_running_motors_at_0_V_when_the_bridge_stalls(
+        context, executor, bridges):
+    """The motors at 4 V each, the bridge's I/O stalls (as a killed or frozen process):
+    the board's own watchdog, not the bridge, puts them at 0 V within its timeout; the
+    bridge then ends with status 1 naming the watchdog."""
+    stop = StopFlag()
+    bridge = emulated_bridge(context, stop=stop, board_watchdog=0.05)
+    bridges.append(bridge)
+    card = bridge.board.card
+    node = rclpy.create_node("tester", context=context)
+    Answerer(node, lambda m: (8.0, 0.0))
+    executor.add_node(bridge)
+    executor.add_node(node)
+    assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=10)
+    card.inject_stall(0.3)  # within the task's buffer: only the watchdog can tell
+    assert spin_until(executor, card.watchdog_is_expired, timeout=2)
+    assert card.last_analog == [0.0, 0.0]  # the board's doing: the bridge is stalled
+    assert bridge.board.last_written == (4.0, 4.0)  # what the bridge last wrote
+    assert spin_until(executor, lambda: stop.exit is not None, timeout=5)
+    assert stop.exit.status == 1 and "watchdog expired" in stop.exit.message
+    bridge.close()
+    assert card.closed and card.last_analog == [0.0, 0.0]
+
+
+def test_the_board_watchdog_is_on_by_default_and_off_only_when_the_rig_file_says_so(
+        context):
+    bridge = Bridge(context=context, parameter_overrides=[
+        Parameter("board_type", value="emulated")])
+    try:
+        assert bridge.config.watchdog_timeout == 0.1  # the rig's
+    finally:
+        bridge.close()
+        bridge.destroy_node()
+    with pytest.raises(NodeExit, match="board_watchdog=0 turns the q8_usb board's own "
+                                       "watchdog off") as err:
+        Bridge(context=context, parameter_overrides=[Parameter("board_watchdog", value=0.0)])
+    assert err.value.status == 2 and "board_watchdog_off: true" in str(err.value)
+    # Said explicitly: taken (here it then stops on the missing SDK, or opens the board).
+    with pytest.raises(NodeExit) as err:
+        Bridge(context=context, parameter_overrides=[
+            Parameter("board_watchdog", value=0.0), Parameter("board_watchdog_off", value=True),
+            Parameter("board_identifier", value="no-such-board")])
+    assert "board_watchdog=0" not in str(err.value)
+
+
 def test_a_board_that_does_not_start_is_closed_and_the_node_refused(context):
     class NoTask(EmulatedHIL):
         def task_start(self, task, clock, frequency, num_samples):
@@ -443,7 +568,7 @@ def test_a_board_that_does_not_start_is_closed_and_the_node_refused(context):
 def test_sigterm_leaves_zero_volts_and_a_closed_board(context, executor, processes, tmp_path):
     record = tmp_path / "board.json"
     bridge = procs.start_node("heli_plant", "bridge", params={
-        "board_type": "emulated", "emulated.record": str(record)})
+        "board_type": "emulated", "board_watchdog": WATCHDOG, "emulated.record": str(record)})
     processes.append(bridge)
     node = rclpy.create_node("tester", context=context)
     answer = Answerer(node, lambda m: (8.0, 0.0))
@@ -504,7 +629,7 @@ def test_bridge_and_emulated_board_and_a_controller_fly_a_realtime_loop(
         context, executor, processes, tmp_path):
     record = tmp_path / "board.json"
     bridge = procs.start_node("heli_plant", "bridge", params={
-        "board_type": "emulated", "emulated.record": str(record)})
+        "board_type": "emulated", "board_watchdog": WATCHDOG, "emulated.record": str(record)})
     processes.append(bridge)
     node = rclpy.create_node("controller_stand_in", context=context)
     answer = Answerer(node, hover_law)
@@ -532,9 +657,11 @@ def test_the_real_controller_flies_the_emulated_rig_through_the_bridge(
         procs.executable_path("heli_control", "controller")
     except procs.ExecutableNotFound as err:
         pytest.skip(str(err))
-    bridge = procs.start_node("heli_plant", "bridge", params={"board_type": "emulated"})
+    bridge = procs.start_node("heli_plant", "bridge", params={"board_type": "emulated",
+                                                                       "board_watchdog": WATCHDOG})
     controller = procs.start_node("heli_control", "controller", params={
-        "mode": "lqr_integral", "Q": [90.0, 25.0, 90.0, 50.0, 40.0], "R": [1.0, 1.0]})
+        "mode": "lqr_integral", "Q": [90.0, 25.0, 90.0, 50.0, 40.0], "R": [1.0, 1.0],
+        "reference_timeout": 0.0})  # one climb reference, held for 1.5 s
     processes += [bridge, controller]
     node = rclpy.create_node("tester", context=context)
     ms = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
@@ -607,3 +734,61 @@ def test_a_board_watchdog_expiring_during_a_slow_shutdown_is_no_shutdown_error(
     bridge.close()  # raised "board shutdown: write 0 V: watchdog expired" before
     assert card.closed and card.last_analog == [0.0, 0.0]
     assert "watchdog expired" in card.events and "close" == card.events[-1]
+
+
+# -- discovery ---------------------------------------------------------------------------------
+
+class _Said:
+    def __init__(self, bridge_like: bool):
+        self.WARN_WIDE_DISCOVERY = bridge_like
+        self.lines: list[tuple[str, str]] = []
+
+    def get_logger(self):
+        said = self
+
+        class Log:
+            def info(self, text):
+                said.lines.append(("info", text))
+
+            def warn(self, text):
+                said.lines.append(("warn", text))
+        return Log()
+
+
+class _Domain:
+    def get_domain_id(self):
+        return 42
+
+
+@pytest.mark.parametrize("reach, peers, warns", [
+    ("LOCALHOST", "", False), ("OFF", "", False), ("SUBNET", "", True),
+    ("", "", True),  # unset: the middleware's default reaches the subnet
+    ("LOCALHOST", "192.168.1.7", True)])
+def test_a_node_says_its_domain_and_range_and_the_bridge_warns_beyond_localhost(
+        reach, peers, warns):
+    from heli_common.runtime import say_where
+    env = {"ROS_AUTOMATIC_DISCOVERY_RANGE": reach, "ROS_STATIC_PEERS": peers}
+    other, bridge = _Said(False), _Said(True)
+    say_where(other, _Domain(), env)
+    say_where(bridge, _Domain(), env)
+    assert other.lines == [("info", f"ROS domain 42, discovery {reach or 'SYSTEM_DEFAULT'}"
+                            + (f", static peers {peers}" if peers else ""))]
+    [(level, text)] = bridge.lines
+    assert (level == "warn") == warns, text
+    if warns:
+        assert "beyond this machine" in text and "/heli/voltages" in text
+
+
+def test_a_bridge_started_by_hand_stays_on_localhost_and_says_so(processes):
+    """No discovery range in the environment (a plain `ros2 run heli_plant bridge`):
+    the executable itself keeps to this machine, and the node says so with its domain."""
+    env = {k: v for k, v in os.environ.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
+    bridge = procs.start_node("heli_plant", "bridge", params={
+        "board_type": "emulated", "board_watchdog": WATCHDOG}, env=env)
+    processes.append(bridge)
+    said = f"ROS domain {os.environ['ROS_DOMAIN_ID']}, discovery LOCALHOST"
+    deadline = time.monotonic() + 20
+    while said not in bridge.output():
+        assert time.monotonic() < deadline and bridge.poll() is None, bridge.output()
+        time.sleep(0.05)
+    assert "beyond this machine" not in bridge.output()

@@ -16,12 +16,14 @@ from heli_plant.plant import SimulatedRig
 RIG = load_rig()
 DT_NS = 2_000_000
 T0 = 10**12  # a node clock far from 0, in ns
+RUN = 0x5eed  # the plant's run id
 
 
 def realtime():
     published = []
     plant = SimulatedRig(RIG, dt=DT_NS * 1e-9)
-    loop = RealtimeLoop(plant, lambda stamp_ns: published.append((plant.seq, stamp_ns)))
+    loop = RealtimeLoop(plant, lambda stamp_ns: published.append((plant.seq, stamp_ns)), RUN,
+                        command_timeout=0.1)
     return loop, published
 
 
@@ -52,13 +54,13 @@ def test_ticks_on_time_have_no_period_jitter_and_a_late_one_shows_by_how_much():
 def test_no_command_for_command_timeout_cuts_the_motors_until_commands_resume():
     loop, _ = realtime()
     loop.tick(T0, 0.0, 0.1)
-    assert loop.answer(0, 8.0, 1.0, now=0.001, now_ns=T0 + 1000) == Answer.NONE
+    assert loop.answer(0, RUN, 8.0, 1.0, now=0.001, now_ns=T0 + 1000) == Answer.NONE
     assert not loop.tick(T0 + DT_NS, 0.05, 0.1)
     assert (loop.plant.v_f, loop.plant.v_b) == (4.5, 3.5)  # followed
     assert loop.tick(T0 + 2 * DT_NS, 0.2, 0.1)  # 0.199 s since the last: cut, said once
     assert (loop.v_s, loop.v_d) == (0.0, 0.0) and loop.plant.v_f == 0.0
     assert not loop.tick(T0 + 3 * DT_NS, 0.3, 0.1)  # still cut, not said again
-    assert loop.answer(3, 7.0, 0.0, now=0.31, now_ns=T0 + 3 * DT_NS) == Answer.RESUMED
+    assert loop.answer(3, RUN, 7.0, 0.0, now=0.31, now_ns=T0 + 3 * DT_NS) == Answer.RESUMED
     loop.tick(T0 + 4 * DT_NS, 0.32, 0.1)
     assert loop.plant.v_f == 3.5  # followed again
 
@@ -68,16 +70,30 @@ def test_before_the_first_command_the_motors_get_zero_volts_without_a_warning():
     loop.tick(T0, 0.0, 0.1)
     assert not loop.tick(T0 + DT_NS, 5.0, 0.1)
     assert (loop.plant.v_f, loop.plant.v_b) == (0.0, 0.0)
-    assert loop.answer(1, 7.0, 0.0, now=5.0, now_ns=T0 + DT_NS) == Answer.NONE  # not "back"
+    assert loop.answer(1, RUN, 7.0, 0.0, now=5.0, now_ns=T0 + DT_NS) == Answer.NONE  # not "back"
 
 
 def test_a_nan_command_is_dropped_counted_and_the_last_good_one_held():
     loop, _ = realtime()
     loop.tick(T0, 0.0, 0.1)
-    loop.answer(0, 8.0, 1.0, now=0.0, now_ns=T0)
-    assert loop.answer(0, math.nan, 0.0, now=0.0, now_ns=T0) == Answer.DROPPED
-    assert loop.answer(0, 1.0, math.inf, now=0.0, now_ns=T0) == Answer.DROPPED
+    loop.answer(0, RUN, 8.0, 1.0, now=0.0, now_ns=T0)
+    assert loop.answer(0, RUN, math.nan, 0.0, now=0.0, now_ns=T0) == Answer.DROPPED
+    assert loop.answer(0, RUN, 1.0, math.inf, now=0.0, now_ns=T0) == Answer.DROPPED
     assert (loop.v_s, loop.v_d, loop.rejected) == (8.0, 1.0, 2)
+
+
+def test_a_command_older_than_command_timeout_or_of_another_run_is_not_taken():
+    loop, _ = realtime()
+    assert loop.answer(0, RUN, 8.0, 1.0, now=0.0, now_ns=T0) == Answer.FUTURE  # none out
+    for k in range(60):
+        loop.tick(T0 + k * DT_NS, k * 0.002, 0.1)
+    assert loop.answer(59, RUN + 1, 8.0, 1.0, now=0.12, now_ns=T0) == Answer.FOREIGN
+    assert loop.answer(60, RUN, 8.0, 1.0, now=0.12, now_ns=T0) == Answer.FUTURE
+    assert loop.answer(8, RUN, 8.0, 1.0, now=0.12, now_ns=T0) == Answer.STALE  # 0.102 s
+    assert (loop.v_s, loop.v_d) == (0.0, 0.0)  # none taken
+    assert loop.answer(9, RUN, 8.0, 1.0, now=0.12, now_ns=T0) == Answer.NONE  # 0.1 s: fresh
+    assert loop.answer(8, RUN, 7.0, 0.0, now=0.12, now_ns=T0) == Answer.STALE  # older one
+    assert (loop.v_s, loop.v_d, loop.foreign, loop.stale) == (8.0, 1.0, 1, 4)
 
 
 def test_loop_latency_counts_the_first_answer_to_each_sample_against_its_deadline():
@@ -103,7 +119,7 @@ def test_the_realtime_summary_has_the_period_jitter_and_the_loop_latency():
     loop, _ = realtime()
     for k in range(4):
         loop.tick(T0 + k * DT_NS, 0.0, 0.1)
-        loop.answer(k, 7.0, 0.0, now=0.0, now_ns=T0 + k * DT_NS + 100_000)
+        loop.answer(k, RUN, 7.0, 0.0, now=0.0, now_ns=T0 + k * DT_NS + 100_000)
     lines = loop.summary()
     assert lines[0].startswith("realtime: sample period jitter p50 ")
     assert lines[1].startswith("realtime: loop latency p50 ")
@@ -113,39 +129,47 @@ def test_the_realtime_summary_has_the_period_jitter_and_the_loop_latency():
 def lockstep(last_seq=None):
     published = []
     plant = SimulatedRig(RIG)
-    loop = LockstepLoop(plant, lambda: published.append(plant.seq), last_seq)
+    loop = LockstepLoop(plant, lambda: published.append(plant.seq), RUN, last_seq)
     return loop, published
 
 
 def test_in_lockstep_only_the_answer_to_the_waiting_sample_moves_the_rig():
     loop, published = lockstep()
-    assert loop.answer(0, 7.0, 0.0) == Answer.STALE  # before sample 0 went out
+    assert loop.answer(0, RUN, 7.0, 0.0) == Answer.STALE  # before sample 0 went out
     loop.start()
     assert published == [0]
-    assert loop.answer(0, 7.0, 1.0) == Answer.NONE
+    assert loop.answer(0, RUN, 7.0, 1.0) == Answer.NONE
     assert published == [0, 1] and (loop.plant.v_f, loop.plant.v_b) == (4.0, 3.0)
-    assert loop.answer(0, 9.0, 0.0) == Answer.STALE  # a repeat of the answer to 0
-    assert loop.answer(5, 9.0, 0.0) == Answer.STALE
+    assert loop.answer(0, RUN, 9.0, 0.0) == Answer.STALE  # a repeat of the answer to 0
+    assert loop.answer(5, RUN, 9.0, 0.0) == Answer.STALE
     assert published == [0, 1] and loop.stale == 3
     assert (loop.v_s, loop.v_d) == (7.0, 1.0)  # stale answers are not taken
+
+
+def test_in_lockstep_an_answer_of_another_run_never_moves_the_rig():
+    loop, published = lockstep()
+    loop.start()
+    assert loop.answer(0, RUN ^ 1, 7.0, 1.0) == Answer.FOREIGN
+    assert published == [0] and loop.foreign == 1 and (loop.v_s, loop.v_d) == (0.0, 0.0)
+    assert loop.answer(0, RUN, 7.0, 1.0) == Answer.NONE and published == [0, 1]
 
 
 def test_in_lockstep_a_nan_answer_moves_the_rig_on_the_held_voltages():
     loop, published = lockstep()
     loop.start()
-    loop.answer(0, 7.0, 1.0)
-    assert loop.answer(1, math.nan, 0.0) == Answer.DROPPED
+    loop.answer(0, RUN, 7.0, 1.0)
+    assert loop.answer(1, RUN, math.nan, 0.0) == Answer.DROPPED
     assert published == [0, 1, 2] and (loop.plant.v_f, loop.plant.v_b) == (4.0, 3.0)
-    assert loop.answer(2, 0.0, math.inf) == Answer.DROPPED
+    assert loop.answer(2, RUN, 0.0, math.inf) == Answer.DROPPED
     assert loop.rejected == 2 and loop.plant.seq == 3
 
 
 def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
     loop, published = lockstep(last_seq=2)
     loop.start()
-    loop.answer(0, 7.0, 0.0)
-    loop.answer(1, 7.0, 0.0)
+    loop.answer(0, RUN, 7.0, 0.0)
+    loop.answer(1, RUN, 7.0, 0.0)
     assert published == [0, 1, 2]
-    assert loop.answer(2, 7.0, 0.0) == Answer.HOLDING and loop.holding
-    assert loop.answer(2, 7.0, 0.0) == Answer.NONE
+    assert loop.answer(2, RUN, 7.0, 0.0) == Answer.HOLDING and loop.holding
+    assert loop.answer(2, RUN, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2

@@ -60,6 +60,9 @@ def fly(mode: str, references, duration: float, x0=LEVEL, true_v_s0: float | Non
     executor = EventsExecutor(context=context)
     nodes = []
     try:
+        # Step references published once each hold until the next (reference_timeout 0),
+        # as the lab's step responses need.
+        controller_params.setdefault("reference_timeout", 0.0)
         overrides = [Parameter("mode", value=mode)]
         overrides += [Parameter(k, value=v) for k, v in controller_params.items()]
         controller = Controller(context=context, parameter_overrides=overrides)

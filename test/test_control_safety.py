@@ -17,7 +17,7 @@ from heli_common.plugins import PluginError
 from heli_control.design import ControllerConfig, design_controller
 from heli_control.interface import ControlLaw, LawReport, describe, load_law
 from heli_control.laws import Law, gains_for
-from heli_control.safety import SAFE_OUTPUT, EstimateWatch, SafeLaw
+from heli_control.safety import HOLD_SAMPLES, SAFE_OUTPUT, EstimateWatch, SafeLaw, StateBounds
 from heli_plant.model import load_rig
 from heli_plant.plant import saturate_motors
 
@@ -112,10 +112,53 @@ def test_a_state_that_is_not_finite_never_reaches_the_law():
     law = built_in()
     guard = SafeLaw(law, V_MAX, law_saturates=True)
     guard.step((0.0, 0.0, 0.1, 0.0, 0.0, 0.0), (0.0, 0.5, 0.0, 0.0), 0)
-    guard.step((0.0, 0.0, 0.1, 0.0, 0.0, 0.0), (0.0, 0.5, 0.0, 0.0), 2 * MS)
+    good = guard.step((0.0, 0.0, 0.1, 0.0, 0.0, 0.0), (0.0, 0.5, 0.0, 0.0), 2 * MS)
     z = list(law.z)
-    assert guard.step((0.0, math.nan, 0.1, 0.0, 0.0, 0.0), R0, 4 * MS) == SAFE_OUTPUT
+    assert guard.step((0.0, math.nan, 0.1, 0.0, 0.0, 0.0), R0, 4 * MS) == good  # held
     assert law.z == z and all(map(math.isfinite, z)) and "not finite" in guard.error
+
+
+BOUNDS = StateBounds.of_rig(RIG)
+LEVEL = (0.0, 0.0, 0.1, 0.0, 0.0, 0.0)
+
+
+@pytest.mark.parametrize("bad", [
+    (0.0, 0.0, 0.1, 1e9, 0.0, 0.0),  # an elevation rate of 1e9 rad/s
+    (0.0, math.inf, 0.1, 0.0, 0.0, 0.0),
+    (0.0, 0.0, 0.1, 0.0, math.inf, 0.0),  # travel has no stop, but is finite
+    (0.0, 0.0, math.nan, 0.0, 0.0, 0.0),
+    (1.5, 0.0, 0.1, 0.0, 0.0, 0.0),  # pitch 86 degrees: beyond its 32-degree stop
+    (0.0, 0.0, -1.0, 0.0, 0.0, 0.0),  # below the lower elevation stop
+])
+@pytest.mark.parametrize("mode", ["pd", "lqr_integral"])
+def test_bad_samples_hold_the_last_good_output_then_0_V_and_good_ones_fly_again(mode, bad):
+    """A sample the rig cannot give (not finite, beyond the stops, a rate beyond
+    max_rate) never reaches the law: the last good output for HOLD_SAMPLES samples,
+    then 0 V; the integrators never take it; good samples again: the law answers, as
+    if the bad ones had not come."""
+    law, twin = built_in(mode), built_in(mode)
+    guard = SafeLaw(law, V_MAX, law_saturates=True, bounds=BOUNDS)
+    r = (0.05, 0.3, 0.0, 0.1)
+    for k in range(50):
+        good = guard.step(LEVEL, r, k * 2 * MS)
+        assert good == twin.step(LEVEL, r, k * 2 * MS)
+    answers = [guard.step(bad, r, (50 + k) * 2 * MS) for k in range(HOLD_SAMPLES + 5)]
+    assert answers == [good] * HOLD_SAMPLES + [SAFE_OUTPUT] * 5
+    assert guard.failures == HOLD_SAMPLES + 5 and guard.error.endswith("the law not stepped")
+    assert all(map(math.isfinite, getattr(law, "z", [0.0])))
+    back = guard.step(LEVEL, r, 100 * 2 * MS)
+    assert back == twin.step(LEVEL, r, 100 * 2 * MS) and not guard.failing
+    assert guard.bad_in_a_row == 0
+
+
+def test_the_bounds_are_the_stops_widened_and_the_rate_bound():
+    assert BOUNDS.violation(LEVEL) is None
+    p_lo, p_hi = RIG.params.pitch_limits
+    assert BOUNDS.violation((p_hi + 0.14, 0.0, 0.0, 0.0, 0.0, 0.0)) is None
+    assert "pitch=" in BOUNDS.violation((p_hi + 0.16, 0.0, 0.0, 0.0, 0.0, 0.0))
+    assert BOUNDS.violation((0.0, 0.0, 0.0, 9.9, 1e6, -9.9)) is None  # travel unbounded
+    said = BOUNDS.violation((0.0, 0.0, 0.0, 1e9, 0.0, 0.0))
+    assert said.startswith("state elevation_rate=1e+09 outside what the rig can do")
 
 
 def test_a_reset_that_raises_is_counted_not_raised():

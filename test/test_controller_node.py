@@ -176,6 +176,49 @@ def test_references_hold_from_their_stamp(bench):
     assert bench.sample(3, 0.006).v_d == pytest.approx(P[1, 0] * -0.1)
 
 
+@pytest.mark.parametrize("bench", [{"reference_timeout": 0.1}], indirect=True)
+def test_a_reference_older_than_reference_timeout_falls_back_to_neutral(bench):
+    """Pinned by the samples' stamps: followed while at most reference_timeout old, the
+    neutral reference from the first sample after, followed again when a fresh one
+    comes."""
+    P = bench.controller.design.lqr.P
+    bench.reference(0.0, pitch=0.2)
+    assert bench.sample(0, 0.0).v_d == pytest.approx(P[1, 0] * 0.2)
+    assert bench.sample(50, 0.100).v_d == pytest.approx(P[1, 0] * 0.2)  # 0.1 s: in force
+    assert bench.sample(51, 0.102).v_d == 0.0  # 0.102 s old: neutral
+    assert bench.sample(60, 0.120).v_d == 0.0
+    bench.reference(0.121, pitch=0.2)  # a fresh one
+    assert bench.sample(61, 0.122).v_d == pytest.approx(P[1, 0] * 0.2)
+
+
+def test_a_reference_that_is_not_finite_is_dropped_and_the_one_in_force_stays(bench):
+    P = bench.controller.design.lqr.P
+    bench.reference(0.0, pitch=0.2)
+    bad = Reference(pitch=math.nan, elevation_rate=math.inf)
+    bad.header.stamp = io.stamp_from_seconds(0.001)
+    bench.reference_pub.publish(bad)
+    bench.reference(0.003, pitch=0.1)  # after the bad one: it came and went
+    assert bench.controller.references.received == 2
+    assert bench.sample(0, 0.002).v_d == pytest.approx(P[1, 0] * 0.2)
+
+
+@pytest.mark.parametrize("bench", [{"mode": "lqr_integral"}], indirect=True)
+def test_bad_samples_hold_the_last_good_answer_then_0_V_and_the_controller_recovers(bench):
+    """NaN, inf or an elevation rate of 1e9 rad/s: the last good answer for 3 samples,
+    then 0 V; the integrators never take them; good samples: answered at once."""
+    for seq in range(5):
+        good = bench.sample(seq, seq * 0.002, pitch=0.05)
+    z = list(bench.controller.law.z)
+    bad = [{"pitch": math.nan}, {"pitch_rate": math.inf}, {"elevation_rate": 1e9},
+           {"elevation": 2.0}, {"travel_rate": -math.inf}]
+    answers = [bench.sample(5 + k, (5 + k) * 0.002, **f) for k, f in enumerate(bad)]
+    assert [(v.v_s, v.v_d) for v in answers] == [(good.v_s, good.v_d)] * 3 + [(0.0, 0.0)] * 2
+    assert bench.controller.law.z == z and all(map(math.isfinite, z))
+    back = bench.sample(10, 0.020, pitch=0.05)
+    assert back.v_s != 0.0 and math.isfinite(back.v_s) and math.isfinite(back.v_d)
+    assert bench.controller.law.z != z  # integrating again
+
+
 @pytest.mark.parametrize("bench", [{"state_source": "estimate", "estimate_timeout": 0.01}],
                          indirect=True)
 def test_state_source_estimate_answers_each_estimate_by_its_seq(bench):

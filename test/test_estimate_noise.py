@@ -64,7 +64,7 @@ def write_bag(path: Path, seconds: float = 10.0) -> None:
     for k, tk in enumerate(t):
         ns = int(round(tk * 1e9))
         msg = Measurement(Header(Time(ns // 10**9, ns % 10**9), ""), k, a["pitch"][k],
-                          a["elevation"][k], a["travel"][k], 0.0, 0.0, 0.0, 3.3, 3.3)
+                          a["elevation"][k], a["travel"][k], 0.0, 0.0, 0.0, 3.3, 3.3, 1)
         w.write(conn, ns, ts.serialize_cdr(msg, conn.msgtype))
     w.close()
 

@@ -88,7 +88,7 @@ def run_lockstep(samples: int, observer_params: dict, seed: int = 4,
 
         def answer(m):
             v_s, v_d = wobble(m)
-            out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d)
+            out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d, run_id=m.run_id)
             out.header.stamp = m.header.stamp
             pub.publish(out)
 

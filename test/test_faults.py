@@ -148,6 +148,37 @@ def test_a_killed_controller_leaves_0_V_within_command_timeout_and_a_restarted_o
                 "the simulator saying voltages are back", [sim])
 
 
+# -- a second graph on the same ROS domain ----------------------------------------------------
+
+def test_a_second_graph_on_the_same_domain_never_drives_the_rig(processes, context, executor):
+    """Another student's graph (simulator and controller of run B) on this ROS domain:
+    this run's simulator (run A, its controller not started yet) keeps the motors at
+    0 V, drops B's voltages and says so, while B's controller flies B's rig answering
+    B's samples only."""
+    run_a, run_b = 0x1111, 0x2222
+    env_a = dict(os.environ, HELI_RUN_ID=str(run_a))
+    env_b = dict(os.environ, HELI_RUN_ID=str(run_b))
+    watch = Watch(context, executor)
+    sim_a = start_node("heli_plant", "sim", params={"mode": "realtime"}, env=env_a)
+    ctrl_b = start_node("heli_control", "controller", params={"mode": "pd"}, env=env_b)
+    sim_b = start_node("heli_plant", "sim", name="sim_b", params={"mode": "realtime"},
+                       env=env_b)
+    processes += [sim_a, ctrl_b, sim_b]
+
+    def of(run):
+        return [m for _, m in watch.measurements if m.run_id == run]
+    watch.until(lambda: sum(powered(m) for m in of(run_b)) > 500, START,
+                "B's controller flying B's rig for a second", [sim_a, ctrl_b, sim_b])
+    watch.until(lambda: "dropped Voltages of run 00002222" in sim_a.output(), 5.0,
+                "A's simulator saying it dropped B's voltages", [sim_a])
+    a = of(run_a)
+    assert len(a) > 500 and not any(powered(m) for m in a), "B's voltages drove rig A"
+    # Voltages are best effort: a loaded test process sees some of them, each of run B.
+    assert watch.voltages and {v.run_id for _, v in watch.voltages} == {run_b}
+    print(f"\ntwo graphs: {len(a)} samples of run A at 0 V, {len(of(run_b))} of run B, "
+          f"{len(watch.voltages)} voltages all of run B")
+
+
 # -- the observer killed and restarted ------------------------------------------------------
 
 PART4 = {"mode": "lqr_integral", "state_source": "estimate",
@@ -367,12 +398,16 @@ def test_a_simulator_flooded_with_voltages_at_10x_its_rate_keeps_its_memory_and_
     and the commands/s sent: `make bench`)."""
     watch = Watch(context, executor)
     pub = watch.node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
+    # The flood answers the newest sample this process has seen; on a loaded machine
+    # that lags by more than the default 0.1 s, and the simulator rightly drops such
+    # stale answers: a command_timeout above the lag, as heli_bench.flood sets.
     sim = start_node("heli_plant", "sim", params={
-        "mode": "realtime", "initial_state": [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]})
+        "mode": "realtime", "initial_state": [0.0, 0.0, -0.48, 0.0, 0.0, 0.0],
+        "command_timeout": flood.COMMAND_TIMEOUT})
     processes.append(sim)
     watch.until(lambda: len(watch.measurements) > 10 and pub.get_subscription_count() >= 1,
                 START, "the simulator running and matched", [sim])
-    watch.measurements.clear()
+    del watch.measurements[:-1]  # the newest stays: the first command answers it
     rss: list[tuple[float, int]] = []
 
     def sample_rss(t: float) -> None:
@@ -380,7 +415,8 @@ def test_a_simulator_flooded_with_voltages_at_10x_its_rate_keeps_its_memory_and_
         rss.append((t, rss_kib(sim.pid)))
 
     sent = flood.flood(pub, Voltages(), FLOOD_SECONDS,
-                       lambda: executor.spin_once(timeout_sec=0.0001), sample_rss)
+                       lambda: executor.spin_once(timeout_sec=0.0001),
+                       watch.last_measurement, sample_rss)
 
     base = [kib for t, kib in rss if WARM_UP <= t < WARM_UP + 5.0]
     end = [kib for t, kib in rss if t >= FLOOD_SECONDS - 5.0]

@@ -152,6 +152,8 @@ def test_keys_fly_the_reference_and_the_terminal_is_restored(leave, context, exe
         os.write(master, b" ")  # space: all neutral
         assert spin_until(executor, lambda: refs.last.pitch == 0.0, TIMEOUT)
         assert (refs.last.elevation_rate, refs.last.travel_rate, refs.last.elevation) == (0, 0, 0)
+        os.write(master, b"\x1b[C")  # flying again when it leaves
+        assert spin_until(executor, lambda: refs.last.pitch != 0.0, TIMEOUT), proc.output()
 
         if leave == "q":
             os.write(master, b"q")
@@ -159,6 +161,10 @@ def test_keys_fly_the_reference_and_the_terminal_is_restored(leave, context, exe
             os.write(master, b"\x03")  # the terminal turns it into SIGINT
         else:
             os.kill(proc.pid, signal.SIGTERM)
+    # Its last word is the neutral reference: the rig does not fly on without it.
+    assert spin_until(executor, lambda: refs.last.pitch == 0.0, TIMEOUT)
+    r = refs.last
+    assert (r.pitch, r.elevation_rate, r.travel_rate, r.elevation) == (0, 0, 0, 0)
 
 
 def test_without_a_terminal_it_says_it_needs_one(processes):

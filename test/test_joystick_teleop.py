@@ -93,6 +93,17 @@ def test_releasing_the_dead_man_gives_the_neutral_reference(context, executor, p
     assert (r.pitch, r.elevation_rate, r.travel_rate, r.elevation) == (0, 0, 0, 0)
 
 
+def test_closing_in_reference_mode_sends_the_neutral_reference(context, executor, pilot):
+    teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1)
+    refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
+    send_until(executor, joy_pub, joy([0.5, 0.5], []), refs, lambda m: m.pitch != 0.0)
+    n = len(refs.messages)
+    teleop.close()  # what the runtime does on SIGINT, SIGTERM or its supervisor's death
+    assert spin_until(executor, lambda: len(refs.messages) > n, TIMEOUT)
+    r = refs.last
+    assert (r.pitch, r.elevation_rate, r.travel_rate, r.elevation) == (0, 0, 0, 0)
+
+
 def test_the_reference_is_stamped_now(context, executor, pilot):
     teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1)
     refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
@@ -169,10 +180,23 @@ def test_manual_mode_gives_0_v_before_any_joystick_speaks(context, executor, pil
     assert (volts.last.seq, volts.last.v_s, volts.last.v_d) == (0, 0.0, 0.0)
 
 
-def test_a_silent_joystick_gives_the_neutral_reference(context, executor, pilot):
-    teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1, joy_timeout=0.2)
+def test_a_silent_joystick_gives_the_neutral_reference_after_joy_timeout(
+        context, executor, pilot):
+    """joy_timeout 0.1 s (the default is 0.5): the neutral reference is stamped 0.1 s
+    after the last reference from the stick, plus at most the 50 ms watchdog period and
+    a margin; an ignored parameter would be 0.5 s late."""
+    timeout = 0.1
+    teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1,
+                                   joy_timeout=timeout)
     refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
     send_until(executor, joy_pub, joy([1.0, 1.0], []), refs, lambda m: m.elevation_rate > 0.4)
-    # No more /joy: within the timeout (and a margin for the 50 ms watchdog), neutral.
+    # No more /joy: neutral.
     assert spin_until(executor, lambda: refs.last.elevation_rate == 0.0, 2.0)
     assert (refs.last.pitch, refs.last.travel_rate, refs.last.elevation) == (0, 0, 0)
+    flown = [r for r in refs.messages if r.elevation_rate > 0.4]
+    neutral = refs.last
+    # Each /joy answered with a reference stamped on arrival: the last one stamps the
+    # last /joy; the neutral one is stamped when the watchdog saw the silence.
+    late = (io.stamp_to_nanoseconds(neutral.header.stamp)
+            - io.stamp_to_nanoseconds(flown[-1].header.stamp)) * 1e-9
+    assert timeout <= late <= timeout + 0.05 + 0.15, late

@@ -18,6 +18,7 @@ import pytest
 
 from heli_bag.bagio import read_bag
 from heli_common import topics
+from heli_control.safety import HOLD_SAMPLES
 
 from bagtools import unique_seqs
 
@@ -142,8 +143,8 @@ def test_the_students_law_on_the_students_estimator_flies_the_labs_steps(install
     assert series[topics.ESTIMATOR_STATUS].messages[-1].method == "differencing"
 
 
-def test_a_law_or_estimator_that_fails_gets_0_V_and_never_takes_a_node_down(installed,
-                                                                            tmp_path):
+def test_a_law_or_estimator_that_fails_gets_0_V_after_a_short_hold_and_no_node_goes_down(
+        installed, tmp_path):
     env, _ = installed
     (tmp_path / "flaky.py").write_text(textwrap.dedent(FLAKY))
     env = dict(env, PYTHONPATH=os.pathsep.join([str(tmp_path), env["PYTHONPATH"]]))
@@ -159,14 +160,19 @@ def test_a_law_or_estimator_that_fails_gets_0_V_and_never_takes_a_node_down(inst
     assert sorted(voltages) == unique_seqs(series[topics.MEASUREMENT].messages)
     failing = [(1.0, 1.2), (2.0, 2.2), (3.0, 3.2)]  # raises, NaN, estimator raises
 
-    def fails(k):
-        return any(a <= k * T < b for a, b in failing)
+    def failing_for(k):
+        """Samples the failure has lasted at sample k; None: no failure there."""
+        for a, b in failing:
+            if a <= k * T < b:
+                return k - min(j for j in voltages if a <= j * T < b)
+        return None
 
     for k, v in voltages.items():
-        if fails(k):
-            assert (v.v_s, v.v_d) == (0.0, 0.0), (k, v.v_s, v.v_d)
+        n = failing_for(k)
+        if n is None or n < HOLD_SAMPLES:
+            assert v.v_s > 3.0, (k, v.v_s)  # flying, again after each; held at first
         else:
-            assert v.v_s > 3.0, (k, v.v_s)  # flying again after each
+            assert (v.v_s, v.v_d) == (0.0, 0.0), (k, v.v_s, v.v_d)
     for k, x in estimates.items():
         assert math.isnan(x.elevation) == (3.0 <= k * T < 3.2), k
 

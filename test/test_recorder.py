@@ -104,14 +104,15 @@ def test_sigterm_at_500_hz_closes_the_bag_with_nothing_lost(tmp_path, processes,
     assert not gaps(unique_seqs(series["/heli/state_true"].messages))
 
 
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
 def test_sigkill_loses_at_most_the_last_second_and_the_bag_still_reads(tmp_path, processes,
-                                                                      context):
+                                                                      context, storage):
     from rosbags.rosbag2 import Reader
 
     from heli_bag import bagio
 
     bag = tmp_path / "bag"
-    rec, ol, sim = _realtime(processes, bag)
+    rec, ol, sim = _realtime(processes, bag, {"storage": storage})
     node, ex, col = _watch(context)
     try:
         assert spin_until(ex, lambda: len(col) > 1800, timeout=30), "sim did not run"
@@ -125,8 +126,10 @@ def test_sigkill_loses_at_most_the_last_second_and_the_bag_still_reads(tmp_path,
     # from the last checkpoint), unless the kill hit a checkpoint's few microseconds
     copy = tmp_path / "as_killed"
     shutil.copytree(bag, copy)
-    with open(next(copy.glob("*.mcap")), "rb") as f:
-        footer = bagio._mcap_footer_ok(f)
+    footer = True  # SQLite: its journal keeps the file whole
+    for mcap in copy.glob("*.mcap"):
+        with open(mcap, "rb") as f:
+            footer = bagio._mcap_footer_ok(f)
     if footer:
         with Reader(copy) as r:
             assert r.message_count > 0
@@ -150,7 +153,7 @@ def test_a_checkpointed_bag_cut_mid_chunk_reads_up_to_the_last_checkpoint(tmp_pa
     w.open()
     c = w.add_connection("/heli/measurement", "heli_msgs/msg/Measurement", typestore=ts)
     for k in range(1000):
-        w.write(c, k * 2_000_000, ts.serialize_cdr(M(H(T(0, k), ""), k, *[0.0] * 8),
+        w.write(c, k * 2_000_000, ts.serialize_cdr(M(H(T(0, k), ""), k, *[0.0] * 8, 1),
                                                    "heli_msgs/msg/Measurement"))
         if k % 250 == 249:
             w.checkpoint()
@@ -167,12 +170,14 @@ def test_a_checkpointed_bag_cut_mid_chunk_reads_up_to_the_last_checkpoint(tmp_pa
 def test_an_existing_output_is_refused_unless_overwrite_is_set(tmp_path, context):
     from rclpy.parameter import Parameter
 
+    from heli_bag import bagio
     from heli_common.runtime import NodeExit
     from heli_record.recorder import Recorder
 
     out = tmp_path / "bag"
-    out.mkdir()
-    (out / "metadata.yaml").write_text("old")
+    old = bagio.BagWriter(out, "sqlite3")
+    old.open()
+    old.close()
     with pytest.raises(NodeExit) as err:
         Recorder(context=context, parameter_overrides=[Parameter("output", value=str(out))])
     assert err.value.status == 2 and "overwrite" in err.value.message
@@ -180,14 +185,28 @@ def test_an_existing_output_is_refused_unless_overwrite_is_set(tmp_path, context
         Parameter("output", value=str(out)), Parameter("overwrite", value=True)])
     rec.close()
     rec.destroy_node()
-    assert (out / "metadata.yaml").read_text() != "old"
+    assert not (out / "bag.db3").exists() and (out / "bag.mcap").exists()  # replaced
+
+    def refused(path, says):
+        before = sorted((p.name, p.read_bytes()) for p in path.iterdir())
+        with pytest.raises(NodeExit, match=says):
+            Recorder(context=context, parameter_overrides=[
+                Parameter("output", value=str(path)), Parameter("overwrite", value=True)])
+        assert sorted((p.name, p.read_bytes()) for p in path.iterdir()) == before
+
     other = tmp_path / "notabag"
     other.mkdir()
     (other / "thesis.tex").write_text("precious")
-    with pytest.raises(NodeExit, match="not a bag"):
-        Recorder(context=context, parameter_overrides=[
-            Parameter("output", value=str(other)), Parameter("overwrite", value=True)])
-    assert (other / "thesis.tex").exists()
+    refused(other, "not a bag")
+    # A copy of config/: YAML files only, but no bag.
+    config = tmp_path / "config"
+    config.mkdir()
+    (config / "part3_lqr.yaml").write_text("controller:\n  ros__parameters: {}\n")
+    (config / "metadata.yaml").write_text("mine: true\n")
+    refused(config, "not a bag")
+    # A bag with something else beside it.
+    (out / "notes.yaml").write_text("the run went well\n")
+    refused(out, "also holds \\['notes.yaml'\\]")
 
 
 def test_a_new_heli_topic_is_found_and_recorded_with_receive_times(tmp_path, context, executor):
@@ -264,3 +283,145 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
     times = series["/heli/note"].times
     assert times == [k // RESTAMP_EVERY for k in range(40)]  # the stamp moves on
     assert series["/heli/note"].messages[0].data == "a"
+
+
+OLD_MEASUREMENT = """std_msgs/Header header
+uint64 seq
+float64 pitch
+float64 elevation
+float64 travel
+float64 pitch_rate
+float64 elevation_rate
+float64 travel_rate
+float64 v_f
+float64 v_b
+"""
+
+
+def test_two_runs_of_the_same_inputs_compare_equal_whatever_their_run_ids(tmp_path):
+    """heli_bag.compare (tools/compare_lockstep_runs.sh): the run id is drawn per run,
+    so it is not compared; a bag from before the field existed compares equal too; any
+    other field that differs is found at its message."""
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from heli_bag import bagio
+    from heli_bag.compare import compare_bags
+
+    old = get_typestore(Stores.ROS2_JAZZY)
+    old.register(get_types_from_msg(OLD_MEASUREMENT, "heli_msgs/msg/Measurement"))
+
+    def bag(name, run_id=None, pitch_at=None):
+        ts = bagio.project_typestore() if run_id is not None else old
+        M = ts.types["heli_msgs/msg/Measurement"]
+        H, T = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
+        w = bagio.BagWriter(tmp_path / name, "mcap")
+        w.open()
+        c = w.add_connection("/heli/measurement", "heli_msgs/msg/Measurement", typestore=ts)
+        for k in range(20):
+            fields = [0.1 * k, 0.0, 0.0, 0.0, 0.0, 0.0, 3.3, 3.3]
+            if k == pitch_at:
+                fields[0] += 1e-15
+            extra = [] if run_id is None else [run_id]
+            w.write(c, k * 2_000_000, ts.serialize_cdr(M(H(T(0, k), ""), k, *fields, *extra),
+                                                       "heli_msgs/msg/Measurement"))
+        w.close()
+        return tmp_path / name
+
+    a, b, before, off = bag("a", 1), bag("b", 2), bag("before"), bag("off", 1, pitch_at=7)
+    assert compare_bags(a, b) == [] and compare_bags(a, before) == []
+    [diff] = compare_bags(a, off)
+    assert diff.first_difference == 7
+    [diff] = compare_bags(a, b, ignore=())
+    assert diff.first_difference == 0
+
+
+@pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
+def test_a_checkpoint_is_on_the_disk_not_in_the_page_cache(tmp_path, monkeypatch, storage):
+    """A power loss costs what came since the last checkpoint, not the kernel's
+    writeback delay: each checkpoint fsyncs the storage file (MCAP here; SQLite's commit
+    does its own), the new metadata.yaml before its rename, and the directory after."""
+    from heli_bag import bagio
+
+    synced = []
+    real = os.fsync
+
+    def fsync(fd):
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real(fd)
+    monkeypatch.setattr(bagio.os, "fsync", fsync)
+    ts = bagio.project_typestore()
+    M, H, T = (ts.types[t] for t in ("heli_msgs/msg/Measurement", "std_msgs/msg/Header",
+                                     "builtin_interfaces/msg/Time"))
+    bag = tmp_path / "bag"
+    w = bagio.BagWriter(bag, storage)
+    w.open()
+    c = w.add_connection("/heli/measurement", "heli_msgs/msg/Measurement", typestore=ts)
+    w.write(c, 0, ts.serialize_cdr(M(H(T(0, 0), ""), 0, *[0.0] * 8, 1),
+                                   "heli_msgs/msg/Measurement"))
+    synced.clear()
+    w.checkpoint()
+    names = [Path(p).name for p in synced]
+    expected = (["bag.mcap"] if storage == "mcap" else []) + ["metadata.yaml.tmp", "bag"]
+    assert names == expected, synced
+    assert synced[-1] == str(bag)
+    w.close()
+
+
+@pytest.mark.parametrize("damage", ["missing", "empty", "cut"])
+def test_a_missing_empty_or_cut_metadata_yaml_is_rebuilt_from_the_storage_file(
+        tmp_path, damage):
+    from heli_bag import bagio
+
+    ts = bagio.project_typestore()
+    M, H, T = (ts.types[t] for t in ("heli_msgs/msg/Measurement", "std_msgs/msg/Header",
+                                     "builtin_interfaces/msg/Time"))
+    bag = tmp_path / "bag"
+    w = bagio.BagWriter(bag, "mcap")
+    w.open()
+    c = w.add_connection("/heli/measurement", "heli_msgs/msg/Measurement", typestore=ts)
+    for k in range(100):
+        w.write(c, k * 2_000_000, ts.serialize_cdr(M(H(T(0, k), ""), k, *[0.0] * 8, 1),
+                                                   "heli_msgs/msg/Measurement"))
+    w.close()
+    meta = bag / "metadata.yaml"
+    text = meta.read_text()
+    if damage == "missing":
+        meta.unlink()
+    else:  # a power loss before the data reached the disk, or in the middle of it
+        meta.write_text("" if damage == "empty" else text[:len(text) // 2])
+    series, notes = bagio.read_bag(bag)
+    assert [m.seq for m in series["/heli/measurement"].messages] == list(range(100))
+    assert notes == [f"metadata.yaml {'cut or unreadable' if damage == 'cut' else damage}; "
+                     "rebuilt from bag.mcap"]
+    assert bagio.repair(bag) == []  # whole again
+
+
+def test_the_checkpoint_period_is_the_one_set(tmp_path, context, executor, monkeypatch):
+    """checkpoint_period 0.2 s (the default is 1 s): the bag is made durable every
+    0.2 s of the wall clock; an ignored parameter would checkpoint once a second."""
+    import statistics
+
+    from rclpy.parameter import Parameter
+
+    from heli_record.recorder import Recorder
+    from heli_record.recording import Recording
+
+    times: list[float] = []
+    real = Recording.checkpoint
+
+    def checkpoint(self):
+        times.append(time.monotonic())
+        real(self)
+    monkeypatch.setattr(Recording, "checkpoint", checkpoint)
+    rec = Recorder(context=context, parameter_overrides=[
+        Parameter("output", value=str(tmp_path / "bag")),
+        Parameter("checkpoint_period", value=0.2)])
+    executor.add_node(rec)
+    try:
+        assert spin_until(executor, lambda: len(times) >= 6, 10)
+    finally:
+        executor.remove_node(rec)
+        rec.close()
+        rec.destroy_node()
+    gaps_s = [b - a for a, b in zip(times, times[1:])]
+    assert 0.15 <= statistics.median(gaps_s) <= 0.3, gaps_s

@@ -20,6 +20,7 @@ from heli_plant.simulator import Simulator
 from graph import Collector, spin_until
 
 RIG = load_rig()
+DT = RIG.params.sample_time
 
 
 class Answerer:
@@ -35,7 +36,7 @@ class Answerer:
     def answer(self, m):
         self.measurements.append(m)
         v_s, v_d = self.law(m)
-        out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d)
+        out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d, run_id=m.run_id)
         out.header.stamp = m.header.stamp
         self.pub.publish(out)
 
@@ -113,7 +114,10 @@ def test_realtime_watchdog_cuts_the_motors_and_commands_resume(context, executor
     executor.add_node(node)
 
     def command(v_s=7.0, v_d=0.0):
-        pub.publish(Voltages(seq=0, v_s=v_s, v_d=v_d))
+        """Answer the newest sample: the simulator takes no other."""
+        if meas.last is not None:
+            pub.publish(Voltages(seq=meas.last.seq, run_id=meas.last.run_id, v_s=v_s,
+                                 v_d=v_d))
 
     # Commands at 100 Hz: they are applied.
     deadline = time.monotonic() + 10
@@ -121,16 +125,75 @@ def test_realtime_watchdog_cuts_the_motors_and_commands_resume(context, executor
         command()
         spin_until(executor, lambda: False, timeout=0.01)
     assert meas.last.v_f == 3.5
-    # Silence: within command_timeout (plus a sample) both motors are at 0 V.
-    t0 = time.monotonic()
+    # Silence: both motors at 0 V (how soon: the test above, by the samples' stamps).
     assert spin_until(executor, lambda: meas.last.v_f == 0.0 and meas.last.v_b == 0.0, 5)
-    assert time.monotonic() - t0 < 0.05 + 0.5  # generous: a loaded 2-core machine
     # Commands again: followed again.
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline and meas.last.v_f != 3.5:
         command()
         spin_until(executor, lambda: False, timeout=0.01)
     assert meas.last.v_f == 3.5
+
+
+def test_the_command_timeout_fires_after_its_own_value_by_the_sample_stamps(context, executor):
+    """command_timeout 0.03 s (the default is 0.1): the first 0 V sample is stamped
+    0.03 s after the sample the last command answered, within a sample before and the
+    answer's round trip after; an ignored parameter (0.1 s) is far outside."""
+    timeout = 0.03
+    sim = Simulator(context=context, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("command_timeout", value=timeout)])
+    node = rclpy.create_node("tester", context=context)
+    pub = node.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
+    seen, answered, on = [], [], [True]
+
+    def answer(m):
+        seen.append(m)
+        if on[0]:
+            pub.publish(Voltages(seq=m.seq, run_id=m.run_id, v_s=7.0, v_d=0.0))
+            answered.append(m)
+    node.create_subscription(Measurement, io.MEASUREMENT, answer, io.CONTROL_QOS)
+    executor.add_node(sim)
+    executor.add_node(node)
+    assert spin_until(executor, lambda: sum(m.v_f == 3.5 for m in seen) > 200, 20)
+    on[0] = False
+    n = len(seen)
+    assert spin_until(executor, lambda: any(m.v_f == 0.0 for m in seen[n:]), 5)
+    last = answered[-1]
+    first_off = next(m for m in seen if m.seq > last.seq and m.v_f == 0.0)
+    reaction = (io.stamp_to_nanoseconds(first_off.header.stamp)
+                - io.stamp_to_nanoseconds(last.header.stamp)) * 1e-9
+    assert timeout - 2 * DT <= reaction <= timeout + 0.04, reaction
+
+
+def test_in_realtime_only_fresh_commands_of_its_own_run_drive_the_rig(context, executor):
+    """The simulator takes a command only if it carries its run id and answers one of
+    its samples of the last command_timeout: a late queue or another graph's
+    controller (another run id) never powers the motors; its own fresh ones do."""
+    sim = Simulator(context=context, parameter_overrides=[
+        Parameter("mode", value="realtime"), Parameter("command_timeout", value=0.05)])
+    node = rclpy.create_node("tester", context=context)
+    pub = node.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
+    seen = []
+    address = {"late": 0, "run": 0}
+
+    def answer(m):
+        seen.append(m)
+        pub.publish(Voltages(seq=max(0, m.seq - address["late"]),
+                             run_id=m.run_id ^ address["run"], v_s=7.0, v_d=0.0))
+    node.create_subscription(Measurement, io.MEASUREMENT, answer, io.CONTROL_QOS)
+    executor.add_node(sim)
+    executor.add_node(node)
+    assert spin_until(executor, lambda: seen and seen[-1].v_f == 3.5, 10)
+    assert seen[-1].run_id == sim.run_id != 0
+    for late, run, kind in ((50, 0, "stale"), (0, 1, "foreign")):
+        # 50 samples (0.1 s) late, or fresh but of another run: not taken.
+        address.update(late=late, run=run)
+        n = len(seen)
+        assert spin_until(executor, lambda n=n: len(seen) > n + 100, 10)
+        assert all(m.v_f == 0.0 for m in seen[-50:]), kind
+        address.update(late=0, run=0)
+        assert spin_until(executor, lambda: seen[-1].v_f == 3.5, 5), kind
+    assert sim.loop.stale > 50 and sim.loop.foreign > 50
 
 
 @pytest.fixture

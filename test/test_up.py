@@ -223,6 +223,7 @@ heli_scenario:
 bridge:
   ros__parameters:
     board_type: emulated
+    board_watchdog: 1.0
     emulated.record: {record}
 open_loop:
   ros__parameters:

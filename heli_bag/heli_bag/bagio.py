@@ -8,18 +8,22 @@ which no reader opens the file, only at close; the SQLite3 writer commits only a
 close; metadata.yaml, which the directory reader needs, is written last. BagWriter
 adds `checkpoint()`, which the recorder calls every checkpoint_period (1 s):
 - MCAP: the pending chunk is written, then a complete summary and footer after it,
-  and the file flushed; the next chunk overwrites that summary (the file is one
-  ordinary MCAP file, with chunks and a summary, at every checkpoint);
-- SQLite3: the transaction is committed (SQLite's journal keeps the file whole);
-- metadata.yaml is rewritten (temporary file, then rename) with the counts so far.
-So a kill loses at most what came since the last checkpoint. A kill in the few
-microseconds while a checkpoint writes an MCAP file leaves a file with no footer;
-`repair()` (run by `read_bag`) cuts it after the last complete chunk and appends a
-footer, and rebuilds metadata.yaml from the file when it is missing.
+  and the file flushed and fsync'd; the next chunk overwrites that summary (the file
+  is one ordinary MCAP file, with chunks and a summary, at every checkpoint);
+- SQLite3: the transaction is committed (synchronous=FULL: SQLite fsyncs the file and
+  its journal keeps it whole);
+- metadata.yaml is rewritten (temporary file fsync'd, then renamed, then the
+  directory fsync'd) with the counts so far.
+So a kill, or a power loss, loses at most what came since the last checkpoint (not
+the kernel's writeback delay). A kill in the few microseconds while a checkpoint
+writes an MCAP file leaves a file with no footer; `repair()` (run by `read_bag`) cuts
+it after the last complete chunk and appends a footer, and rebuilds metadata.yaml
+from the storage file when it is missing, empty or cut.
 """
 
 from __future__ import annotations
 
+import os
 import shutil
 import struct
 from collections.abc import Callable, Iterable, Iterator
@@ -131,10 +135,12 @@ class CheckpointMcapWriter(McapWriter):
         if self._checkpointed and not self.chunk.bio.tell():
             return  # nothing new since the last checkpoint
         self._finish(version, metadata)
+        os.fsync(self.bio.fileno())
         self._checkpointed = True
 
     def close(self, version: int, metadata: str) -> None:
         self._finish(version, metadata)
+        os.fsync(self.bio.fileno())
         self.bio.close()
 
     def _finish(self, version: int, metadata: str) -> None:
@@ -152,7 +158,12 @@ class CheckpointMcapWriter(McapWriter):
 
 
 class CheckpointSqlite3Writer(Sqlite3Writer):
-    """rosbags' SQLite3 storage plus checkpoint(): commit what was written."""
+    """rosbags' SQLite3 storage plus checkpoint(): commit what was written, durably
+    (synchronous=FULL, SQLite's default, set so that it stays so)."""
+
+    def __init__(self, path, compression):
+        super().__init__(path, compression)
+        self.conn.execute("PRAGMA synchronous=FULL")
 
     def checkpoint(self, version: int, metadata: str) -> None:
         self.conn.commit()
@@ -190,7 +201,7 @@ class BagWriter(Writer):
         assert self.storage is not None
         meta = self.metadata()
         self.storage.checkpoint(self.version, _yaml(meta["rosbag2_bagfile_information"]).strip())
-        _write_atomic(self.metapath, _yaml(meta))
+        _write_atomic(self.metapath, _yaml(meta))  # and the directory: the new file's entry
 
     def metadata(self) -> dict:
         duration = max(0, self.max_timestamp - self.min_timestamp)
@@ -205,19 +216,51 @@ class BagWriter(Writer):
         _write_atomic(self.metapath, _yaml(self.metadata()))
 
 
+#: What metadata.yaml cut short (a kill or power loss mid-write) lacks.
+REQUIRED_METADATA = {"storage_identifier", "relative_file_paths", "topics_with_message_count",
+                     "files"}
+
+
+def _metadata_files(bag: Path) -> list[str] | None:
+    """The storage files bag/metadata.yaml names; None when it is missing, empty, cut
+    or not rosbag2 metadata."""
+    import yaml
+
+    try:
+        info = yaml.safe_load((bag / "metadata.yaml").read_text("utf8"))
+    except (OSError, UnicodeDecodeError, yaml.YAMLError):
+        return None
+    info = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
+    if not (isinstance(info, dict) and REQUIRED_METADATA <= info.keys()):
+        return None
+    files = info["relative_file_paths"]
+    if not (isinstance(files, list) and files and all(isinstance(f, str) for f in files)):
+        return None
+    return files
+
+
 def remove_bag(path: Path) -> None:
-    """Delete an existing bag: a directory holding only bag files (.mcap, .db3, .yaml,
-    .tmp, SQLite's journals). Anything else raises BagError and stays untouched."""
+    """Delete an existing bag: a directory whose metadata.yaml names exactly the
+    storage files in it (besides it: its temporary copy, SQLite's journals of those
+    files). Anything else raises BagError and stays untouched."""
     path = Path(path)
     if not path.is_dir():
         raise BagError(f"{str(path)!r} exists and is not a bag directory; not deleting it")
-    entries = list(path.iterdir())
-    bag_like = all(e.is_file() and (e.suffix in (".mcap", ".db3", ".tmp", ".yaml")
-                                    or e.name.endswith(("-journal", "-wal", "-shm")))
-                   for e in entries)
-    if not bag_like:
-        raise BagError(f"{str(path)!r} exists and is not a bag "
-                       f"(holds {sorted(e.name for e in entries)[:5]}); not deleting it")
+    entries = sorted(e.name for e in path.iterdir())
+    files = _metadata_files(path)
+    if files is None:
+        raise BagError(f"{str(path)!r} exists and is not a bag (no readable rosbag2 "
+                       f"metadata.yaml; holds {entries[:5]}); not deleting it")
+    named = set(files) | {"metadata.yaml"}
+    allowed = named | {"metadata.yaml.tmp"} | {
+        f + j for f in files if f.endswith(".db3") for j in ("-journal", "-wal", "-shm")}
+    others = [e for e in entries if e not in allowed or not (path / e).is_file()]
+    missing = sorted(named - set(entries))
+    if others or missing:
+        raise BagError(f"{str(path)!r} exists and is not a bag its metadata.yaml describes ("
+                       + (f"also holds {others[:5]}" if others else "")
+                       + ("; " if others and missing else "")
+                       + (f"lacks {missing}" if missing else "") + "); not deleting it")
     shutil.rmtree(path)
 
 
@@ -259,9 +302,23 @@ def _yaml(data) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
+    """path holds text, durably: the old text or the new one after a kill or a power
+    loss (a temporary file fsync'd, renamed over path, the directory fsync'd)."""
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(text, "utf8")
+    with open(tmp, "w", encoding="utf8") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
     tmp.replace(path)
+    _fsync_directory(path.parent)
+
+
+def _fsync_directory(path: Path) -> None:
+    fd = os.open(path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
 
 
 # -- repair -------------------------------------------------------------------------------
@@ -316,12 +373,16 @@ def repair(bag: Path) -> list[str]:
         if repair_mcap(m):
             done.append(f"{m.name}: no footer (writer killed); cut after the last "
                         "complete chunk")
-    if not (bag / "metadata.yaml").exists():
+    meta = bag / "metadata.yaml"
+    named = _metadata_files(bag)
+    if named is None or not all((bag / f).is_file() for f in named):
         files = mcaps or sorted(bag.glob("*.db3"))
         if not files:
-            raise BagError(f"{bag}: neither metadata.yaml nor a .mcap/.db3 file")
+            raise BagError(f"{bag}: neither a readable metadata.yaml nor a .mcap/.db3 file")
+        why = ("missing" if not meta.exists() else "empty" if meta.stat().st_size == 0
+               else "cut or unreadable" if named is None else "naming files not there")
         _rebuild_metadata(bag, files[0])
-        done.append(f"metadata.yaml missing; rebuilt from {files[0].name}")
+        done.append(f"metadata.yaml {why}; rebuilt from {files[0].name}")
     return done
 
 

@@ -1,17 +1,24 @@
 """Two bags compared message by message: the same topics, and on each the same messages
-(serialized CDR bytes, so floats are compared bit for bit) in the same order.
+in the same order: the same serialized CDR bytes, or else the same fields (floats bit
+for bit) but those ignored.
 
 Receive stamps are the recorder's, not the run's, and differ between two identical runs;
 so are lockstep repeats (a sample re-sent because its answer was late, answered again
-with the same bytes): consecutive identical messages on a topic count once.
+with the same bytes): consecutive identical messages on a topic count once. The run id
+(`run_id`, heli_common.runs) is drawn per run, so two runs of the same inputs differ in
+it and nothing else: it is ignored by default, and a bag recorded before the field
+existed compares equal to one with it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import struct
 from dataclasses import dataclass
 from pathlib import Path
 
-from heli_bag.bagio import iter_raw
+#: Fields ignored by default: the run id differs between any two runs.
+IGNORED = ("run_id",)
 
 
 @dataclass(frozen=True)
@@ -30,27 +37,71 @@ class TopicDifference:
         return f"{self.topic}: {self.count_a} vs {self.count_b} messages{at}"
 
 
+@dataclass
+class _Topic:
+    msgtype: str
+    messages: list[bytes]
+
+
+def _read(path: str | Path, skip: tuple[str, ...]):
+    """({topic: _Topic} in time order, consecutive repeats collapsed; the bag's
+    typestore)."""
+    from rosbags.rosbag2 import Reader
+
+    from heli_bag.bagio import bag_typestore
+
+    out: dict[str, _Topic] = {}
+    with Reader(Path(path)) as reader:
+        typestore = bag_typestore(reader.connections)
+        for conn, _t, raw in reader.messages():
+            if conn.topic in skip:
+                continue
+            data = bytes(raw)
+            topic = out.setdefault(conn.topic, _Topic(conn.msgtype, []))
+            if not topic.messages or topic.messages[-1] != data:
+                topic.messages.append(data)
+    return out, typestore
+
+
 def messages_by_topic(path: str | Path, skip: tuple[str, ...] = ()) -> dict[str, list[bytes]]:
     """{topic: [CDR bytes, ...]} of a bag in time order, consecutive repeats collapsed."""
-    out: dict[str, list[bytes]] = {}
-    for topic, _t, raw in iter_raw(path):
-        if topic in skip:
-            continue
-        data = bytes(raw)
-        messages = out.setdefault(topic, [])
-        if not messages or messages[-1] != data:
-            messages.append(data)
-    return out
+    topics, _ = _read(path, skip)
+    return {name: t.messages for name, t in topics.items()}
 
 
-def compare_bags(a: str | Path, b: str | Path, skip: tuple[str, ...] = ()
-                 ) -> list[TopicDifference]:
-    """The topics on which bags a and b differ (empty: the same messages)."""
-    A, B = messages_by_topic(a, skip), messages_by_topic(b, skip)
+def _fields(value, ignore: tuple[str, ...]):
+    """A decoded message as nested tuples of its fields but the ignored ones, each
+    float as its bits (NaN equal to the same NaN, -0.0 not equal to 0.0)."""
+    if isinstance(value, float):
+        return struct.pack("<d", value)
+    if dataclasses.is_dataclass(value):
+        return tuple((f.name, _fields(getattr(value, f.name), ignore))
+                     for f in dataclasses.fields(value) if f.name not in ignore)
+    if isinstance(value, (list, tuple)):
+        return tuple(_fields(v, ignore) for v in value)
+    if hasattr(value, "tolist"):  # numpy arrays of numbers
+        return _fields(value.tolist(), ignore)
+    return value
+
+
+def compare_bags(a: str | Path, b: str | Path, skip: tuple[str, ...] = (),
+                 ignore: tuple[str, ...] = IGNORED) -> list[TopicDifference]:
+    """The topics on which bags a and b differ (empty: the same messages), fields
+    named in ignore not compared."""
+    A, store_a = _read(a, skip)
+    B, store_b = _read(b, skip)
     out = []
     for topic in sorted(set(A) | set(B)):
-        x, y = A.get(topic, []), B.get(topic, [])
-        first = next((i for i, (p, q) in enumerate(zip(x, y)) if p != q), None)
-        if first is not None or len(x) != len(y):
-            out.append(TopicDifference(topic, len(x), len(y), first))
+        x = A.get(topic, _Topic("", []))
+        y = B.get(topic, _Topic("", []))
+        first = None
+        for i, (p, q) in enumerate(zip(x.messages, y.messages)):
+            if p == q:
+                continue
+            if _fields(store_a.deserialize_cdr(p, x.msgtype), ignore) != _fields(
+                    store_b.deserialize_cdr(q, y.msgtype), ignore):
+                first = i
+                break
+        if first is not None or len(x.messages) != len(y.messages):
+            out.append(TopicDifference(topic, len(x.messages), len(y.messages), first))
     return out

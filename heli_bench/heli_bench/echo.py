@@ -2,15 +2,19 @@
 
 For benchmarks and tests of the plant's loop (not a lab controller): v_s = V_s* plus
 an optional elevation-rate damping, v_d = -gain_pitch * pitch - gain_rate * pitch_rate.
-Deterministic in the measurement, so two lockstep runs give the same bag.
+Deterministic in the measurement, so two lockstep runs give the same bag. It answers
+one run (heli_common.runs): the run_id given, else the first heard.
 """
 
 from __future__ import annotations
+
+import time
 
 from rclpy.node import Node
 
 from heli_common import interfaces as io
 from heli_common.parameters import descriptor
+from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import StopFlag, main_for
 from heli_msgs.msg import Measurement, Voltages
 from heli_plant.model import load_rig
@@ -27,13 +31,17 @@ class Echo(Node):
         self.v_s = float(self.get_parameter("v_s").value)
         self.kp = float(self.get_parameter("gain_pitch").value)
         self.kd = float(self.get_parameter("gain_rate").value)
+        self.run = RunFollower(declare_run_id(self, "answers"))
         self._out = Voltages()
         self.pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
         self.sub = self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement,
                                             io.CONTROL_QOS)
 
     def _on_measurement(self, m: Measurement) -> None:
+        if self.run.follow(m.run_id, time.monotonic()) is Follow.FOREIGN:
+            return
         out = self._out
+        out.run_id = m.run_id
         out.header.stamp = m.header.stamp
         out.seq = m.seq
         out.v_s = self.v_s

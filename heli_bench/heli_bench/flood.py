@@ -18,6 +18,10 @@ from collections.abc import Callable
 
 RATE_HZ = 500.0
 FLOOD_RATE = 10 * 500  # commands per second
+#: The simulator's command_timeout here, s: the flood answers the newest sample it has
+#: seen, which lags on a loaded machine; an answer older than command_timeout is
+#: rightly dropped as stale (heli_plant.safety.FreshCommands).
+COMMAND_TIMEOUT = 2.0
 CODES = 3000 * 8
 SECONDS = 20.0
 
@@ -51,18 +55,21 @@ def applied(taken: list[tuple[int, int]], sent: list[int]) -> list[tuple[int, in
 
 
 def flood(publisher, msg, seconds: float, spin: Callable[[], None],
+          newest: Callable[[], object],
           each_second: Callable[[float], None] | None = None) -> list[int]:
     """Publish command after command at FLOOD_RATE for `seconds`, each when it is due
     (no bursts saved up), calling spin() between; returns each one's send time (ns, the
-    samples' clock)."""
+    samples' clock). Each answers newest(), the newest measurement seen (its seq and
+    run id), as a controller would: the plant takes no other."""
     sent: list[int] = []
     t0 = time.monotonic()
     next_second = t0
     while (now := time.monotonic()) - t0 < seconds:
         due = int((now - t0) * FLOOD_RATE)
         while len(sent) < due:
-            msg.seq = len(sent)
-            msg.v_s, msg.v_d = command(msg.seq)
+            m = newest()
+            msg.seq, msg.run_id = m.seq, m.run_id
+            msg.v_s, msg.v_d = command(len(sent))
             publisher.publish(msg)
             sent.append(time.time_ns())
         if each_second is not None and now >= next_second:
@@ -97,7 +104,7 @@ def run(seconds: float = SECONDS) -> dict:
         ex = EventsExecutor(context=ctx)
         ex.add_node(node)
         sim = processes.start_node("heli_plant", "sim", params={
-            "mode": "realtime", "rate_hz": RATE_HZ,
+            "mode": "realtime", "rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT,
             "initial_state": [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]})
         try:
             deadline = time.monotonic() + 30.0
@@ -105,9 +112,10 @@ def run(seconds: float = SECONDS) -> dict:
                 if time.monotonic() > deadline or sim.poll() is not None:
                     raise RuntimeError(f"the simulator did not start:\n{sim.output()}")
                 ex.spin_once(timeout_sec=0.05)
-            measurements.clear()
+            del measurements[:-1]  # the newest stays: the first command answers it
             t0 = time.monotonic()
-            sent = flood(pub, Voltages(), seconds, lambda: ex.spin_once(timeout_sec=0.0001))
+            sent = flood(pub, Voltages(), seconds, lambda: ex.spin_once(timeout_sec=0.0001),
+                         lambda: measurements[-1])
             wall = time.monotonic() - t0
         finally:
             processes.stop([sim])

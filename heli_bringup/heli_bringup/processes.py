@@ -18,6 +18,7 @@ from typing import TextIO
 
 from heli_common.command_line import ros_args
 from heli_common.entry import SUPERVISOR_ENV
+from heli_common.runs import RUN_ENV, supervisor_run_id
 
 
 class ExecutableNotFound(LookupError):
@@ -88,10 +89,13 @@ def start(name: str, argv: Sequence[str], env: dict | None = None,
     The process is supervised: it is told this process's PID (HELI_SUPERVISOR_PID),
     and a heli executable then stops when this process dies, however it dies
     (heli_common.entry). The kernel ties that to the thread that starts it: start
-    processes from a thread that lives as long as they should (the main thread)."""
+    processes from a thread that lives as long as they should (the main thread).
+    It is of this supervisor's run: HELI_RUN_ID, unless env names one
+    (heli_common.runs)."""
     command = list(argv)
     env = dict(os.environ if env is None else env)
     env[SUPERVISOR_ENV] = str(os.getpid())
+    env.setdefault(RUN_ENV, str(supervisor_run_id()))
     if cpus:
         command = [sys.executable, "-c", _ON_CPUS, ",".join(map(str, sorted(cpus))), *command]
     popen = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,

@@ -27,6 +27,9 @@ from rclpy.signals import SignalHandlerOptions
 RCLError = _rclpy.RCLError
 
 EXECUTORS = ("events", "single_threaded")
+#: Discovery ranges that keep a node to this machine (ROS_AUTOMATIC_DISCOVERY_RANGE);
+#: heli_common.entry sets LOCALHOST unless the user chose one.
+LOCAL_RANGES = ("LOCALHOST", "OFF")
 #: How often the spin loop looks at the stop flag, s.
 SPIN_TIMEOUT = 0.05
 
@@ -132,6 +135,7 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
                 raise NodeExit(2, f"refused parameter: {' '.join(str(err).split())}") from None
             nodes.append(node)
             executor.add_node(node)
+            say_where(node, context)
         spin_until_stopped(executor, stop, context)
         if stop.exit is not None:
             raise stop.exit
@@ -156,6 +160,31 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
             executor.shutdown(timeout_sec=1.0)
         rclpy.try_shutdown(context=context)
     return status
+
+
+def discovery(context: Context, environ=os.environ) -> tuple[int, str]:
+    """(ROS domain, discovery range) a node of context runs on; the range as
+    ROS_AUTOMATIC_DISCOVERY_RANGE names it (unset: SYSTEM_DEFAULT, the middleware's,
+    which reaches the subnet)."""
+    return (context.get_domain_id(),
+            environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") or "SYSTEM_DEFAULT")
+
+
+def say_where(node: Node, context: Context, environ=os.environ) -> None:
+    """The node says which ROS domain and discovery range it runs on. A node whose
+    class sets WARN_WIDE_DISCOVERY (the bridge: its topics drive the rig) warns when
+    the range reaches beyond this machine."""
+    domain, reach = discovery(context, environ)
+    peers = environ.get("ROS_STATIC_PEERS", "")
+    where = (f"ROS domain {domain}, discovery {reach}"
+             + (f", static peers {peers}" if peers else ""))
+    log = node.get_logger()
+    if getattr(node, "WARN_WIDE_DISCOVERY", False) and (reach not in LOCAL_RANGES or peers):
+        log.warn(f"{where}: beyond this machine! Any host that reaches it on ROS domain "
+                 f"{domain} can publish /heli/voltages and set its live parameters. Fly "
+                 "the rig with ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (heli's default)")
+    else:
+        log.info(where)
 
 
 def _unreadable_params_file(args: Sequence[str]) -> str | None:

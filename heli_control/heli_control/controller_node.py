@@ -4,13 +4,15 @@ with a user's own law (`law: package.module:Class`, docs/your-own-controller.md)
 
 Thin shell: the gains come from heli_control.design, the per-sample law from
 heli_control.laws (or the user's), the references from heli_control.schedule, the safe
-output from heli_control.safety, the seq rule from heli_common.sequence. Parameter
+output from heli_control.safety, the seq rule from heli_common.sequence, the run it
+answers from heli_common.runs (samples and references of another run are not taken). Parameter
 changes are designed and checked in the on-set callback, swapped in whole in the
 post-set callback (between two samples), and announced on /heli/controller/status.
 """
 
 from __future__ import annotations
 
+import math
 import time
 
 from rclpy.node import Node
@@ -19,6 +21,7 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, positive, refused
 from heli_common.plugins import PluginError
+from heli_common.runs import Follow, RunFollower, declare_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_common.sequence import Arrival, SeqRule, resync_message
 from heli_control.design import STATE_SOURCES, ControllerConfig, design_controller
@@ -31,7 +34,7 @@ from heli_control.parameters import (
     declare_controller_parameters,
     declare_gain_parameters,
 )
-from heli_control.safety import SAFE_OUTPUT, EstimateWatch, SafeLaw
+from heli_control.safety import SAFE_OUTPUT, EstimateWatch, ReferenceAge, SafeLaw, StateBounds
 from heli_control.schedule import ReferenceSchedule
 from heli_msgs.msg import ControllerStatus, Measurement, Reference, State, Voltages
 from heli_plant.rig_parameter import declare_rig
@@ -49,7 +52,10 @@ class Controller(Node):
                               f"{list(STATE_SOURCES)}")
         self.estimate_timeout_ns = int(round(
             float(self.get_parameter("estimate_timeout").value) * 1e9))
+        self.reference_age = ReferenceAge(int(round(
+            float(self.get_parameter("reference_timeout").value) * 1e9)))
         self.law_spec = self.get_parameter("law").value
+        self.run = RunFollower(declare_run_id(self, "answers"))
         self.config = self.design = None
         if self.law_spec:  # the gain parameters belong to the built-in law: not declared
             try:
@@ -65,14 +71,19 @@ class Controller(Node):
             except ParameterError as err:
                 raise NodeExit(2, f"refused configuration: {err}") from None
             self.law = Law(gains_for(self.design))
-        self.guard = SafeLaw(self.law, self.rig.params.v_max, law_saturates=not self.law_spec)
+        self.guard = SafeLaw(self.law, self.rig.params.v_max, law_saturates=not self.law_spec,
+                             bounds=StateBounds.of_rig(
+                                 self.rig, float(self.get_parameter("state_margin").value),
+                                 float(self.get_parameter("max_rate").value)))
         self._pending: tuple | None = None  # (params, config, design) checked, not yet in force
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
 
         self.references = ReferenceSchedule()
         self.seq = SeqRule()
-        self._out = Voltages()
+        self._out = Voltages(run_id=self.run.run or 0)
+        self._safe = Voltages(run_id=self.run.run or 0)  # v_s = v_d = 0
+        self.foreign_references = 0
         self.samples = 0
         self.saturated_samples = 0
         self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
@@ -84,7 +95,6 @@ class Controller(Node):
                                      io.CONTROL_QOS)
         else:
             self.watch = EstimateWatch(self.estimate_timeout_ns)
-            self._safe = Voltages()  # v_s = v_d = 0
             self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement_seq,
                                      io.CONTROL_QOS)
             self.create_subscription(State, io.STATE_ESTIMATE, self._on_estimate,
@@ -113,6 +123,8 @@ class Controller(Node):
 
     def _take_parameters(self, params: list[Parameter]) -> None:
         for p in params:
+            if p.name == "reference_timeout":
+                self.reference_age.timeout_ns = int(round(float(p.value) * 1e9))
             if p.name == "estimate_timeout":
                 self.estimate_timeout_ns = int(round(float(p.value) * 1e9))
                 if self.state_source == "estimate":
@@ -166,8 +178,50 @@ class Controller(Node):
     # -- samples ------------------------------------------------------------------------
 
     def _on_reference(self, msg: Reference) -> None:
-        self.references.add(io.stamp_to_nanoseconds(msg.header.stamp),
-                            (msg.pitch, msg.elevation_rate, msg.travel_rate, msg.elevation))
+        if msg.run_id and self.run.run is not None and msg.run_id != self.run.run:
+            self.foreign_references += 1
+            self.get_logger().warn(
+                f"dropped a reference for run {run_text(msg.run_id)}: this controller "
+                f"answers run {run_text(self.run.run)} ({self.foreign_references} so far); "
+                "another graph on this ROS domain?", throttle_duration_sec=1.0)
+            return
+        r = (msg.pitch, msg.elevation_rate, msg.travel_rate, msg.elevation)
+        if not all(map(math.isfinite, r)):
+            self.get_logger().warn(
+                f"dropped a reference with pitch={msg.pitch}, elevation_rate="
+                f"{msg.elevation_rate}, travel_rate={msg.travel_rate}, elevation="
+                f"{msg.elevation}: not finite; the one in force stays",
+                throttle_duration_sec=1.0)
+            return
+        self.references.add(io.stamp_to_nanoseconds(msg.header.stamp), r)
+
+    def _reference_at(self, seq: int, t_ns: int):
+        """r(t_ns), or the neutral one when it is too old (heli_control.safety)."""
+        r = self.reference_age.check(self.references.at(t_ns), self.references.in_force_ns,
+                                     t_ns)
+        if self.reference_age.changed and self.reference_age.too_old:
+            self.get_logger().warn(f"sample {seq}: {self.reference_age.message}")
+        elif self.reference_age.changed:
+            self.get_logger().info(f"sample {seq}: a fresh reference, following it again")
+        return r
+
+    def _of_run(self, run_id: int) -> bool:
+        """Whether a sample of run run_id is answered: the run followed (a new one
+        after the followed one went silent starts over); another's is counted, told."""
+        follow = self.run.follow(run_id, time.monotonic())
+        if follow is Follow.SAME:
+            return True
+        log = self.get_logger()
+        if follow is Follow.FOREIGN:
+            log.warn(self.run.foreign_message("samples"), throttle_duration_sec=1.0)
+            return False
+        log.info(self.run.new_run_message())
+        self._out.run_id = self._safe.run_id = run_id
+        if self.run.previous is not None:
+            self.restart()
+            if self.state_source == "estimate":
+                self.watch = EstimateWatch(self.estimate_timeout_ns)
+        return True
 
     def _is_new(self, seq: int) -> bool:
         """The seq rule: a repeat re-sends the cached answer; a restarted simulator, or
@@ -196,14 +250,22 @@ class Controller(Node):
         t_ns = stamp.sec * 1_000_000_000 + stamp.nanosec
         guard = self.guard
         failing, failures = guard.failing, guard.failures
-        v_s, v_d = guard.step(x, self.references.at(t_ns), t_ns)
+        v_s, v_d = guard.step(x, self._reference_at(seq, t_ns), t_ns)
         if guard.failures != failures:  # said at once, then at most once a second
-            text = (f"sample {seq}: {guard.error}; answered with 0 V on both motors "
-                    f"({guard.failures} samples so far)")
-            if failing:
-                self.get_logger().warn(text, throttle_duration_sec=1.0)
+            log = self.get_logger()
+            text = (f"sample {seq}: {guard.error}; "
+                    + ("holding the last good output" if guard.holding else
+                       "answered with 0 V on both motors")
+                    + f" ({guard.failures} samples so far)")
+            if guard.bad_in_a_row == guard.hold + 1:
+                log.warn(f"{text}: {guard.bad_in_a_row} bad samples in a row, 0 V on both "
+                         "motors until good samples resume")
+            elif failing:
+                log.warn(text, throttle_duration_sec=1.0)
             else:
-                self.get_logger().warn(text)
+                log.warn(text)
+        elif failing:
+            self.get_logger().info(f"sample {seq}: good again, controlling")
         out = self._out
         out.header.stamp = stamp
         out.seq = seq
@@ -216,13 +278,13 @@ class Controller(Node):
         self.voltage_pub.publish(out)
 
     def _on_measurement(self, msg: Measurement) -> None:
-        if self._is_new(msg.seq):
+        if self._of_run(msg.run_id) and self._is_new(msg.seq):
             self._answer(msg.seq, msg.header.stamp,
                          (msg.pitch, msg.pitch_rate, msg.elevation, msg.elevation_rate,
                           msg.travel, msg.travel_rate))
 
     def _on_estimate(self, msg: State) -> None:
-        if not self._is_new(msg.seq):
+        if not (self._of_run(msg.run_id) and self._is_new(msg.seq)):
             return
         if self.watch.on_estimate(io.stamp_to_nanoseconds(msg.header.stamp)):
             self.get_logger().info(
@@ -236,6 +298,8 @@ class Controller(Node):
         """state_source=estimate: a measurement too far ahead of the newest estimate is
         answered with the safe output (the law not stepped, heli_control.safety); it does
         not count as the answer to an estimate, so a late estimate of it is controlled."""
+        if not self._of_run(msg.run_id):
+            return
         t_ns = io.stamp_to_nanoseconds(msg.header.stamp)
         first = not self.watch.stale
         if not self.watch.on_measurement(msg.seq, t_ns):

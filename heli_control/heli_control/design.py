@@ -294,6 +294,12 @@ def _stabilizable(A: np.ndarray, B: np.ndarray) -> list[complex]:
     return stuck
 
 
+#: Largest |K| entry an LQR design may have, V per rad (rad/s, rad s): beyond it a +-5 V
+#: rig saturates on an error of 5 mrad, and the gain is the encoders' quantization noise
+#: amplified onto the motors (the lab's gains are below 15; R = 1e-9 gives 1e4 and more).
+K_MAX = 1000.0
+
+
 def weights(Q_values: Any, R_values: Any, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
     """Q (n x n, symmetric, >= 0) and R (m x m, symmetric, > 0) from parameter arrays
     (the diagonal, or the full matrix row-major)."""
@@ -341,6 +347,14 @@ def lqr(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q_values: Any, R_values: An
     # The Riccati solver leaves 1e-16 dust where the model's structure has zeros; drop it
     # so that K and P read as the lab's (and print and publish that way).
     K[np.abs(K) < 1e-12 * np.abs(K).max()] = 0.0
+    largest = float(np.abs(K).max())
+    if not largest <= K_MAX:  # NaN too
+        i, j = np.unravel_index(int(np.argmax(np.abs(K))), K.shape)
+        raise ParameterError(
+            f"Q and R={np.diag(R).tolist()} give gains up to |K[{i},{j}]|={largest:.4g} V per "
+            f"unit of state, beyond the {K_MAX:g} a +-5 V rig can use (it would saturate "
+            f"on an error of {5.0 / largest:.2g}, and amplify sensor noise as much): raise "
+            "R or lower Q")
     poles = tuple(sorted((complex(p) for p in np.linalg.eigvals(A_d - B_d @ K)),
                          key=lambda z: (z.real, z.imag)))
     bad = _unstable(poles)

@@ -3,15 +3,19 @@ measurement with the same voltages, so a lockstep run needs no controller (open-
 drops, recorder benchmarks, the graph's plumbing under test).
 
 Follows the lockstep contract: measurement k is answered with Voltages seq k and the
-same stamp; a repeat of the same seq is answered again.
+same stamp; a repeat of the same seq is answered again. It answers one run
+(heli_common.runs): the run_id given, else the first heard.
 """
 
 from __future__ import annotations
+
+import time
 
 from rclpy.node import Node
 
 from heli_common import interfaces as io
 from heli_common.parameters import descriptor
+from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import StopFlag, main_for
 from heli_msgs.msg import Measurement, Voltages
 
@@ -25,6 +29,7 @@ class OpenLoop(Node):
             "Voltage difference V_d = V_f - V_b sent for every sample, V", -20.0, 20.0))
         self.declare_parameter("executor", "events", descriptor(
             "events | single_threaded (read from the command line at start)", read_only=True))
+        self.run = RunFollower(declare_run_id(self, "answers"))
         self.add_post_set_parameters_callback(self._take)
         self._take([])
         self.answered = 0
@@ -38,7 +43,13 @@ class OpenLoop(Node):
         self.v_d = float(self.get_parameter("v_d").value)
 
     def _on_measurement(self, m: Measurement) -> None:
+        follow = self.run.follow(m.run_id, time.monotonic())
+        if follow is Follow.FOREIGN:
+            self.get_logger().warn(self.run.foreign_message("measurements"),
+                                   throttle_duration_sec=1.0)
+            return
         out = self._out
+        out.run_id = m.run_id
         out.header.stamp = m.header.stamp
         out.seq = m.seq
         out.v_s, out.v_d = self.v_s, self.v_d

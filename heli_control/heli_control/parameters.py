@@ -10,6 +10,7 @@ from rclpy.parameter import Parameter
 
 from heli_common.parameters import ParameterError, descriptor
 from heli_control.design import ANTI_WINDUP, LAB_Q, MODES, ControllerConfig
+from heli_control.safety import ANGLE_MARGIN, HOLD_SAMPLES, MAX_RATE, REFERENCE_TIMEOUT
 
 #: Parameters that decide the gains (ControllerConfig fields), with their descriptions.
 GAIN_PARAMETERS = {
@@ -52,6 +53,19 @@ def declare_controller_parameters(node) -> None:
         "the newest estimate means the estimates are stale: warned, and each such "
         "measurement answered with the safe output, 0 V on both motors (the rig sinks "
         "onto its lower stop) until estimates come again (>= 5 samples at 500 Hz)", 0.01, 10.0))
+    node.declare_parameter("reference_timeout", REFERENCE_TIMEOUT, d(
+        "A reference in force stamped more than this many seconds before the sample falls "
+        "back to the neutral reference (all 0: head level, no climb, no travel): a reference "
+        "node or teleop that died does not fly on; 0: references hold until the next, "
+        "however old", 0.0, 3600.0))
+    node.declare_parameter("state_margin", ANGLE_MARGIN, d(
+        "A sample whose pitch or elevation is this far (rad) beyond the stops is not one "
+        "the rig can be in: refused, the law not stepped (the last good output held for "
+        f"{HOLD_SAMPLES} samples, then 0 V, until good samples resume)", 0.0, 3.0,
+        read_only=True))
+    node.declare_parameter("max_rate", MAX_RATE, d(
+        "A sample with a rate beyond this (rad/s) is not one the rig can be in: refused "
+        "as beyond the stops", 0.1, 1000.0, read_only=True))
     node.declare_parameter("executor", "events", d(
         "events | single_threaded (read from the command line at start)", read_only=True))
     node.declare_parameter("law", "", d(

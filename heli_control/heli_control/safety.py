@@ -1,37 +1,100 @@
-"""What stands between a control law and the motors, whoever wrote the law: the safe
-output (0 V on both motors: the rig sinks onto its lower stop) for a state that is not
-finite, a law that raises or answers with something not finite; each motor clipped to
-+-v_max; and, on estimates, the watch that answers with the safe output once they fall
-behind the measurements. Plain Python, no ROS.
+"""What stands between a control law and the motors, whoever wrote the law: a state
+that is not finite or not one the rig can be in (StateBounds), a law that raises or
+answers with something not finite, get the last good output for HOLD_SAMPLES samples,
+then the safe output (0 V on both motors: the rig sinks onto its lower stop), until
+good samples resume; each motor clipped to +-v_max; and, on estimates, the watch that
+answers with the safe output once they fall behind the measurements. Plain Python, no
+ROS.
 """
 
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 from heli_common.sequence import Arrival, SeqRule
 from heli_control.interface import ControlLaw
+from heli_plant.model import Rig
 from heli_plant.plant import saturate_motors
 
 #: (V_s, V_d) of the safe output.
 SAFE_OUTPUT = (0.0, 0.0)
+#: Bad samples in a row answered with the last good output before the safe output: a
+#: lone bad sample does not drop the rig, a run of them does (6 ms at 500 Hz).
+HOLD_SAMPLES = 3
+#: The plausibility bounds' defaults: rad beyond the stops (the bridge's fault_margin),
+#: and rad/s of any rate (the lab's flights stay below 1 rad/s).
+ANGLE_MARGIN = 0.15
+MAX_RATE = 10.0
+#: The reference when none is fresh: (pitch, elevation_rate, travel_rate, elevation) 0.
+NEUTRAL_REFERENCE = (0.0, 0.0, 0.0, 0.0)
+#: s a reference may be old before the neutral one applies (the reference node and
+#: teleop send many a second).
+REFERENCE_TIMEOUT = 1.0
+_BIG = sys.float_info.max  # a bound that only excludes inf
+
+
+@dataclass(frozen=True)
+class StateBounds:
+    """The states x = [p, p_dot, e, e_dot, travel, travel_rate] the rig can be in:
+    pitch and elevation within their stops widened by margin (the elevation's lower end
+    is the lower stop or the encoder's zero, whichever is lower), every rate within
+    +-max_rate, travel (no stop) finite. A state outside is a wrong sample."""
+
+    low: tuple[float, ...]
+    high: tuple[float, ...]
+
+    @classmethod
+    def of_rig(cls, rig: Rig, margin: float = ANGLE_MARGIN, max_rate: float = MAX_RATE
+               ) -> StateBounds:
+        (p_lo, p_hi), (e_lo, e_hi) = rig.params.pitch_limits, rig.params.elevation_limits
+        e_lo = min(e_lo, rig.params.elevation_offset)
+        r = float(max_rate)
+        return cls((p_lo - margin, -r, e_lo - margin, -r, -_BIG, -r),
+                   (p_hi + margin, r, e_hi + margin, r, _BIG, r))
+
+    def violation(self, x: Sequence[float]) -> str | None:
+        """None if x is within the bounds (and finite), else what is wrong."""
+        low, high = self.low, self.high
+        for i in range(6):
+            if not low[i] <= x[i] <= high[i]:
+                v = x[i]
+                if not math.isfinite(v):
+                    return f"state {list(x)} not finite"
+                return (f"state {STATE_NAMES[i]}={v:g} outside what the rig can do "
+                        f"[{low[i]:g}, {high[i]:g}]")
+        return None
+
+
+#: The names of the six states, in order.
+STATE_NAMES = ("pitch", "pitch_rate", "elevation", "elevation_rate", "travel", "travel_rate")
 
 
 class SafeLaw:
-    """law.step, checked: (V_s, V_d) finite, each motor within +-v_max, or SAFE_OUTPUT.
+    """law.step, checked: (V_s, V_d) finite, each motor within +-v_max; on a bad sample
+    the last good output for `hold` samples in a row, then SAFE_OUTPUT.
 
     A user's law is clipped here as the built-in law clips itself (V_f, V_b =
     saturate_motors(V_s, V_d, v_max); V_s = V_f + V_b, V_d = V_f - V_b); the built-in
     law (law_saturates) clips inside, where its anti-windup needs the clipped values,
     and reports whether it did in `law.saturated`. A non-finite state does not reach the
-    law: it is not stepped, its integrators stay where they are.
+    law: it is not stepped, its integrators stay where they are; nor does one outside
+    `bounds` (StateBounds; None: finite is enough). Good samples again: the law
+    answers them, at once.
     """
 
-    def __init__(self, law: ControlLaw, v_max: float, *, law_saturates: bool = False):
+    def __init__(self, law: ControlLaw, v_max: float, *, law_saturates: bool = False,
+                 bounds: StateBounds | None = None, hold: int = HOLD_SAMPLES):
         self.law = law
         self.v_max = float(v_max)
         self._law_saturates = law_saturates
+        self.bounds = bounds
+        self.hold = int(hold)
+        #: The last good output, and bad samples in a row since.
+        self.last_good = SAFE_OUTPUT
+        self.bad_in_a_row = 0
         #: Whether the last output was clipped.
         self.saturated = False
         #: Samples answered with the safe output because of the state or the law, what
@@ -41,8 +104,13 @@ class SafeLaw:
         self.failing = False
 
     def step(self, x: Sequence[float], r: Sequence[float], t_ns: int) -> tuple[float, float]:
-        if not all(map(math.isfinite, x)):
-            return self._fail(f"state {list(x)} not finite: the law not stepped")
+        if self.bounds is None:
+            if not all(map(math.isfinite, x)):
+                return self._fail(f"state {list(x)} not finite: the law not stepped")
+        else:
+            wrong = self.bounds.violation(x)
+            if wrong is not None:
+                return self._fail(f"{wrong}: the law not stepped")
         try:
             v_s, v_d = self.law.step(x, r, t_ns)
             v_s, v_d = float(v_s), float(v_d)
@@ -51,15 +119,19 @@ class SafeLaw:
         if not (math.isfinite(v_s) and math.isfinite(v_d)):
             return self._fail(f"step returned v_s={v_s}, v_d={v_d}, not finite")
         self.failing = False
+        self.bad_in_a_row = 0
         if self._law_saturates:
             self.saturated = self.law.saturated
-            return v_s, v_d
-        f, b = saturate_motors(v_s, v_d, self.v_max)
-        self.saturated = f != 0.5 * (v_s + v_d) or b != 0.5 * (v_s - v_d)
-        return f + b, f - b
+        else:
+            f, b = saturate_motors(v_s, v_d, self.v_max)
+            self.saturated = f != 0.5 * (v_s + v_d) or b != 0.5 * (v_s - v_d)
+            v_s, v_d = f + b, f - b
+        self.last_good = (v_s, v_d)
+        return v_s, v_d
 
     def reset(self) -> bool:
-        """law.reset(); False (and counted) when it raised."""
+        """law.reset(); False (and counted) when it raised. No output to hold after."""
+        self.last_good, self.bad_in_a_row = SAFE_OUTPUT, 0
         try:
             self.law.reset()
         except Exception as err:
@@ -72,7 +144,39 @@ class SafeLaw:
         self.error = why
         self.failing = True
         self.saturated = False
-        return SAFE_OUTPUT
+        self.bad_in_a_row += 1
+        return self.last_good if self.bad_in_a_row <= self.hold else SAFE_OUTPUT
+
+    @property
+    def holding(self) -> bool:
+        """Whether the last output was the last good one held (not the safe output)."""
+        return self.failing and self.bad_in_a_row <= self.hold
+
+
+class ReferenceAge:
+    """The reference a law gets: the one in force, or the neutral one (all 0: head
+    level, no climb, no travel) while the one in force is stamped more than timeout_ns
+    before the sample (0: never). So a reference node or teleop that died does not fly
+    the rig on its last command. `changed`: the last check started or ended a spell."""
+
+    def __init__(self, timeout_ns: int):
+        self.timeout_ns = int(timeout_ns)
+        self.too_old = False
+        self.changed = False
+        self.message = ""
+
+    def check(self, r: Sequence[float], since_ns: int | None, t_ns: int) -> Sequence[float]:
+        old = bool(self.timeout_ns) and since_ns is not None and (
+            t_ns - since_ns > self.timeout_ns)
+        self.changed = old != self.too_old
+        self.too_old = old
+        if not old:
+            return r
+        if self.changed:
+            self.message = (f"the reference in force is {(t_ns - since_ns) * 1e-9:.3f} s old "
+                            f"(> reference_timeout {self.timeout_ns * 1e-9:g} s): the neutral "
+                            "reference until a fresh one comes")
+        return NEUTRAL_REFERENCE
 
 
 class EstimateWatch:

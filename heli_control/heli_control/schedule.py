@@ -56,6 +56,11 @@ class ReferenceSchedule:
         self._index = i
         return self._refs[i] if i >= 0 else ZERO_REFERENCE
 
+    @property
+    def in_force_ns(self) -> int | None:
+        """The stamp (ns) of the reference in force at the last lookup; None: none."""
+        return self._stamps[self._index] if self._index >= 0 else None
+
     def restart(self) -> None:
         """Look the references up afresh from the first kept (a restarted simulator)."""
         self._index = -1

@@ -17,6 +17,7 @@ sample is lost when the controller's status arrives).
 from __future__ import annotations
 
 import math
+import time
 from typing import Any
 
 from rclpy.exceptions import ParameterUninitializedException
@@ -26,11 +27,12 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common.parameters import accepted, refused
 from heli_common.plugins import PluginError
+from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_common.sequence import Arrival, SeqRule, resync_message
 from heli_estimator.design import ObserverDesignError
 from heli_estimator.estimation import Estimation, initial_estimate
-from heli_estimator.interface import SafeEstimator, load_estimator
+from heli_estimator.interface import SafeEstimator, angle_bounds, load_estimator
 from heli_estimator.parameters import (
     DESIGN_PARAMETERS,
     ObserverDesigner,
@@ -55,6 +57,7 @@ class Estimator(Node):
         self.rig = base.with_params(v_s0=float(self.get_parameter("v_s0").value),
                                     sample_time=self.sample_time)
         self.estimator_spec = self.get_parameter("estimator").value
+        self.run = RunFollower(declare_run_id(self, "answers"))
         self.estimation: Estimation | None = None  # the built-in estimator
         if self.estimator_spec:  # the design parameters belong to the built-in: not declared
             try:
@@ -72,7 +75,8 @@ class Estimator(Node):
                     self.designer.build(), x0, p.pitch_limits, p.elevation_limits)
             except ObserverDesignError as err:
                 raise NodeExit(2, str(err)) from None
-        self.guard = SafeEstimator(estimator)
+        self.guard = SafeEstimator(estimator, angle_bounds(
+            self.rig, float(self.get_parameter("state_margin").value)))
         self._pending: tuple[list, dict, Any] | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
@@ -88,7 +92,7 @@ class Estimator(Node):
             ControllerStatus, io.CONTROLLER_STATUS, self._on_controller_status, io.STATUS_QOS)
 
         self.seq = SeqRule()
-        self._estimate = State()
+        self._estimate = State(run_id=self.run.run or 0)
         #: Measurements that came while no observer gain was in force.
         self.waiting = 0
         if self.observer is not None or self.estimation is None:
@@ -195,7 +199,26 @@ class Estimator(Node):
 
     # -- samples ----------------------------------------------------------------------------
 
+    def _of_run(self, run_id: int) -> bool:
+        """Whether a sample of run run_id is estimated: the run followed (a new one
+        after the followed one went silent starts over); another's is counted, told."""
+        follow = self.run.follow(run_id, time.monotonic())
+        if follow is Follow.SAME:
+            return True
+        log = self.get_logger()
+        if follow is Follow.FOREIGN:
+            log.warn(self.run.foreign_message("measurements"), throttle_duration_sec=1.0)
+            return False
+        log.info(self.run.new_run_message())
+        self._estimate.run_id = run_id
+        if self.run.previous is not None:
+            self.seq.last = None
+            self.guard.reset()
+        return True
+
     def _on_measurement(self, msg: Measurement) -> None:
+        if not self._of_run(msg.run_id):
+            return
         seq = msg.seq
         arrival = self.seq.arrival(seq)
         if arrival is not Arrival.NEW:

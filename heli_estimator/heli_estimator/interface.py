@@ -78,13 +78,32 @@ def load_estimator(spec: str, rig) -> StateEstimator:
     return estimator
 
 
+#: rad beyond the stops a measured angle may be (the bridge's fault_margin): beyond,
+#: the rig cannot be there and the sample is wrong.
+ANGLE_MARGIN = 0.15
+
+
+def angle_bounds(rig, margin: float = ANGLE_MARGIN) -> tuple[float, float, float, float]:
+    """(pitch low, high, elevation low, high) a measurement can show: the stops widened
+    by margin, the elevation's lower end the lower stop or the encoder's zero."""
+    (p_lo, p_hi), (e_lo, e_hi) = rig.params.pitch_limits, rig.params.elevation_limits
+    return (p_lo - margin, p_hi + margin, min(e_lo, rig.params.elevation_offset) - margin,
+            e_hi + margin)
+
+
 class SafeEstimator:
     """An estimator that never takes the node down: step's estimate is six finite
     numbers, or None (no estimate for this sample; the node says so with a NaN estimate,
-    which the controller answers with 0 V) when step raised or gave anything else."""
+    which the controller answers as a bad sample) when step raised or gave anything
+    else, or when the measured pitch or elevation is beyond `bounds` (angle_bounds;
+    None: no check): the estimator is then not stepped, so one wrong sample does not
+    pull the estimate off. (A NaN measurement goes to the estimator, which predicts
+    through it.)"""
 
-    def __init__(self, estimator: StateEstimator):
+    def __init__(self, estimator: StateEstimator,
+                 bounds: tuple[float, float, float, float] | None = None):
         self.estimator = estimator
+        self.bounds = bounds
         #: Samples with no estimate because the estimator failed, the last reason, and
         #: whether the last sample was one of them.
         self.failures = 0
@@ -93,6 +112,14 @@ class SafeEstimator:
 
     def step(self, seq: int, y: Sequence[float], v_f: float, v_b: float
              ) -> np.ndarray | None:
+        b = self.bounds
+        if b is not None:
+            p, e = y[0], y[1]
+            # NaN compares false both ways: it passes here, to be predicted through.
+            if p < b[0] or p > b[1] or e < b[2] or e > b[3]:
+                return self._fail(f"measured pitch={p:g}, elevation={e:g} beyond what the "
+                                  f"rig can show (pitch [{b[0]:g}, {b[1]:g}], elevation "
+                                  f"[{b[2]:g}, {b[3]:g}] rad): not estimated")
         try:
             answer = self.estimator.step(seq, y, v_f, v_b)
         except Exception as err:

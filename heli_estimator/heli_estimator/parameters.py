@@ -20,6 +20,7 @@ from heli_estimator.design import (
     triples_to_overrides,
 )
 from heli_estimator.estimation import initial_estimate
+from heli_estimator.interface import ANGLE_MARGIN
 from heli_estimator.kalman import (
     DEFAULT_INITIAL_COVARIANCE,
     DEFAULT_INPUT_NOISE,
@@ -54,6 +55,10 @@ def declare_estimator_parameters(node, base: Rig) -> None:
         "deviations V_s~ = V_s - V_s* it predicts with", 0.1, 20.0, read_only=True))
     node.declare_parameter("sample_time", base.params.sample_time, d(
         "Sample period the observer is discretized at (ZOH), s", 1e-5, 1.0, read_only=True))
+    node.declare_parameter("state_margin", ANGLE_MARGIN, d(
+        "A measurement whose pitch or elevation is this far (rad) beyond the stops is "
+        "not one the rig can show: not estimated (a NaN estimate, the estimator not "
+        "stepped)", 0.0, 3.0, read_only=True))
     node.declare_parameter("executor", "events", d(
         "events | single_threaded (read from the command line at start)", read_only=True))
     node.declare_parameter("estimator", "", d(

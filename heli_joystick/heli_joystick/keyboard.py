@@ -26,6 +26,7 @@ from rclpy.node import Node
 from heli_common import interfaces as io
 from heli_common.interfaces import PUBLISH_QOS
 from heli_common.parameters import descriptor
+from heli_common.runs import declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_joystick.keys import HELP, HELP_KEYS, QUIT_KEYS, KeyDecoder, apply_key
 from heli_joystick.profile import FIELDS
@@ -72,7 +73,7 @@ class KeyboardTeleop(Node):
         self.values = dict.fromkeys(FIELDS, 0.0)
         self.decoder = KeyDecoder()
         self.publisher = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
-        self._msg = Reference()
+        self._msg = Reference(run_id=declare_run_id(self, "reference"))
         self._period = 1.0 / float(self.get_parameter("rate_hz").value)
         self._since_publish = 0.0
         wall = Clock(clock_type=ClockType.STEADY_TIME)
@@ -189,7 +190,11 @@ class KeyboardTeleop(Node):
             self._show()
 
     def close(self) -> None:
+        """The terminal as it was, and the neutral reference as the last word: the rig
+        does not keep flying on keys nobody presses."""
         self.restore_terminal()
+        self.values = dict.fromkeys(FIELDS, 0.0)
+        self._publish()
 
 
 def main(args=None) -> None:

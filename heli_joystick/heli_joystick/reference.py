@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common.interfaces import PUBLISH_QOS
 from heli_common.parameters import descriptor
+from heli_common.runs import declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_joystick.profile import (
     EXAMPLE,
@@ -84,6 +85,7 @@ class ScriptedReference(Node):
         self.period_ns = max(1, int(round(NS / float(gp("rate_hz")))))
         self.lead_ns = int(round(float(gp("lead")) * NS))
         self.burst = int(gp("burst"))
+        self.run_id = declare_run_id(self, "reference")
 
         self.publisher = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
         self._reset()
@@ -152,7 +154,7 @@ class ScriptedReference(Node):
             self._until = stamp
 
     def _publish(self, stamp_ns: int, values: dict) -> None:
-        msg = Reference()
+        msg = Reference(run_id=self.run_id)
         msg.header.stamp = io.stamp_from_nanoseconds(stamp_ns)
         for f in FIELDS:
             setattr(msg, f, values[f])

@@ -22,6 +22,7 @@ from sensor_msgs.msg import Joy
 from heli_common import interfaces as io
 from heli_common.interfaces import JOY_QOS, PUBLISH_QOS
 from heli_common.parameters import ParameterError, accepted, descriptor, refused
+from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_common.sequence import Arrival, SeqRule
 from heli_joystick.mapping import DEAD_ZONE, DEAD_ZONE_GAIN, teleop_mappings
@@ -76,6 +77,8 @@ class Teleop(Node):
         self.mode = self.get_parameter("mode").value
         if self.mode not in MODES:
             raise NodeExit(2, f"mode={self.mode!r} must be one of {list(MODES)}")
+        self.run = RunFollower(declare_run_id(
+            self, "reference" if self.mode == "reference" else "answers"))
         try:
             v_s_star = load_rig(self.get_parameter("rig_file").value or None).V_s_star
         except RigConfigError as err:
@@ -108,7 +111,7 @@ class Teleop(Node):
         self._watchdog = self.create_timer(0.05, self._check_joy, clock=wall)
         if self.mode == "reference":
             self.reference_pub = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
-            self._reference = Reference()
+            self._reference = Reference(run_id=self.run.run or 0)
             self.get_logger().info(
                 f"reference mode: {io.JOY} -> {io.REFERENCE}; hold button "
                 f"{self.shaping.enable_button} to fly" if self.shaping.enable_button >= 0
@@ -117,7 +120,7 @@ class Teleop(Node):
             self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES, PUBLISH_QOS)
             self.measurement_sub = self.create_subscription(
                 Measurement, io.MEASUREMENT, self._on_measurement, io.CONTROL_QOS)
-            self._voltages = Voltages()
+            self._voltages = Voltages(run_id=self.run.run or 0)
             self.seq = SeqRule()
             self.get_logger().info(
                 f"manual mode (open loop): {io.JOY} -> {io.VOLTAGES}, V_s = "
@@ -216,6 +219,15 @@ class Teleop(Node):
         self.reference_pub.publish(r)
 
     def _on_measurement(self, msg: Measurement) -> None:
+        follow = self.run.follow(msg.run_id, time.monotonic())
+        if follow is Follow.FOREIGN:
+            self.get_logger().warn(self.run.foreign_message("measurements"),
+                                   throttle_duration_sec=1.0)
+            return
+        if follow is Follow.NEW_RUN:
+            self.get_logger().info(self.run.new_run_message())
+            self._voltages.run_id = msg.run_id
+            self.seq.last = None
         seq = msg.seq
         arrival = self.seq.arrival(seq)
         if arrival is Arrival.REPEAT:
@@ -236,12 +248,14 @@ class Teleop(Node):
         self.voltage_pub.publish(v)
 
     def close(self) -> None:
-        """Manual mode: 0 V as the last word, so the rig never keeps flying on a stick
-        nobody holds."""
+        """The last word, so the rig never keeps flying on a stick nobody holds: 0 V in
+        manual mode, the neutral reference in reference mode."""
         if self.mode == "manual" and self.seq.last is not None:
             v = self._voltages
             v.v_s, v.v_d = 0.0, 0.0
             self.voltage_pub.publish(v)
+        elif self.mode == "reference":
+            self._publish_reference(self.reference_mapping.neutral())
 
 
 def main(args=None) -> None:

@@ -13,3 +13,6 @@ float64 travel_rate
 # Motor voltages actually applied over the last sample, after saturation.
 float64 v_f
 float64 v_b
+# The run this sample belongs to: the plant's run id, never 0 (docs/safety.md). The
+# plant takes only voltages that carry it back.
+uint32 run_id

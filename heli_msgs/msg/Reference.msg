@@ -8,3 +8,6 @@ float64 elevation_rate
 float64 travel_rate
 # Elevation reference e_c (rad): elevation PID of the monovariable modes.
 float64 elevation
+# The run this reference is meant for (the run_id of its plant's samples); 0: any run
+# (a reference node started on its own). A controller drops a reference of another run.
+uint32 run_id

@@ -9,3 +9,5 @@ float64 elevation
 float64 elevation_rate
 float64 travel
 float64 travel_rate
+# run_id of the Measurement sample this state belongs to.
+uint32 run_id

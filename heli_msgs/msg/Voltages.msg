@@ -5,3 +5,5 @@ std_msgs/Header header
 uint64 seq
 float64 v_s
 float64 v_d
+# run_id of the Measurement this command answers: a plant drops a command of another run.
+uint32 run_id

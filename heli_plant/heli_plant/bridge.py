@@ -5,9 +5,11 @@ An I/O thread reads the encoders on a hardware-timed task at rate_hz, converts c
 to angles, derives rates with the rig's filtered derivative 50 s/(s + 50), writes the
 motor voltages for the next sample and publishes Measurement k (seq k, stamp = sample
 time on the node clock, v_f/v_b = what was written over the last sample). The
-executor only takes /heli/voltages. Rig safety (heli_plant.safety.MotorGuard): 0 V until
-the first command, after command_timeout without one, and latched after an encoder
-fault; 0 V and HIL.close() at shutdown, on SIGINT/SIGTERM and on any error.
+executor only takes /heli/voltages, and only those of the bridge's run (run_id) that
+answer one of its samples of the last command_timeout (heli_plant.safety.FreshCommands).
+Rig safety (heli_plant.safety.MotorGuard): 0 V until the first command, after
+command_timeout without one, and latched after an encoder fault; 0 V and HIL.close() at
+shutdown, on SIGINT/SIGTERM and on any error.
 `board_type: emulated` swaps in the emulated board (simulated rig with encoder counts,
 in real time) to try the whole stack without hardware.
 """
@@ -22,18 +24,25 @@ from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, descriptor, positive, refused
+from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, Voltages
 from heli_plant.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
 from heli_plant.encoder import Encoders
 from heli_plant.hardware import HardwareRig, open_board
 from heli_plant.rig_parameter import declare_rig
-from heli_plant.safety import MotorGuard, mechanical_range
+from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
+
+#: The board watchdog's default, s: the rig's (config/rig_q8usb.yaml).
+BOARD_WATCHDOG = 0.1
 
 
 class Bridge(Node):
     """The rig's board on heli's topics. `board`: an opened HilBoard to use instead of
     the one the parameters name (tests); the node then owns it and shuts it down."""
+
+    #: Its topics drive the rig: heli_common.runtime warns on discovery beyond localhost.
+    WARN_WIDE_DISCOVERY = True
 
     def __init__(self, *, context=None, stop: StopFlag | None = None, board: HilBoard | None = None,
                  **kwargs):
@@ -75,9 +84,14 @@ class Bridge(Node):
         self.declare_parameter("reset_encoders", True, d(
             "Zero the encoders at start (the rig at rest on its lower stop, head level)",
             read_only=True))
-        self.declare_parameter("board_watchdog", 0.0, d(
+        self.declare_parameter("board_watchdog", BOARD_WATCHDOG, d(
             "Board watchdog, s: the board itself puts the motors at 0 V when the bridge "
-            "misses it this long (crash, SIGKILL); 0: off", 0.0, 10.0, read_only=True))
+            "misses it this long (crash, SIGKILL); 0: off, refused on a real board unless "
+            "board_watchdog_off is true", 0.0, 10.0, read_only=True))
+        self.declare_parameter("board_watchdog_off", False, d(
+            "true: a real board may run with board_watchdog 0 (nothing then puts its "
+            "motors at 0 V if this process is killed); say so in the rig file",
+            read_only=True))
         self.declare_parameter("watchdog_digital_channels", list(range(8)), d(
             "Digital outputs that go tristate when the board watchdog expires (the "
             "Q8-series resets its analog outputs to 0 V only together with these)",
@@ -93,6 +107,7 @@ class Bridge(Node):
             read_only=True))
         self.declare_parameter("executor", "events", d(
             "events | single_threaded (read from the command line at start)", read_only=True))
+        self.run_id = declare_run_id(self, "plant") or new_run_id()
 
         gp = lambda name: self.get_parameter(name).value  # noqa: E731
         try:
@@ -113,7 +128,15 @@ class Bridge(Node):
                                     self.config.encoder_channels)
         except (ValueError, TypeError) as err:
             raise NodeExit(2, str(err)) from None
+        if (self.config.watchdog_timeout == 0 and self.config.board_type != "emulated"
+                and not gp("board_watchdog_off")):
+            raise NodeExit(2, f"board_watchdog=0 turns the {self.config.board_type} board's "
+                              "own watchdog off: a killed bridge would leave the last "
+                              f"voltages on the motors. Use the rig's {BOARD_WATCHDOG:g} s "
+                              "(config/rig_q8usb.yaml), or set board_watchdog_off: true in "
+                              "the rig file if this board has none")
         self.dt = 1.0 / self.config.rate_hz
+        self.fresh = FreshCommands(self.run_id, self.dt, self.guard.command_timeout)
 
         if board is None:
             try:
@@ -150,8 +173,8 @@ class Bridge(Node):
         self.get_logger().info(
             f"{self.config.board_type} board {self.config.identifier!r}: {timing} at "
             f"{self.config.rate_hz:g} Hz, encoders {list(self.config.encoder_channels)} "
-            f"(pitch, elevation, travel), motors on analog {list(self.config.analog_channels)}; "
-            "0 V until voltages arrive")
+            f"(pitch, elevation, travel), motors on analog {list(self.config.analog_channels)}, "
+            f"run {run_text(self.run_id)}; 0 V until voltages arrive")
 
     # -- parameters -------------------------------------------------------------------
 
@@ -168,10 +191,18 @@ class Bridge(Node):
         for p in params:
             if p.name == "command_timeout":
                 self.guard.command_timeout = float(p.value)
+                self.fresh.set_timeout(float(p.value))
 
     # -- commands (executor thread) -----------------------------------------------------
 
     def _on_voltages(self, msg: Voltages) -> None:
+        newest = self.hardware.seq - 1  # the I/O thread's count: an int, read whole
+        verdict = self.fresh.check(msg.run_id, msg.seq, newest)
+        if verdict is not Verdict.TAKEN:
+            self.get_logger().warn(self.fresh.dropped_message(
+                verdict, msg.run_id, msg.seq, newest, self.guard.command_timeout),
+                throttle_duration_sec=1.0)
+            return
         if not self.guard.command(msg.v_s, msg.v_d, time.monotonic()):
             self.get_logger().warn(
                 f"dropped Voltages seq {msg.seq} with v_s={msg.v_s}, v_d={msg.v_d}: not finite, "
@@ -181,7 +212,7 @@ class Bridge(Node):
     # -- the sample loop (I/O thread) ---------------------------------------------------
 
     def _run(self) -> None:
-        log, msg = self.get_logger(), Measurement()
+        log, msg = self.get_logger(), Measurement(run_id=self.run_id)
         try:
             while not self._halt.is_set():
                 s = self.hardware.sample()
@@ -195,17 +226,26 @@ class Bridge(Node):
                 msg.pitch_rate, msg.elevation_rate, msg.travel_rate = s.rates
                 msg.v_f, msg.v_b = s.v_f, s.v_b
                 self.measurement_pub.publish(msg)
-        except BoardStopped:
-            pass
-        except Exception as err:  # anything: motors off first, then tell the runtime
-            self.failure = err
-            try:
-                self.board.write(0.0, 0.0)
-            except Exception:
-                pass  # the board itself failed; close() still closes it
+        except BoardStopped as err:  # the task stopped: by close(), or under the loop
             if not self._halt.is_set():
-                self._stop.fail(1, f"stopped at sample {self.hardware.seq}: "
-                                   f"{error_text(err)}; motors at 0 V, board closed")
+                self._lost(err)
+        except BaseException as err:  # anything: motors off first, then tell the runtime
+            self._lost(err)
+        else:
+            if not self._halt.is_set():  # cannot happen today; must not leave voltage on
+                self._lost(RuntimeError("the sample loop ended"))
+
+    def _lost(self, err: BaseException) -> None:
+        """The sample loop ended on its own: 0 V now, and the node ends with status 1
+        naming why (the runtime then closes the board)."""
+        self.failure = err
+        try:
+            self.board.write(0.0, 0.0)
+        except Exception:
+            pass  # the board itself failed; close() still closes it
+        if not self._halt.is_set():
+            self._stop.fail(1, f"stopped at sample {self.hardware.seq}: "
+                               f"{error_text(err)}; motors at 0 V, board closed")
 
     def _log_transition(self, old: str, new: str) -> None:
         log, g = self.get_logger(), self.guard

@@ -2,13 +2,15 @@
 
 realtime: sample k is due at t0 + k dt of the wall clock, as on the rig's hardware
 clock; a tick that came late integrates every sample it missed, so sim time keeps wall
-time. Without a good command for command_timeout both motors get 0 V until commands
-resume.
+time. A command is taken only if it answers one of the samples published within
+command_timeout (heli_plant.safety.FreshCommands); without one for command_timeout both
+motors get 0 V until commands resume.
 lockstep: sample k+1 is integrated only on the answer to sample k; an answer to
 another sample is counted and not taken; once the last sample (stop_at) is out, the
 loop holds there.
-Both hold the last finite command over each sample (zero-order hold), 0 V until the
-first; a command holding NaN or Inf is dropped and counted, never applied.
+Both take only commands of the plant's own run (run_id), hold the last finite command
+over each sample (zero-order hold), 0 V until the first; a command holding NaN or Inf is
+dropped and counted, never applied.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from collections.abc import Callable
 
 from heli_common.timing import LatencyHistogram
 from heli_plant.plant import SimulatedRig
+from heli_plant.safety import FreshCommands, Verdict
 
 
 class Answer(enum.Flag):
@@ -27,7 +30,10 @@ class Answer(enum.Flag):
     NONE = 0
     DROPPED = enum.auto()  # NaN or Inf: counted, not applied; the held command stays
     RESUMED = enum.auto()  # realtime: the first good command after a time-out
-    STALE = enum.auto()  # lockstep: it answers another sample than the waiting one
+    STALE = enum.auto()  # it answers another sample than the waiting one (lockstep), or
+    # one older than command_timeout or than the command in force (realtime)
+    FUTURE = enum.auto()  # realtime: it answers a sample not yet published
+    FOREIGN = enum.auto()  # it carries another run's id: not taken
     HOLDING = enum.auto()  # lockstep: the last sample is out; the loop holds (said once)
 
 
@@ -73,12 +79,14 @@ class LoopLatency:
 class _Loop:
     """The held command and the counts of answers not taken."""
 
-    def __init__(self, plant: SimulatedRig):
+    def __init__(self, plant: SimulatedRig, run_id: int):
         self.plant = plant
+        self.run_id = run_id
         self.v_s = 0.0  # the held command; 0 V until a controller speaks (rig-safe)
         self.v_d = 0.0
         self.rejected = 0  # answers with NaN or Inf
-        self.stale = 0  # lockstep: answers to other samples
+        self.stale = 0  # answers to other samples (lockstep), too old ones (realtime)
+        self.foreign = 0  # answers of another run
 
     def _finite(self, v_s: float, v_d: float) -> bool:
         if math.isfinite(v_s) and math.isfinite(v_d):
@@ -91,8 +99,10 @@ class RealtimeLoop(_Loop):
     """The realtime rule (module docstring). publish(stamp_ns) puts the plant's current
     sample out, stamped stamp_ns; the node calls tick() from its timer."""
 
-    def __init__(self, plant: SimulatedRig, publish: Callable[[int], None]):
-        super().__init__(plant)
+    def __init__(self, plant: SimulatedRig, publish: Callable[[int], None], run_id: int,
+                 command_timeout: float):
+        super().__init__(plant, run_id)
+        self.commands = FreshCommands(run_id, plant.dt, command_timeout)
         self.publish = publish
         self.dt_ns = int(round(plant.dt * 1e9))
         self.t0_ns: int | None = None
@@ -133,9 +143,17 @@ class RealtimeLoop(_Loop):
         self._prev_tick = (now_ns, plant.seq)
         return cut
 
-    def answer(self, seq: int, v_s: float, v_d: float, now: float, now_ns: int) -> Answer:
-        """Voltages answering sample seq, arrived at now (monotonic) and now_ns (node
-        clock): held from the next sample on, if finite."""
+    def answer(self, seq: int, run_id: int, v_s: float, v_d: float, now: float,
+               now_ns: int) -> Answer:
+        """Voltages of run run_id answering sample seq, arrived at now (monotonic) and
+        now_ns (node clock): held from the next sample on, if fresh and finite."""
+        verdict = self.commands.check(run_id, seq, self.plant.seq if self.t0_ns is not None
+                                      else -1)
+        if verdict is not Verdict.TAKEN:
+            c = self.commands
+            self.foreign, self.stale = c.foreign, c.stale + c.future
+            return (Answer.FOREIGN if verdict is Verdict.FOREIGN else
+                    Answer.FUTURE if verdict is Verdict.FUTURE else Answer.STALE)
         out = Answer.NONE
         if self._finite(v_s, v_d):
             if self.powered_down and self._last_command is not None:
@@ -165,9 +183,9 @@ class LockstepLoop(_Loop):
     """The lockstep rule (module docstring). publish() puts the plant's current sample
     out at its sim time; last_seq: the seq of the last sample (None: no end)."""
 
-    def __init__(self, plant: SimulatedRig, publish: Callable[[], None],
+    def __init__(self, plant: SimulatedRig, publish: Callable[[], None], run_id: int,
                  last_seq: int | None = None):
-        super().__init__(plant)
+        super().__init__(plant, run_id)
         self.publish = publish
         self.last_seq = last_seq
         self.started = False
@@ -178,9 +196,13 @@ class LockstepLoop(_Loop):
         self.started = True
         self.publish()
 
-    def answer(self, seq: int, v_s: float, v_d: float) -> Answer:
-        """Voltages answering sample seq: if it is the waiting sample, integrate to the
-        next under them (under the held ones if they are not finite) and publish it."""
+    def answer(self, seq: int, run_id: int, v_s: float, v_d: float) -> Answer:
+        """Voltages of run run_id answering sample seq: if they are of this run and
+        answer the waiting sample, integrate to the next under them (under the held ones
+        if they are not finite) and publish it."""
+        if run_id != self.run_id:
+            self.foreign += 1
+            return Answer.FOREIGN
         out = Answer.NONE if self._finite(v_s, v_d) else Answer.DROPPED
         plant = self.plant
         if not self.started or seq != plant.seq:

@@ -86,6 +86,7 @@ class EmulatedHIL:
         self._k = 0
         self._buffer = 0
         self._read_error_after: int | None = None
+        self._stall = 0.0
         self._jump = {ch: 0 for ch in self.encoder_channels}
         self._watchdog: dict | None = None
         self._held: deque = deque(maxlen=self.HELD_SAMPLES)
@@ -192,6 +193,9 @@ class EmulatedHIL:
 
     def task_read_encoder(self, task, num_samples, buffer) -> int:
         self._check_open()
+        if self._stall:
+            stall, self._stall = self._stall, 0.0
+            time.sleep(stall)
         if self._read_error_after is not None:
             if self._read_error_after <= 0:
                 raise EmulatedHILError(-5, "emulated loss of communication with the board")
@@ -259,6 +263,11 @@ class EmulatedHIL:
     def inject_read_error(self, after: int) -> None:
         """task_read_encoder fails (as on a lost USB link) after this many more reads."""
         self._read_error_after = int(after)
+
+    def inject_stall(self, seconds: float) -> None:
+        """The next task_read_encoder blocks this long first (a bridge process that
+        stalls: nobody reloads the watchdog meanwhile)."""
+        self._stall = float(seconds)
 
     def inject_count_jump(self, channel: int, counts: int) -> None:
         """Encoder channel miscounts by this many counts from now on (a slipping disk)."""

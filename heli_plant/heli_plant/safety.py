@@ -1,10 +1,12 @@
-"""The rig-safety layer, without ROS: which voltages the board gets for the next sample
-(MotorGuard: 0 V until the first command, after command_timeout without one, and for
-good after an encoder fault; saturation per motor), and the angles an intact encoder
-can show (mechanical_range)."""
+"""The rig-safety layer, without ROS: which commands a plant takes at all (FreshCommands:
+its own run's, answering one of its own recent samples), which voltages the board gets
+for the next sample (MotorGuard: 0 V until the first command, after command_timeout
+without one, and for good after an encoder fault; saturation per motor), and the angles
+an intact encoder can show (mechanical_range)."""
 
 from __future__ import annotations
 
+import enum
 import math
 import threading
 from collections.abc import Mapping, Sequence
@@ -117,3 +119,70 @@ class MotorGuard:
         with self._lock:
             return self._v
 
+
+
+class Verdict(enum.Enum):
+    """What a plant makes of a command's run id and seq."""
+
+    TAKEN = "taken"
+    FOREIGN = "foreign"  # another run's (another graph on the domain)
+    STALE = "stale"  # answers a sample older than command_timeout, or than the one in force
+    FUTURE = "future"  # answers a sample not yet published
+
+
+class FreshCommands:
+    """The commands a realtime plant takes: those of its run (run_id) that answer one
+    of its own samples published within command_timeout, and none older than the one
+    in force. So a late queue cannot refresh the command timeout with old commands, nor
+    a second graph on the domain drive the rig. Counts what it drops, by kind.
+
+    The window is in samples: a command answering seq j is taken at newest seq n if
+    n - window <= j <= n, window = ceil(command_timeout / dt)."""
+
+    __slots__ = ("run_id", "dt", "window", "last", "foreign", "stale", "future")
+
+    def __init__(self, run_id: int, dt: float, command_timeout: float):
+        self.run_id = int(run_id)
+        self.dt = float(dt)
+        self.window = 0
+        self.set_timeout(command_timeout)
+        self.last = -1  # the seq of the command in force
+        self.foreign = self.stale = self.future = 0
+
+    def set_timeout(self, command_timeout: float) -> None:
+        self.window = max(1, math.ceil(command_timeout / self.dt - 1e-9))
+
+    def check(self, run_id: int, seq: int, newest: int) -> Verdict:
+        """The verdict on a command of run run_id answering seq, the plant's newest
+        published sample being newest (-1: none yet); a TAKEN one is in force."""
+        if run_id != self.run_id:
+            self.foreign += 1
+            return Verdict.FOREIGN
+        if seq > newest:
+            self.future += 1
+            return Verdict.FUTURE
+        if seq < self.last or newest - seq > self.window:
+            self.stale += 1
+            return Verdict.STALE
+        self.last = seq
+        return Verdict.TAKEN
+
+    def restart(self) -> None:
+        """The plant's count starts over (nothing in force)."""
+        self.last = -1
+
+    def dropped_message(self, verdict: Verdict, run_id: int, seq: int, newest: int,
+                        timeout: float) -> str:
+        """What the plant says of a command it dropped."""
+        if verdict is Verdict.FOREIGN:
+            return (f"dropped Voltages of run {run_id:08x} (this plant's run is "
+                    f"{self.run_id:08x}): another graph on this ROS domain? "
+                    f"({self.foreign} dropped so far; give each graph a ROS_DOMAIN_ID of "
+                    "its own)")
+        if verdict is Verdict.FUTURE:
+            return (f"dropped Voltages seq {seq}: this plant has published up to seq "
+                    f"{newest} only ({self.future} such so far)")
+        return (f"dropped Voltages seq {seq}: stale, the newest sample is seq {newest} and "
+                f"commands older than command_timeout {timeout:g} s ({self.window} samples) "
+                f"or than the one in force (seq {self.last}) are not taken "
+                f"({self.stale} stale so far)")

@@ -1,10 +1,13 @@
 """Simulator node: the nonlinear rig in place of the real one, on the rig's topics.
 
 realtime: a wall-clock timer at rate_hz integrates one sample under the last voltage
-(zero-order hold) and publishes the measurement; a watchdog puts 0 V on both motors
-when no voltage came for command_timeout.
+(zero-order hold) and publishes the measurement; a voltage is taken only if it answers
+one of the samples of the last command_timeout, and a watchdog puts 0 V on both motors
+when none came for command_timeout.
 lockstep: publishes /clock and measurement k, then waits for the Voltages answering
 k before integrating to k+1; runs are deterministic and as fast as the loop allows.
+Both: every sample carries the run id (heli_common.runs); voltages of another run are
+dropped.
 """
 
 from __future__ import annotations
@@ -18,13 +21,17 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, descriptor, positive, refused
+from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant.clocking import Answer, LockstepLoop, RealtimeLoop
 from heli_plant.plant import SimulatedRig
 from heli_plant.rig_parameter import declare_rig
+from heli_plant.safety import Verdict
 
 MODES = ("realtime", "lockstep")
+#: What a realtime loop did not take, and says so.
+NOT_TAKEN = Answer.STALE | Answer.FUTURE | Answer.FOREIGN
 
 
 class Simulator(Node):
@@ -70,6 +77,7 @@ class Simulator(Node):
             "RK4 steps per sample", 1, 100, integer=True, read_only=True))
         self.declare_parameter("executor", "events", d(
             "events | single_threaded (read from the command line at start)", read_only=True))
+        self.run_id = declare_run_id(self, "plant") or new_run_id()
 
         gp = lambda name: self.get_parameter(name).value  # noqa: E731
         self.mode = gp("mode")
@@ -96,8 +104,8 @@ class Simulator(Node):
         self.state_pub = self.create_publisher(State, io.STATE_TRUE, pub_qos)
         self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
                                                     io.CONTROL_QOS)
-        self._measurement = Measurement()
-        self._state = State()
+        self._measurement = Measurement(run_id=self.run_id)
+        self._state = State(run_id=self.run_id)
         self.resent = 0
         self._started_at = time.monotonic()
         self._last_progress = self._last_send = self._started_at
@@ -105,18 +113,18 @@ class Simulator(Node):
             stop_at = float(gp("stop_at"))
             # The last sample's seq: the loop holds once it is out (0: no end).
             last_seq = int(round(stop_at / self.dt)) if stop_at > 0 else None
-            self.loop = LockstepLoop(self.plant, self._publish_step, last_seq)
+            self.loop = LockstepLoop(self.plant, self._publish_step, self.run_id, last_seq)
             self.clock_pub = self.create_publisher(ClockMsg, io.CLOCK, pub_qos)
             self._clock = ClockMsg()
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self._watch = self.create_timer(0.01, self._lockstep_watch, clock=wall)
         else:
             self.loop = RealtimeLoop(self.plant, lambda stamp_ns: self._publish_sample(
-                io.stamp_from_nanoseconds(stamp_ns)))
+                io.stamp_from_nanoseconds(stamp_ns)), self.run_id, self.command_timeout)
             self._timer = self.create_timer(self.dt, self._realtime_tick)
         self.get_logger().info(
             f"{self.mode} at {rate_hz:g} Hz, true V_s0={rig.params.v_s0:g} V, "
-            f"x0={list(self.plant.x)}")
+            f"x0={list(self.plant.x)}, run {run_text(self.run_id)}")
 
     def close(self) -> None:
         """At shutdown: say what the run did (samples, sim time, rejected commands);
@@ -127,7 +135,8 @@ class Simulator(Node):
             f"{self.mode}: {self.plant.seq} samples, {self.plant.t:.3f} s simulated in "
             f"{wall:.3f} s wall ({self.plant.seq / wall if wall > 0 else 0:.0f} samples/s); "
             f"{loop.rejected} non-finite voltages dropped, "
-            f"{loop.stale} answers to other samples ignored, {self.resent} re-sent")
+            f"{loop.stale} answers to other samples ignored, {loop.foreign} of other runs "
+            f"dropped, {self.resent} re-sent")
         for line in loop.summary() if self.mode == "realtime" else ():
             log.info(line)
 
@@ -146,6 +155,8 @@ class Simulator(Node):
         for p in params:
             if p.name in ("command_timeout", "lockstep_timeout", "lockstep_resend"):
                 setattr(self, p.name, float(p.value))
+            if p.name == "command_timeout" and self.mode == "realtime":
+                self.loop.commands.set_timeout(float(p.value))
 
     # -- publishing ---------------------------------------------------------------------
 
@@ -180,10 +191,22 @@ class Simulator(Node):
     def _on_voltages(self, msg: Voltages) -> None:
         loop, log = self.loop, self.get_logger()
         if self.mode == "realtime":
-            did = loop.answer(msg.seq, msg.v_s, msg.v_d, time.monotonic(),
+            did = loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, time.monotonic(),
                               self.get_clock().now().nanoseconds)
+            if did & NOT_TAKEN:
+                verdict = (Verdict.FOREIGN if Answer.FOREIGN in did else Verdict.FUTURE
+                           if Answer.FUTURE in did else Verdict.STALE)
+                log.warn(loop.commands.dropped_message(verdict, msg.run_id, msg.seq,
+                                                       self.plant.seq, self.command_timeout),
+                         throttle_duration_sec=1.0)
+                return
         else:
-            did = loop.answer(msg.seq, msg.v_s, msg.v_d)
+            did = loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d)
+            if Answer.FOREIGN in did:
+                log.warn(f"dropped Voltages of run {run_text(msg.run_id)} (this plant's run "
+                         f"is {run_text(self.run_id)}): another graph on this ROS domain? "
+                         f"({loop.foreign} dropped so far)", throttle_duration_sec=1.0)
+                return
         if Answer.DROPPED in did:
             log.warn(f"dropped Voltages seq {msg.seq} with v_s={msg.v_s}, v_d={msg.v_d}: not "
                      f"finite; holding v_s={loop.v_s:g}, v_d={loop.v_d:g} "

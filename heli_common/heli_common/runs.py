@@ -1,0 +1,133 @@
+"""One run, one identity (docs/safety.md): the run id every loop message carries, so
+that two graphs on one ROS domain never answer each other's samples.
+
+- A plant (simulator or bridge) stamps each measurement with its run id: the `run_id`
+  parameter, else $HELI_RUN_ID, else a random one; never 0.
+- A supervisor (`heli up`, `heli run`, a test, `make bench`: heli_bringup.processes)
+  gives every process it starts one id in $HELI_RUN_ID, so all nodes of a run agree on
+  it before any sample flows.
+- A node that answers samples (controller, estimator, manual teleop, open loop) follows
+  one run (RunFollower): the one it was given, else the first it hears; samples of
+  another run are not answered, only counted and told.
+- A plant takes a voltage only if it carries its own run id (heli_plant.safety).
+
+Plain Python, no ROS.
+"""
+
+from __future__ import annotations
+
+import enum
+import os
+import secrets
+
+#: The environment variable a supervisor sets to the run id of what it starts.
+RUN_ENV = "HELI_RUN_ID"
+#: Largest run id (the messages' uint32).
+RUN_ID_MAX = 2**32 - 1
+#: A followed run silent this long (s, wall clock) is over: the next run heard is
+#: followed (a plant restarted by hand, with an id of its own).
+RUN_SILENCE = 1.0
+
+
+def new_run_id() -> int:
+    """A random run id, 1 .. RUN_ID_MAX."""
+    return 1 + secrets.randbelow(RUN_ID_MAX)
+
+
+def run_id_from_environment(environ=os.environ) -> int:
+    """$HELI_RUN_ID as a run id, 0 when unset or not one."""
+    try:
+        value = int(environ.get(RUN_ENV, "0"))
+    except ValueError:
+        return 0
+    return value if 0 < value <= RUN_ID_MAX else 0
+
+
+_supervised: int | None = None
+
+
+def supervisor_run_id() -> int:
+    """The run id a supervisor gives the processes it starts: its own $HELI_RUN_ID (a
+    supervisor started by another), else one drawn once per process."""
+    global _supervised
+    if _supervised is None:
+        _supervised = run_id_from_environment() or new_run_id()
+    return _supervised
+
+
+def run_text(run_id: int | None) -> str:
+    """A run id as logs show it: 8 hex digits."""
+    return "none" if run_id is None else f"{run_id:08x}"
+
+
+#: What `run_id` means to each kind of node.
+RUN_ID_ROLES = {
+    "plant": "Run id stamped on every sample; voltages of another run are dropped; 0: a "
+             "random one",
+    "answers": "Run id of the samples this node answers (and of what it sends); 0: follow "
+               "the first run heard",
+    "reference": "Run id of the controller's samples these references are for; 0: any run",
+}
+
+
+def declare_run_id(node, role: str) -> int:
+    """Declare the read-only `run_id` parameter on node (default $HELI_RUN_ID) and
+    return it; role: a key of RUN_ID_ROLES."""
+    from heli_common.parameters import descriptor
+
+    node.declare_parameter("run_id", run_id_from_environment(), descriptor(
+        f"{RUN_ID_ROLES[role]} (default $HELI_RUN_ID, which heli up sets for all nodes of "
+        "a run; docs/safety.md)", 0, RUN_ID_MAX, integer=True, read_only=True))
+    return int(node.get_parameter("run_id").value)
+
+
+class Follow(enum.Enum):
+    """What a sample's run id means to the node that answers it."""
+
+    SAME = "same"  # the run followed
+    NEW_RUN = "new run"  # the first run heard, or one after the followed went silent
+    FOREIGN = "foreign"  # another run: not answered
+
+
+class RunFollower:
+    """The run a node answers. Given a run id (not 0), that run only; else the first
+    heard, and another once the one followed has been silent for `silence` s (a plant
+    restarted with a new id). Samples of other runs are counted in `foreign`."""
+
+    __slots__ = ("run", "fixed", "silence", "foreign", "foreign_run", "previous", "_heard")
+
+    def __init__(self, run_id: int = 0, silence: float = RUN_SILENCE):
+        self.fixed = run_id != 0
+        #: The run followed; None until the first sample (when not fixed).
+        self.run: int | None = run_id if self.fixed else None
+        self.silence = float(silence)
+        self.foreign = 0
+        self.foreign_run: int | None = None  # the other run heard last
+        self.previous: int | None = None  # the run followed before a NEW_RUN
+        self._heard = float("-inf")
+
+    def follow(self, run_id: int, now: float) -> Follow:
+        """Sort a sample of run run_id that arrived at now (monotonic s)."""
+        if run_id == self.run:
+            self._heard = now
+            return Follow.SAME
+        if not self.fixed and (self.run is None or now - self._heard > self.silence):
+            self.previous, self.run, self._heard = self.run, run_id, now
+            return Follow.NEW_RUN
+        self.foreign += 1
+        self.foreign_run = run_id
+        return Follow.FOREIGN
+
+    def foreign_message(self, what: str) -> str:
+        """What a node says of the samples of another run it did not answer."""
+        return (f"ignored {self.foreign} {what} of run {run_text(self.foreign_run)}: this node "
+                f"answers run {run_text(self.run)}"
+                + (" (its run_id)" if self.fixed else " (the first heard)")
+                + "; another graph on this ROS domain? Give each graph a ROS_DOMAIN_ID of "
+                  "its own")
+
+    def new_run_message(self) -> str:
+        if self.previous is None:
+            return f"following run {run_text(self.run)}"
+        return (f"run {run_text(self.previous)} silent for more than {self.silence:g} s: "
+                f"following run {run_text(self.run)} (a restarted plant), starting over")
