@@ -14,7 +14,12 @@ import pytest
 
 from heli_estimator.design import design_observer
 from heli_estimator.estimation import MAX_GAP, Estimation
-from heli_estimator.interface import EstimatorReport, SafeEstimator, StateEstimator
+from heli_estimator.interface import (
+    EstimatorReport,
+    SafeEstimator,
+    StateEstimator,
+    angle_bounds,
+)
 from heli_estimator.kalman import design_kalman
 from heli_estimator.observer import discretize
 from heli_plant.model import part4_model
@@ -219,3 +224,23 @@ def test_a_good_estimate_passes_the_guard_unchanged():
     x = guard.step(0, Y, 3.3, 3.3)
     np.testing.assert_array_equal(x, OBSERVER.initial(X0, Y))
     assert guard.failures == 0
+
+
+@pytest.mark.parametrize("y, v", [
+    ((1.5, 0.0, 0.0), 3.3),  # pitch 86 degrees: beyond its 32-degree stop
+    ((0.0, -1.2, 0.0), 3.3),  # below the lower elevation stop
+    ((0.0, 0.0, 1e300), 3.3),  # travel no rig has
+    ((0.0, 0.0, 0.0), 1e300),  # a voltage beyond the saturation it was applied after
+    ((math.inf, 0.0, 0.0), 3.3),
+])
+def test_a_measurement_the_rig_cannot_show_is_not_estimated_and_not_stepped(y, v):
+    est = estimation()
+    guard = SafeEstimator(est, angle_bounds(RIG))
+    x0 = guard.step(0, Y, 3.3, 3.3)
+    assert guard.step(1, y, v, 3.3) is None  # no estimate: the controller holds, then 0 V
+    assert guard.failures == 1 and "beyond what the rig can show" in guard.error
+    x2 = guard.step(2, Y, 3.3, 3.3)  # the estimate goes on as if it had not come
+    twin = estimation()
+    twin.step(0, Y, 3.3, 3.3)
+    np.testing.assert_array_equal(x2, twin.step(2, Y, 3.3, 3.3))
+    assert x0 is not None and not guard.failing

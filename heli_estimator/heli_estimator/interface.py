@@ -83,12 +83,18 @@ def load_estimator(spec: str, rig) -> StateEstimator:
 ANGLE_MARGIN = 0.15
 
 
-def angle_bounds(rig, margin: float = ANGLE_MARGIN) -> tuple[float, float, float, float]:
-    """(pitch low, high, elevation low, high) a measurement can show: the stops widened
-    by margin, the elevation's lower end the lower stop or the encoder's zero."""
+#: |travel| beyond this (rad, 160 000 turns) is no rig's: a wrong sample.
+TRAVEL_MAX = 1e6
+
+
+def angle_bounds(rig, margin: float = ANGLE_MARGIN) -> tuple[float, ...]:
+    """(pitch low, high, elevation low, high, |travel| max, |v_f|, |v_b| max) a
+    measurement can show: the stops widened by margin (the elevation's lower end the
+    lower stop or the encoder's zero), TRAVEL_MAX, and the saturation v_max (the
+    voltages are those applied)."""
     (p_lo, p_hi), (e_lo, e_hi) = rig.params.pitch_limits, rig.params.elevation_limits
     return (p_lo - margin, p_hi + margin, min(e_lo, rig.params.elevation_offset) - margin,
-            e_hi + margin)
+            e_hi + margin, TRAVEL_MAX, rig.params.v_max + 1e-9)
 
 
 class SafeEstimator:
@@ -100,8 +106,7 @@ class SafeEstimator:
     pull the estimate off. (A NaN measurement goes to the estimator, which predicts
     through it.)"""
 
-    def __init__(self, estimator: StateEstimator,
-                 bounds: tuple[float, float, float, float] | None = None):
+    def __init__(self, estimator: StateEstimator, bounds: tuple[float, ...] | None = None):
         self.estimator = estimator
         self.bounds = bounds
         #: Samples with no estimate because the estimator failed, the last reason, and
@@ -114,12 +119,15 @@ class SafeEstimator:
              ) -> np.ndarray | None:
         b = self.bounds
         if b is not None:
-            p, e = y[0], y[1]
+            p, e, lam = y[0], y[1], y[2]
             # NaN compares false both ways: it passes here, to be predicted through.
-            if p < b[0] or p > b[1] or e < b[2] or e > b[3]:
-                return self._fail(f"measured pitch={p:g}, elevation={e:g} beyond what the "
-                                  f"rig can show (pitch [{b[0]:g}, {b[1]:g}], elevation "
-                                  f"[{b[2]:g}, {b[3]:g}] rad): not estimated")
+            if (p < b[0] or p > b[1] or e < b[2] or e > b[3] or abs(lam) > b[4]
+                    or abs(v_f) > b[5] or abs(v_b) > b[5]):
+                return self._fail(
+                    f"measured pitch={p:g}, elevation={e:g}, travel={lam:g}, v_f={v_f:g}, "
+                    f"v_b={v_b:g} beyond what the rig can show (pitch [{b[0]:g}, {b[1]:g}], "
+                    f"elevation [{b[2]:g}, {b[3]:g}] rad, |travel| <= {b[4]:g} rad, |v| <= "
+                    f"{b[5]:g} V): not estimated")
         try:
             answer = self.estimator.step(seq, y, v_f, v_b)
         except Exception as err:
