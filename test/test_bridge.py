@@ -188,6 +188,15 @@ def test_the_watchdog_cuts_both_motors_after_command_timeout_and_follows_again()
     assert g.output(1.21) == (4.0, 3.0) and g.state(1.21) == g.FOLLOWING
 
 
+def test_a_stream_of_nan_commands_does_not_hold_the_motors_on():
+    g = MotorGuard(5.0, 0.1, RANGE)
+    g.command(8.0, 2.0, now=0.0)
+    for k in range(1, 100):
+        assert not g.command(math.nan, 0.0, now=k * DT)  # refused, the timeout not reset
+        assert g.output(k * DT) == ((5.0, 3.0) if k * DT <= 0.1 else (0.0, 0.0)), k
+    assert g.refused == 99 and g.state(100 * DT) == g.TIMED_OUT
+
+
 def test_a_plant_takes_only_its_runs_commands_answering_its_recent_samples():
     fresh = FreshCommands(run_id=7, dt=DT, command_timeout=0.1)
     assert fresh.window == 50  # 0.1 s of samples at 500 Hz

@@ -173,3 +173,20 @@ def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
     assert loop.answer(2, RUN, 7.0, 0.0) == Answer.HOLDING and loop.holding
     assert loop.answer(2, RUN, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2
+
+
+def test_a_stream_of_nan_commands_does_not_hold_the_motors_on():
+    """NaN answers to every sample, fresh and of its run: each dropped, and the command
+    timeout fires as if none came (0.1 s after the last good one)."""
+    loop, _ = realtime()
+    loop.tick(T0, 0.0, 0.1)
+    loop.answer(0, RUN, 8.0, 1.0, now=0.0, now_ns=T0)
+    cut_at = None
+    for k in range(1, 80):
+        now = k * DT_NS * 1e-9
+        if loop.tick(T0 + k * DT_NS, now, 0.1) and cut_at is None:
+            cut_at = k
+        assert loop.answer(k, RUN, math.nan, 0.0, now=now, now_ns=T0 + k * DT_NS) \
+            == Answer.DROPPED
+    assert cut_at == 51  # the first tick more than 0.1 s after the last good command
+    assert (loop.plant.v_f, loop.plant.v_b) == (0.0, 0.0) and loop.rejected == 79
