@@ -195,8 +195,11 @@ def run_closed_loop(config: str, seconds: float, state_source: str = "estimate")
     nodes = []
     try:
         obs = Estimator(context=context, parameter_overrides=as_overrides(params["estimator"]))
+        # The profile's references are published once, at its breakpoints: each holds
+        # until the next however old (reference_timeout 0; the reference node instead
+        # sends 100 a second).
         ctl = controller_node.Controller(context=context, parameter_overrides=as_overrides(
-            dict(params["controller"], state_source=state_source)))
+            dict(params["controller"], state_source=state_source, reference_timeout=0.0)))
         tester = rclpy.create_node("tester", context=context)
         nodes = [obs, ctl, tester]
         for n in nodes:
