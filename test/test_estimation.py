@@ -88,7 +88,7 @@ def run_lockstep(samples: int, observer_params: dict, seed: int = 4,
 
         def answer(m):
             v_s, v_d = wobble(m)
-            out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d)
+            out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d, run_id=m.run_id)
             out.header.stamp = m.header.stamp
             pub.publish(out)
 
@@ -195,8 +195,11 @@ def run_closed_loop(config: str, seconds: float, state_source: str = "estimate")
     nodes = []
     try:
         obs = Estimator(context=context, parameter_overrides=as_overrides(params["estimator"]))
+        # The profile's references are published once, at its breakpoints: each holds
+        # until the next however old (reference_timeout 0; the reference node instead
+        # sends 100 a second).
         ctl = controller_node.Controller(context=context, parameter_overrides=as_overrides(
-            dict(params["controller"], state_source=state_source)))
+            dict(params["controller"], state_source=state_source, reference_timeout=0.0)))
         tester = rclpy.create_node("tester", context=context)
         nodes = [obs, ctl, tester]
         for n in nodes:

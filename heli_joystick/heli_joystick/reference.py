@@ -22,6 +22,7 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common.interfaces import PUBLISH_QOS
 from heli_common.parameters import descriptor
+from heli_common.runs import declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_joystick.profile import (
     EXAMPLE,
@@ -92,6 +93,7 @@ class ScriptedReference(Node):
         first = now_ns if origin == "clock" and not sim_time else None
         self.stream = ReferenceStream(self.profile, self.period_ns, self.lead_ns,
                                       self.origin_ns, first)
+        self.run_id = declare_run_id(self, "reference")
 
         self.publisher = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
         self._reset()
@@ -133,7 +135,7 @@ class ScriptedReference(Node):
             self._publish(stamp, values)
 
     def _publish(self, stamp_ns: int, values: dict) -> None:
-        msg = Reference()
+        msg = Reference(run_id=self.run_id)
         msg.header.stamp = io.stamp_from_nanoseconds(stamp_ns)
         for f in FIELDS:
             setattr(msg, f, values[f])
