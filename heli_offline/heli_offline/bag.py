@@ -17,6 +17,7 @@ import numpy as np
 
 from heli_common import topics
 from heli_offline.engine import Flight
+from heli_offline.graph import OFFLINE_RUN_ID
 from heli_record.recording import Recording, TopicSelection
 
 #: CDR little-endian encapsulation, then builtin_interfaces/Time and an empty frame_id.
@@ -25,7 +26,8 @@ _HEADER = [("encapsulation", "<u4"), ("sec", "<i4"), ("nanosec", "<u4"),
 
 
 def _layout(fields: list[tuple[str, str]]) -> np.dtype:
-    return np.dtype(_HEADER + fields)
+    """The header, the fields, then the run id (heli_common.runs) every one ends with."""
+    return np.dtype(_HEADER + fields + [("run_id", "<u4")])
 
 
 MEASUREMENT = _layout([("seq", "<u8")] + [(n, "<f8") for n in (
@@ -40,9 +42,10 @@ REFERENCE = _layout([(n, "<f8") for n in ("pitch", "elevation_rate", "travel_rat
 CDR_LE = int.from_bytes(b"\x00\x01\x00\x00", "little")
 
 
-def pack(layout: np.dtype, stamps_ns, values, seqs=None) -> list[bytes]:
+def pack(layout: np.dtype, stamps_ns, values, seqs=None, run_id: int = OFFLINE_RUN_ID
+         ) -> list[bytes]:
     """The CDR bytes of one message per row: header stamped stamps_ns, then seq (if the
-    layout has one) and the float fields in order from values (rows)."""
+    layout has one), the float fields in order from values (rows), and run_id."""
     n = len(stamps_ns)
     a = np.zeros(n, dtype=layout)
     stamps = np.asarray(stamps_ns, dtype=np.int64)
@@ -50,8 +53,10 @@ def pack(layout: np.dtype, stamps_ns, values, seqs=None) -> list[bytes]:
     a["sec"] = stamps // 1_000_000_000
     a["nanosec"] = stamps % 1_000_000_000
     a["frame_id_length"] = 1
+    a["run_id"] = run_id
     names = [f for f in layout.names if f not in ("encapsulation", "sec", "nanosec",
-                                                  "frame_id_length", "frame_id", "pad")]
+                                                  "frame_id_length", "frame_id", "pad",
+                                                  "run_id")]
     if seqs is not None:
         a["seq"] = np.asarray(seqs, dtype=np.uint64)
         names.remove("seq")

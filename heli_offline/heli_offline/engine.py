@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 from heli_control.interface import LawReport
 from heli_estimator.interface import EstimatorReport
-from heli_offline.graph import Graph, seconds_to_ns
+from heli_offline.graph import OFFLINE_RUN_ID, Graph, seconds_to_ns
 
 #: The estimate the estimator node publishes when its estimator gave none.
 NO_ESTIMATE = (math.nan,) * 6
@@ -81,6 +81,7 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
     demand = [] if asks else None
     on_estimate = ctl.state_source == "estimate"
     schedule = ctl.references
+    age = ctl.reference_age
     law = ctl.guard.step
     watch = ctl.watch if on_estimate else None
     estimate = est.guard.step if est is not None else None
@@ -114,12 +115,13 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
             state = x
         else:
             state = (a[0], r[0], a[1], r[1], a[2], r[2])
-        v_s, v_d = law(state, schedule.at(t_ns), t_ns)
+        r = age.check(schedule.at(t_ns), schedule.in_force_ns, t_ns)
+        v_s, v_d = law(state, r, t_ns)
         voltages.append((v_s, v_d))
         saturated.append(guard.saturated)
         if asks:
             demand.append(guard.law.demand)
-        loop.answer(seq, v_s, v_d)
+        loop.answer(seq, OFFLINE_RUN_ID, v_s, v_d)
         if loop.holding:
             break
         if progress is not None and seq % PROGRESS_EVERY == 0:

@@ -21,11 +21,25 @@ from heli_common.scenario import NodeSpec, Scenario, node_params
 from heli_control.design import STATE_SOURCES, ControllerConfig, design_controller
 from heli_control.interface import LawReport, load_law
 from heli_control.laws import Law, gains_for
-from heli_control.safety import EstimateWatch, SafeLaw
+from heli_control.safety import (
+    ANGLE_MARGIN,
+    MAX_RATE,
+    REFERENCE_TIMEOUT,
+    EstimateWatch,
+    ReferenceAge,
+    SafeLaw,
+    StateBounds,
+)
 from heli_control.schedule import ReferenceSchedule
 from heli_estimator.design import DEFAULT_FR, DEFAULT_SPREAD, ObserverDesignError
 from heli_estimator.estimation import Estimation, initial_estimate
-from heli_estimator.interface import EstimatorReport, SafeEstimator, load_estimator
+from heli_estimator.interface import ANGLE_MARGIN as ESTIMATOR_MARGIN
+from heli_estimator.interface import (
+    EstimatorReport,
+    SafeEstimator,
+    angle_bounds,
+    load_estimator,
+)
 from heli_estimator.kalman import (
     DEFAULT_INITIAL_COVARIANCE,
     DEFAULT_INPUT_NOISE,
@@ -51,9 +65,14 @@ LIVE = {("heli_joystick", "joy"): "a gamepad, read live",
 #: (test_offline holds them equal to what the nodes declare).
 SIM_DEFAULTS = {"initial_state": [0.0] * 6, "noise_std": [0.0, 0.0, 0.0], "noise_seed": 0,
                 "quantize": True, "substeps": 1}
-CONTROLLER_DEFAULTS = {"state_source": "measurement", "estimate_timeout": 0.05, "law": ""}
+#: The run id of an offline run's messages (heli_common.runs): one graph, nobody else's.
+OFFLINE_RUN_ID = 0
+CONTROLLER_DEFAULTS = {"state_source": "measurement", "estimate_timeout": 0.05, "law": "",
+                       "reference_timeout": REFERENCE_TIMEOUT, "state_margin": ANGLE_MARGIN,
+                       "max_rate": MAX_RATE}
 ESTIMATOR_DEFAULTS = {
-    "estimator": "", "method": "luenberger", "measured": list(ANGLE_NAMES), "fr": DEFAULT_FR,
+    "estimator": "", "state_margin": ESTIMATOR_MARGIN, "method": "luenberger",
+    "measured": list(ANGLE_NAMES), "fr": DEFAULT_FR,
     "spread": DEFAULT_SPREAD, "poles": [], "pole_overrides": [], "controller_poles": [],
     "process_noise": list(DEFAULT_PROCESS_NOISE), "input_noise": list(DEFAULT_INPUT_NOISE),
     "measurement_noise": [], "time_varying": False,
@@ -84,7 +103,7 @@ class Plant:
     last_seq: int
 
     def loop(self, publish) -> LockstepLoop:
-        return LockstepLoop(self.rig, publish, self.last_seq)
+        return LockstepLoop(self.rig, publish, OFFLINE_RUN_ID, self.last_seq)
 
 
 @dataclass
@@ -96,6 +115,7 @@ class Controller:
     rig: Rig
     guard: SafeLaw
     references: ReferenceSchedule
+    reference_age: ReferenceAge
     state_source: str
     watch: EstimateWatch | None
     config: ControllerConfig | None  # None: a law of the user's
@@ -277,9 +297,13 @@ def _controller(s: _Section, dt: float) -> Controller:
             law = Law(gains_for(design_controller(rig, config)))
         except ParameterError as err:
             raise OfflineError(f"{s.node}: refused configuration: {err}") from None
-    guard = SafeLaw(law, rig.params.v_max, law_saturates=not spec)
+    guard = SafeLaw(law, rig.params.v_max, law_saturates=not spec,
+                    bounds=StateBounds.of_rig(rig, s.double("state_margin", ANGLE_MARGIN),
+                                              s.double("max_rate", MAX_RATE)))
     watch = EstimateWatch(timeout_ns) if state_source == "estimate" else None
-    return Controller(s.node, rig, guard, ReferenceSchedule(), state_source, watch, config)
+    age = ReferenceAge(int(round(s.double("reference_timeout", REFERENCE_TIMEOUT) * 1e9)))
+    return Controller(s.node, rig, guard, ReferenceSchedule(), age, state_source, watch,
+                      config)
 
 
 def _estimator(s: _Section, controller: Controller | None) -> Estimator:
@@ -288,10 +312,11 @@ def _estimator(s: _Section, controller: Controller | None) -> Estimator:
     base = _rig(s)
     sample_time = s.double("sample_time", base.params.sample_time)
     rig = base.with_params(v_s0=s.double("v_s0", base.params.v_s0), sample_time=sample_time)
+    bounds = angle_bounds(rig, s.double("state_margin", ESTIMATOR_MARGIN))
     spec = s.get("estimator")
     if spec:
         try:
-            return Estimator(s.node, SafeEstimator(load_estimator(spec, rig)))
+            return Estimator(s.node, SafeEstimator(load_estimator(spec, rig), bounds))
         except PluginError as err:
             raise OfflineError(f"{s.node}: estimator={spec!r}: {err}") from None
     config = {name: plain(s.get(name)) for name in DESIGN_PARAMETERS + ("initial_estimate",)}
@@ -311,4 +336,4 @@ def _estimator(s: _Section, controller: Controller | None) -> Estimator:
             estimation.swap(designer.build())
     except ObserverDesignError as err:
         raise OfflineError(f"{s.node}: {err}") from None
-    return Estimator(s.node, SafeEstimator(estimation))
+    return Estimator(s.node, SafeEstimator(estimation, bounds))
