@@ -594,3 +594,116 @@ def test_a_bad_rig_file_is_named_by_every_node_and_by_heli_design(tmp_path, rig,
                  run("heli", "design", str(design))):
         line = one_line(proc)
         assert str(f) in line and words in line, line
+
+
+# -- the bridge's and the recorder's parameters ----------------------------------------
+
+#: The bridge's parameters a rig file or -p sets at start, besides the board itself.
+BRIDGE_START = ["encoder_channels", "counts_per_rev", "encoder_signs", "elevation_offset",
+                "analog_channels", "rate_hz", "v_max", "command_timeout", "fault_margin",
+                "reset_encoders", "board_watchdog", "watchdog_digital_channels",
+                "emulated.initial_state", "emulated.v_s0"]
+#: What rclpy raises for a start value of the wrong type, outside its declared range or
+#: with no value (heli_common.runtime turns each into a refusal at start, status 2).
+START_REFUSALS = ("InvalidParameterTypeException", "InvalidParameterValueException",
+                  "ParameterUninitializedException")
+
+
+def started_or_refused_by_name(make, name, value):
+    """make([p]) with p = Parameter(name, value): a node that runs, or a refusal at start
+    that names the parameter (NodeExit status 2, or rclpy's type/range refusal, which
+    heli_common.runtime turns into one). Any other exception fails. The node, if any."""
+    from heli_common.runtime import NodeExit
+
+    p = param(name, value)
+    if p is None:
+        return None
+    try:
+        return make([p])
+    except NodeExit as err:
+        assert err.status == 2 and err.message, (name, value)
+        return None
+    except Exception as err:
+        assert type(err).__name__ in START_REFUSALS, (name, value, repr(err))
+        assert name in str(err), (name, value, str(err))
+        return None
+
+
+def test_the_bridge_starts_on_any_good_parameter_or_refuses_it_and_leaves_0_V(context):
+    """Any value for any start parameter of the bridge on the emulated board: it runs and
+    closes at 0 V with the board closed, or it is refused at start naming the value;
+    never another exception, never a board left open and driven."""
+    from heli_plant.bridge import Bridge
+
+    def make(extra):
+        return Bridge(context=context, parameter_overrides=[
+            Parameter("board_type", value="emulated"), *extra])
+
+    @settings(max_examples=60, deadline=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(st.sampled_from(BRIDGE_START), any_value())
+    def check(name, value):
+        bridge = started_or_refused_by_name(make, name, value)
+        if bridge is None:
+            return
+        try:
+            card = bridge.board.card
+        finally:
+            bridge.close()
+            bridge.destroy_node()
+        assert card.closed and card.last_analog == [0.0, 0.0], (name, value)
+
+    check()
+
+
+def test_the_bridge_refuses_a_bad_command_timeout_live_and_keeps_its_own(context):
+    from heli_plant.bridge import Bridge
+
+    bridge = Bridge(context=context, parameter_overrides=[
+        Parameter("board_type", value="emulated")])
+
+    def taken(name, value):
+        assert isinstance(value, float) and value > 0 and math.isfinite(value), value
+        assert bridge.guard.command_timeout == value
+
+    try:
+        one_at_a_time(bridge, ["command_timeout"], lambda: bridge.guard.command_timeout,
+                      taken)
+    finally:
+        bridge.close()
+
+
+RECORDER_START = ["storage", "topics", "checkpoint_period", "discovery_period",
+                  "take_period"]
+
+
+def test_the_recorder_starts_on_any_good_parameter_or_refuses_it_by_name(tmp_path, context):
+    """Any value for any start parameter of the recorder (its output always a fresh
+    directory here): it records to a bag that reads, or it is refused at start naming
+    the value, writing nothing."""
+    from heli_bag import bagio
+    from heli_record.recorder import Recorder
+
+    made = iter(range(10**6))
+
+    @settings(max_examples=60, deadline=None, derandomize=True,
+              suppress_health_check=[HealthCheck.too_slow])
+    @given(st.sampled_from(RECORDER_START), any_value())
+    def check(name, value):
+        out = tmp_path / f"bag{next(made)}"
+
+        def make(extra):
+            return Recorder(context=context, parameter_overrides=[
+                Parameter("output", value=str(out)), *extra])
+
+        rec = started_or_refused_by_name(make, name, value)
+        if rec is None:
+            assert not out.exists() or not any(out.iterdir()), (name, value)
+            return
+        try:
+            rec.close()
+        finally:
+            rec.destroy_node()
+        bagio.read_bag(out)  # closed, and it reads
+
+    check()

@@ -18,7 +18,11 @@ from collections.abc import Callable, Iterable, Sequence
 
 import rclpy
 from rclpy.context import Context
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
+from rclpy.exceptions import (
+    InvalidParameterTypeException,
+    InvalidParameterValueException,
+    ParameterUninitializedException,
+)
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -129,9 +133,11 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
         for factory in factories:
             try:
                 node = factory(context, stop)
-            except (InvalidParameterTypeException, InvalidParameterValueException) as err:
-                # A parameter given (params file, -p) with the wrong type or out of its
-                # declared range: refused at start, as any other bad configuration.
+            except (InvalidParameterTypeException, InvalidParameterValueException,
+                    ParameterUninitializedException) as err:
+                # A parameter given (params file, -p) with the wrong type, out of its
+                # declared range or with no value (YAML null): refused at start, as any
+                # other bad configuration.
                 raise NodeExit(2, f"refused parameter: {' '.join(str(err).split())}") from None
             nodes.append(node)
             executor.add_node(node)

@@ -69,6 +69,9 @@ class Recorder(Node):
         self.declare_parameter("executor", "events", d(
             "events | single_threaded (read from the command line at start)", read_only=True))
         gp = lambda name: self.get_parameter(name).value  # noqa: E731
+        # Every value read before the bag is made: a refused one leaves no bag behind.
+        for name in ("checkpoint_period", "discovery_period", "take_period"):
+            gp(name)
 
         try:
             check_take_period(float(gp("take_period")), io.RECORD_QOS.depth)
