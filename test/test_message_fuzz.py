@@ -98,7 +98,8 @@ def voltages(draw):
 
 
 class Kept:
-    """A publisher that keeps (copies of) what it is given."""
+    """A publisher that keeps (copies of) what it is given, with one reader (the
+    simulator publishes its truth only while someone reads it)."""
 
     def __init__(self, fields):
         self.fields = fields
@@ -106,6 +107,9 @@ class Kept:
 
     def publish(self, msg):
         self.messages.append(tuple(getattr(msg, f) for f in self.fields))
+
+    def get_subscription_count(self) -> int:
+        return 1
 
 
 def within_motor_limits(v_s: float, v_d: float) -> bool:

@@ -35,6 +35,10 @@ from heli_plant.plant import SimulatedRig
 def reason_not_batched(graph: Graph) -> str | None:
     """Why this design cannot join a batch (None: it can)."""
     law = graph.controller.guard.law
+    rig = graph.plant.rig.rig.params
+    if any(rig.friction) or rig.motor_time_constant or rig.delay_samples:
+        return "a rig with unmodeled dynamics (friction, motor lag, delay) runs in the " \
+               "scalar engine"
     if not isinstance(law, Law):
         return "a law of one's own runs in the scalar engine"
     if graph.estimator is not None:

@@ -176,6 +176,11 @@ class Rig:
 
     # -- dynamics ---------------------------------------------------------------------
 
+    @property
+    def frictionless(self) -> bool:
+        """Whether the rig has no viscous friction (the lab model's default)."""
+        return self._frictionless
+
     def derivatives(self, x: Sequence[float], v_s: float, v_d: float) -> tuple[float, ...]:
         """x_dot of the nonlinear equations of motion (docs/model.md):
         J_p p'' = L1 V_d, J_e e'' = L2 cos e + L3 V_s cos p, J_l l'' = L4 V_s cos e sin p,

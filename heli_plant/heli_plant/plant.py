@@ -35,7 +35,10 @@ def rk4_step(rig: Rig, x: Sequence[float], v_s: float, v_d: float, dt: float) ->
     The derivatives are inlined, their terms grouped as Rig.derivatives groups them
     (L1 V_d / J_p, (L2 cos e + (L3 V_s) cos p) / J_e, ((L4 V_s) cos e) sin p / J_l), so
     the result is rk4_reference's bit for bit (test_model holds it) at a third of its
-    cost: this is the simulator's and the offline engine's inner loop."""
+    cost: this is the simulator's and the offline engine's inner loop. A rig with
+    viscous friction (an unmodeled-dynamics option) takes rk4_reference."""
+    if not rig.frictionless:
+        return rk4_reference(rig, x, v_s, v_d, dt)
     p, pd, e, ed, lam, ld = x
     pdd = rig.L1 * v_d / rig.J_p
     a2, a3, a4 = rig.L2, rig.L3 * v_s, rig.L4 * v_s
