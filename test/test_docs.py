@@ -27,9 +27,12 @@ THIS = Path(__file__).resolve()
 README_LIMIT = 15_000
 #: Headings every package README has (a package with no such item says so under it).
 PACKAGE_SECTIONS = ("Executables", "Topics", "Parameters")
-#: Documents of the project's authors that a user of this repository does not have.
-FOREIGN = re.compile(r"\b(?:LAB|DESIGN|STYLE)\.md\b|\.\./shared\b")
-#: Files searched for FOREIGN.
+#: A Markdown file named in text (docs/conventions.md: every document the project names
+#: is one of its own).
+MD_NAME = re.compile(r"(?<![\w/.-])([\w.-]+\.md)\b")
+#: A relative path climbing out of its directory ("../x/y").
+CLIMB = re.compile(r"(?<![\w.])(\.\./[\w./-]*[\w-])")
+#: Files searched for mentions of documents the repository does not have.
 SEARCHED_SUFFIXES = (".md", ".py", ".yaml", ".xml", ".cfg")
 #: Directories never searched when git cannot list the files.
 UNTRACKED_DIRS = {".git", ".venv", "build", "install", "log", "runs", "__pycache__",
@@ -198,7 +201,10 @@ def package_readme_problems(package: Path, root: Path) -> list[str]:
 
 
 def foreign_mentions(files: list[Path], root: Path) -> list[str]:
-    """file:line: text of each mention of a document the repository does not have."""
+    """file:line: text of each mention of a document the repository does not have: a
+    Markdown file named that is none of root's, or a relative path that leads out of
+    root."""
+    own = {f.name for f in root.rglob("*.md")} if files else set()
     out = []
     for path in files:
         if path.is_symlink():
@@ -208,7 +214,10 @@ def foreign_mentions(files: list[Path], root: Path) -> list[str]:
         except (UnicodeDecodeError, OSError):
             continue
         for number, line in enumerate(text.splitlines(), 1):
-            if FOREIGN.search(line):
+            named = any(m not in own for m in MD_NAME.findall(line))
+            climbs = any(not (path.parent / c).resolve().is_relative_to(root.resolve())
+                         for c in CLIMB.findall(line))
+            if named or climbs:
                 out.append(f"{path.relative_to(root)}:{number}: {line.strip()}")
     return out
 
@@ -296,10 +305,12 @@ def test_a_package_readme_without_its_sections_is_found(tmp_path):
 
 def test_a_mention_of_a_foreign_document_is_found(tmp_path):
     files = []
-    for name, text in (("a.py", '"""As LAB.md IV.2 says."""\n'),
-                       ("b.yaml", "# see ../shared/x\n"),
-                       ("c.md", "Read DESIGN.md and STYLE.md\n"),
-                       ("d.md", "the lab's own words, docs/model.md\n")):
+    (tmp_path / "docs").mkdir()
+    (tmp_path / "docs" / "model.md").write_text("# Model\n", encoding="utf-8")
+    for name, text in (("a.py", '"""As NOTES.md IV.2 says."""\n'),
+                       ("b.yaml", "# see ../private/x\n"),
+                       ("c.md", "Read PLAN.md\n"),
+                       ("docs/e.md", "the lab's own words, model.md, ../docs/model.md\n")):
         (tmp_path / name).write_text(text, encoding="utf-8")
         files.append(tmp_path / name)
     found = foreign_mentions(files, tmp_path)
@@ -329,9 +340,9 @@ def test_no_mention_of_documents_the_repository_does_not_have():
              if f.suffix in SEARCHED_SUFFIXES and f.resolve() != THIS and f.is_file()]
     assert files, "no files found to search"
     found = foreign_mentions(files, ROOT)
-    assert not found, ("mentions of LAB.md, DESIGN.md, STYLE.md or ../shared, files a user "
-                       "of this repository does not have (write the content or link to "
-                       "docs/):\n" + "\n".join(found))
+    assert not found, ("mentions of documents outside this repository, which a user of "
+                       "it does not have (write the content in docs/ and link to it):\n"
+                       + "\n".join(found))
 
 
 def test_readmes_stay_short():
