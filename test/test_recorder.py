@@ -7,6 +7,7 @@ import os
 import re
 import shutil
 import signal
+import struct
 import time
 from pathlib import Path
 
@@ -42,9 +43,11 @@ def test_a_lockstep_run_is_recorded_whole_and_reads_without_the_project(tmp_path
     assert unique_seqs_of(truth) == seqs
     v = unique_seqs_of(volts)
     assert v == list(range(len(v))) and v[-1] >= seqs[-1] - 1
-    # stamps are receive times on sim time: from 0, in step with the samples
-    # (the recorder takes its messages in batches: within a few samples' time)
-    assert meas["t"][0] < 50_000_000 and abs(meas["t"][-1] - seqs[-1] * 2_000_000) < 50_000_000
+    # stamps are receive times on sim time: in lockstep each sample's, whenever the
+    # recorder took it (it takes in batches)
+    for entry in (meas, truth, volts):
+        assert all(t == seq * 2_000_000 for t, seq in zip(entry["t"], entry["seqs"])), \
+            [(t, seq) for t, seq in zip(entry["t"], entry["seqs"]) if t != seq * 2_000_000][:5]
 
 
 def unique_seqs_of(entry):
@@ -275,14 +278,32 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
     clock = iter(range(100))
     n = rec.write_all("/heli/note", lambda: next(messages, None), lambda: next(clock))
     assert n == 40 and rec.counts["/heli/note"] == 40
+    # a stamped type on sim time: each message its own stamp, the first sample's 0
+    # included, up to one clock step ahead of the newest clock; a stamp beyond (a node
+    # on the wall clock) or before 0 is the clock's
+    assert rec.add("/heli/stamped", "std_msgs/msg/Header") is not None
+    assert "/heli/stamped" in rec.stamped and "/heli/note" not in rec.stamped
+
+    def header(sec, nanosec):
+        return (b"\x00\x01\x00\x00" + struct.pack("<iI", sec, nanosec)
+                + b"\x01\x00\x00\x00\x00", None)
+
+    stamped = iter([header(0, 0), header(0, 4_000), header(0, 7_000), header(0, 9_000),
+                    header(1_700_000_000, 0), header(-1, 0)])
+    clock = iter([5_000, 6_000, 6_000, 6_000])
+    assert rec.write_all("/heli/stamped", lambda: next(stamped, None), lambda: next(clock),
+                         ahead=2_000) == 6
     assert json.loads(rec.report({"/heli/note": 1})) == {
-        "matched": {"/heli/note": 1}, "counts": {"/heli/note": 40}}
+        "matched": {"/heli/note": 1}, "counts": {"/heli/note": 40, "/heli/stamped": 6}}
     rec.close()
-    assert rec.summary(0) == "40 messages (/heli/note 40; 0 taken at close)"
+    assert rec.summary(0) == "46 messages (/heli/note 40, /heli/stamped 6; 0 taken at close)"
     series, _ = bagio.read_bag(tmp_path / "bag")
     times = series["/heli/note"].times
     assert times == [k // RESTAMP_EVERY for k in range(40)]  # the stamp moves on
     assert series["/heli/note"].messages[0].data == "a"
+    # 9 us is past 6 us + 2 us even after the clock is read again; the others keep
+    # theirs (the bag reads in time order)
+    assert series["/heli/stamped"].times == [0, 4_000, 6_000, 6_000, 6_000, 7_000]
 
 
 OLD_MEASUREMENT = """std_msgs/Header header

@@ -2,12 +2,13 @@
 in the same order: the same serialized CDR bytes, or else the same fields (floats bit
 for bit) but those ignored.
 
-Receive stamps are the recorder's, not the run's, and differ between two identical runs;
-so are lockstep repeats (a sample re-sent because its answer was late, answered again
-with the same bytes): consecutive identical messages on a topic count once. The run id
-(`run_id`, heli_common.runs) is drawn per run, so two runs of the same inputs differ in
-it and nothing else: it is ignored by default, and a bag recorded before the field
-existed compares equal to one with it.
+Receive stamps are the recorder's, not the run's: on the wall clock they differ between
+two identical runs (on sim time a stamped message has its own). Lockstep repeats (a
+sample re-sent because its answer was late, answered again with the same bytes) differ
+too: consecutive identical messages on a topic count once. The run id (`run_id`,
+heli_common.runs) is drawn per run, so two runs of the same inputs differ in it and
+nothing else: it is ignored by default, and a bag recorded before the field existed
+compares equal to one with it.
 """
 
 from __future__ import annotations

@@ -2,9 +2,10 @@
 set or those named), which of the graph's topics to add as they appear, the bag it
 writes (an existing one replaced only with overwrite), the take loop that writes what
 a reader holds with its receive stamps (reception times from the middleware on the
-wall clock; the newest /clock on sim time), the take period checked against the
-readers' depth, the QoS profiles each topic's publishers offer (into the bag's
-offered_qos_profiles), and the counts that `heli up` asks for.
+wall clock; on sim time the stamp a message opens with, else the newest /clock), the
+take period checked against the readers' depth, the QoS profiles each topic's
+publishers offer (into the bag's offered_qos_profiles), and the counts that `heli up`
+asks for.
 heli_record.recorder wires this to ROS.
 """
 
@@ -12,6 +13,7 @@ from __future__ import annotations
 
 import importlib
 import json
+import struct
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from datetime import datetime
@@ -41,6 +43,8 @@ LATCHED = {topics.CONTROLLER_STATUS, topics.ESTIMATOR_STATUS}
 DEFAULT_PREFIX = "/heli/"
 DEFAULT_EXTRA = (topics.JOY,)
 STORAGES = tuple(bagio.STORAGES)
+#: Types a message may open with whose stamp is its receive time on sim time.
+STAMP_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
 #: Messages taken from one topic between two readings of the clock.
 RESTAMP_EVERY = 16
 #: The highest rate a recorded topic runs at (the rig's loop at 1 kHz), Hz, and how
@@ -109,6 +113,14 @@ def check_take_period(take_period: float, depth: int) -> None:
             f"{depth / (HIGHEST_RATE_HZ * TAKE_MARGIN):g} s")
 
 
+def opening_stamp_ns(raw: bytes) -> int:
+    """The stamp (ns) a CDR message opens with: its std_msgs/Header's, or the
+    builtin_interfaces/Time it begins with; after the 4-byte encapsulation header,
+    whose second byte says the byte order."""
+    sec, nanosec = struct.unpack_from("<iI" if raw[1] & 1 else ">iI", raw, 4)
+    return sec * 1_000_000_000 + nanosec
+
+
 def received_ns(info: dict) -> int | None:
     """The reception time (ns, the system clock) rmw reports in a take's message info;
     None when it reports none."""
@@ -146,6 +158,8 @@ class Recording:
         self.counts: dict[str, int] = {}
         #: Topics whose messages are written only when keep(CDR bytes) says so.
         self.keep: dict[str, Callable[[bytes], bool]] = {}
+        #: Topics whose type opens with a stamp (STAMP_TYPES).
+        self.stamped: set[str] = set()
         self.skipped: dict[str, str] = {}
         self.closed = False
 
@@ -201,6 +215,9 @@ class Recording:
         self.connections[topic] = self.writer.add_connection(topic, msgtype,
                                                              typestore=self.typestore)
         self.counts[topic] = 0
+        fields = self.typestore.fielddefs[msgtype][1]
+        if fields and fields[0][1][1] in STAMP_TYPES:
+            self.stamped.add(topic)
         if msgtype == PARAMETER_EVENT:
             self.keep[topic] = self.is_a_change
         return True
@@ -223,20 +240,30 @@ class Recording:
             self.writer.offer_qos(conn, profiles)
 
     def write_all(self, topic: str, take: Callable[[], tuple | None],
-                  now: Callable[[], int]) -> int:
+                  now: Callable[[], int], ahead: int = 0) -> int:
         """Write every message take() returns ((CDR bytes, info), None when empty),
-        stamped now() in ns; returns how many. A take can go on while messages keep
-        coming (a fast lockstep loop, a recorder slowed by load): the stamp is read
-        again every RESTAMP_EVERY messages."""
+        stamped on sim time; returns how many. The receive time on sim time is the
+        stamp a message opens with: in lockstep nothing is received before its sample
+        is sent, and the clock waits for every answer. A stamp may be at most `ahead`
+        ns past now() (the newest clock, in ns; a sample goes out just before its
+        clock): beyond that, and for a message with no stamp, the stamp is now().
+        Which messages a take finds cannot change the stamps. A take can go on while
+        messages keep coming (a fast lockstep loop, a recorder slowed by load): now()
+        is read again every RESTAMP_EVERY messages and for a stamp past it."""
         conn, write = self.connections[topic], self.writer.write
         keep = self.keep.get(topic)
+        stamped = topic in self.stamped
         taken = 0
         stamp = now()
         try:
             while (got := take()) is not None:
-                if keep is not None and not keep(got[0]):
+                raw = got[0]
+                if keep is not None and not keep(raw):
                     continue
-                write(conn, stamp, got[0])
+                opening = opening_stamp_ns(raw) if stamped else -1
+                if opening > stamp + ahead:
+                    stamp = now()
+                write(conn, opening if 0 <= opening <= stamp + ahead else stamp, raw)
                 taken += 1
                 if not taken % RESTAMP_EVERY:
                     stamp = now()
