@@ -7,8 +7,6 @@ PYTHON ?= python3
 VENV := $(CURDIR)/.venv
 # DDS discovery stays on this machine unless the user has said otherwise.
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
-# Fast DDS over UDP loopback: lower loop latency than shared memory here (README).
-export FASTDDS_BUILTIN_TRANSPORTS ?= UDPv4
 PACKAGES := heli_msgs heli_common heli_plant heli_control heli_estimator heli_joystick \
   heli_bag heli_record heli_analysis heli_scope heli_foxglove heli_offline heli_bringup heli_bench
 SOURCES := $(shell find $(PACKAGES) config -type f -not -path '*/__pycache__/*' 2>/dev/null)

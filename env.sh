@@ -1,7 +1,6 @@
 # Enter heli's environment: `source env.sh` (bash). Needs `make` to have run once.
 # Puts the venv, the built workspace and the `heli` command on PATH, and keeps DDS
-# discovery on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is already set, and
-# Fast DDS on its UDP transport unless FASTDDS_BUILTIN_TRANSPORTS is set.
+# discovery on this machine unless ROS_AUTOMATIC_DISCOVERY_RANGE is already set.
 _heli_root="$(cd "$(dirname "${BASH_SOURCE[0]:-$0}")" && pwd)"
 if [ ! -f "$_heli_root/install/setup.bash" ]; then
   echo "env.sh: $_heli_root/install/setup.bash is missing; run 'make' in $_heli_root first" >&2
@@ -17,8 +16,5 @@ _heli_u=$(set +o | grep nounset); set +u
 source "$_heli_root/install/setup.bash"
 eval "$_heli_u"; unset _heli_u
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
-# Fast DDS over UDP loopback only: on 2 cores its shared-memory transport gave 5x the
-# median loop latency at 500 Hz (make bench, README "Performance"). Yours wins if set.
-export FASTDDS_BUILTIN_TRANSPORTS="${FASTDDS_BUILTIN_TRANSPORTS:-UDPv4}"
 export HELI_ROOT="$_heli_root"
 unset _heli_root

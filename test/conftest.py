@@ -35,7 +35,6 @@ def pytest_configure(config):
     only, and a domain of our own so that parallel runs (or a user's nodes) never
     cross ours."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     os.environ["ROS_DOMAIN_ID"] = _claim_domain_id()
     os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
 

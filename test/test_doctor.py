@@ -26,10 +26,18 @@ def test_another_heli_graph_on_the_domain_fails_other_nodes_warn():
     assert heli.status == d.FAIL and "controller" in heli.found and "ROS_DOMAIN_ID" in heli.fix
 
 
-def test_a_transport_other_than_udp_warns():
-    assert d.check_transport({"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"}).status == d.OK
-    shm = d.check_transport({"FASTDDS_BUILTIN_TRANSPORTS": "SHM"})
-    assert shm.status == d.WARN and "UDPv4" in shm.fix
+def test_a_transport_setting_the_rmw_ignores_on_localhost_warns():
+    plain = d.check_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST"})
+    assert plain.status == d.OK and "shared memory" in plain.found
+    ignored = d.check_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                                 "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
+    assert ignored.status == d.WARN and "UDPv4 is not read" in ignored.found
+    assert "unset FASTDDS_BUILTIN_TRANSPORTS" in ignored.fix
+    # read where the rmw leaves the transports to Fast DDS, and no concern of another rmw
+    subnet = d.check_transport({"ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                                "FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
+    assert subnet.status == d.OK and "UDPv4" in subnet.found
+    assert d.check_transport({"RMW_IMPLEMENTATION": "rmw_cyclonedds_cpp"}).status == d.OK
 
 
 def test_shared_memory_files_of_dead_processes_are_found_and_only_they_removed(tmp_path):

@@ -136,7 +136,6 @@ def main(argv=None) -> int:
                         help="section names to run (plant, heli_bench.control, ...)")
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
 
     sections: dict[str, dict] = {}
     runners = [("plant", lambda: {**bench_lockstep(), **bench_realtime()})]

@@ -60,7 +60,6 @@ def _load(module: str):
 
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ.setdefault("FASTDDS_BUILTIN_TRANSPORTS", "UDPv4")
     argv = sys.argv[1:] if argv is None else argv
     # `heli run` passes everything after the executable through untouched.
     if argv[:1] == ["run"]:

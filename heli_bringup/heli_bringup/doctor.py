@@ -96,12 +96,22 @@ def check_graph(node_names: Callable[[], list[str]]) -> Check:
 
 
 def check_transport(environ: Mapping[str, str] = os.environ) -> Check:
-    rmw = environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp (default)")
+    """The transports the loop's messages take. With discovery on localhost,
+    rmw_fastrtps sets its participants' transports itself (shared memory, and UDPv4
+    for discovery and what shared memory cannot carry) and never reads
+    FASTDDS_BUILTIN_TRANSPORTS: a value there only misleads whoever reads it."""
+    rmw = environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")
     transports = environ.get("FASTDDS_BUILTIN_TRANSPORTS", "")
-    found = f"{rmw}, Fast DDS transports {transports or 'DEFAULT (UDP + shared memory)'}"
-    if transports and transports != "UDPv4":
-        return Check("transport", WARN, found, "export FASTDDS_BUILTIN_TRANSPORTS=UDPv4 "
-                     "(heli's default: lower loop latency on 2 cores than shared memory)")
+    if not rmw.startswith("rmw_fastrtps"):
+        return Check("transport", OK, f"{rmw}: its own transports")
+    if environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST") != "LOCALHOST":
+        return Check("transport", OK, f"{rmw}, Fast DDS transports {transports or 'DEFAULT'}")
+    found = f"{rmw} on localhost: shared memory + UDPv4 (set by the rmw)"
+    if transports:
+        return Check("transport", WARN,
+                     f"{found}; FASTDDS_BUILTIN_TRANSPORTS={transports} is not read",
+                     "unset FASTDDS_BUILTIN_TRANSPORTS (rmw_fastrtps ignores it when "
+                     "ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST)")
     return Check("transport", OK, found)
 
 
