@@ -5,8 +5,10 @@ Plant loop (this module): lockstep samples per wall second for simulator + a
 separate-process echo controller; realtime at 500 Hz: achieved rate and period
 jitter. Each package may add its own figures with a `bench.run() -> dict` module
 (heli_bench.control, heli_bench.estimator, heli_bench.recorder, heli_bench.bridge,
-heli_bench.offline, ...). A progress bar on stderr counts the sections.
-Figures are measured, never asserted: a noisy 2-core machine gives ratios, not laws.
+heli_bench.offline, ...). A progress bar on stderr counts the sections. Last, each
+goal (heli_bench.goals) with its figure: met, or missed by how much (also in the JSON,
+"goals"). Figures are measured, never asserted: a noisy 2-core machine gives ratios,
+not laws.
 """
 
 from __future__ import annotations
@@ -166,7 +168,11 @@ def main(argv=None) -> int:
             sections[name]["bench_seconds"] = time.monotonic() - t0
             bar.step()
 
-    results = {"machine": machine(), "results": sections}
+    from heli_bench.goals import judge
+
+    verdicts = judge(sections)
+    results = {"machine": machine(), "results": sections,
+               "goals": [v.as_dict() for v in verdicts]}
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(results, indent=2) + "\n")
@@ -177,6 +183,9 @@ def main(argv=None) -> int:
         print(f"\n[{name}]")
         for key, value in figures.items():
             print(f"  {key:<{width}}  {_fmt(value)}")
+    print("\n[goals]")
+    for verdict in verdicts:
+        print(f"  {verdict}")
     print(f"\nwritten to {out}")
     return 1 if any("error" in s for s in sections.values()) else 0
 

@@ -1,0 +1,118 @@
+"""The goals `make bench` is held to, and how far each figure of a run is from its goal.
+
+A goal is a figure of one section, a comparison and a target; a loop goal relative to
+the ring reads the figure's difference from the bare rclpy ring of the same run
+(`..._minus_ring_...`), so it says what our graph spends over the middleware on this
+machine at this moment, not how fast the machine is. `judge(sections)` gives one
+Verdict per goal: met, missed by how much, or not measured (and why) in this run.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+LOOP = "heli_bench.loop"
+#: Lockstep Part IV across processes, samples/s, in the run the realtime issue was
+#: filed from (2-core Xeon VM): its goal is three times that.
+LOCKSTEP_FILED = 376.0
+
+
+@dataclass(frozen=True)
+class Goal:
+    """`section`'s `figure` `op` ('>=' or '<=') `target`, in `unit`."""
+
+    section: str
+    figure: str
+    op: str
+    target: float
+    unit: str
+    what: str
+
+    def __post_init__(self):
+        if self.op not in (">=", "<="):
+            raise ValueError(f"op={self.op!r} must be '>=' or '<='")
+
+
+@dataclass(frozen=True)
+class Verdict:
+    goal: Goal
+    value: float | None
+    why_not: str = ""
+
+    @property
+    def met(self) -> bool | None:
+        """True or False; None when the figure was not measured."""
+        if self.value is None:
+            return None
+        if self.goal.op == ">=":
+            return self.value >= self.goal.target
+        return self.value <= self.goal.target
+
+    @property
+    def short_by(self) -> float | None:
+        """How far the figure is on the wrong side of the target (0 when met)."""
+        if self.value is None:
+            return None
+        gap = self.goal.target - self.value if self.goal.op == ">=" \
+            else self.value - self.goal.target
+        return max(gap, 0.0)
+
+    def __str__(self) -> str:
+        g = self.goal
+        wanted = f"{g.op} {g.target:g} {g.unit}"
+        if self.value is None:
+            return f"{g.what}: not measured ({self.why_not}); goal {wanted}"
+        by = "points" if g.unit == "%" else g.unit  # a difference of percentages
+        state = "met" if self.met else f"MISSED by {self.short_by:.3g} {by}"
+        return f"{g.what}: {self.value:.4g} {g.unit}, goal {wanted}: {state}"
+
+    def as_dict(self) -> dict:
+        g = self.goal
+        return {"what": g.what, "section": g.section, "figure": g.figure, "goal": g.op,
+                "target": g.target, "unit": g.unit, "value": self.value, "met": self.met,
+                "short_by": self.short_by, **({"why_not": self.why_not} if self.why_not else {})}
+
+
+GOALS = (
+    Goal(LOOP, "realtime_500hz_deadline_minus_ring_points", ">=", -0.1, "points",
+         "500 Hz, 4 processes with the recorder: deadlines beside the ring's"),
+    Goal(LOOP, "realtime_500hz_p99_minus_ring_ms", "<=", 0.3, "ms",
+         "500 Hz, 4 processes: p99 latency over the ring's"),
+    Goal(LOOP, "realtime_1000hz_deadline_met_pct", ">=", 99.0, "%",
+         "1 kHz, 4 processes: deadlines met"),
+    Goal(LOOP, "realtime_500hz_rt_beside_2_hogs_deadline_met_pct", ">=", 99.0, "%",
+         "500 Hz with --rt beside two CPU hogs: deadlines met"),
+    Goal(LOOP, "composed_1000hz_deadline_met_pct", ">=", 99.9, "%",
+         "1 kHz composed: deadlines met"),
+    Goal(LOOP, "lockstep_part4_samples_per_s", ">=", 3 * LOCKSTEP_FILED, "samples/s",
+         f"lockstep Part IV, 4 processes (3x the {LOCKSTEP_FILED:g} of the issue's run)"),
+    Goal("heli_bench.control", "controller_callback_p99_us", "<=", 100.0, "us",
+         "controller callback p99, worst mode"),
+    Goal("heli_bench.control", "controller_recompute_max_ms", "<=", 20.0, "ms",
+         "controller gain recompute after a change, worst"),
+    Goal("heli_bench.estimator", "observer_update_p99_us", "<=", 100.0, "us",
+         "observer update p99"),
+    Goal("heli_bench.offline", "offline_part4_realtime_factor", ">=", 50.0, "x real time",
+         "heli sim part4_observer"),
+    Goal("heli_bench.offline", "sweep_wall_s", "<=", 60.0, "s",
+         "heli sweep, 1,001 designs"),
+)
+
+
+def judge(sections: dict[str, dict], goals=GOALS) -> list[Verdict]:
+    """A Verdict per goal from `make bench`'s sections ({section: {figure: value}})."""
+    out = []
+    for goal in goals:
+        figures = sections.get(goal.section)
+        if figures is None:
+            out.append(Verdict(goal, None, f"section {goal.section} not run"))
+            continue
+        value = figures.get(goal.figure)
+        if not isinstance(value, (int, float)) or isinstance(value, bool) \
+                or not math.isfinite(value):
+            why = figures.get("error") or f"no figure {goal.figure}"
+            out.append(Verdict(goal, None, str(why)))
+            continue
+        out.append(Verdict(goal, float(value)))
+    return out
