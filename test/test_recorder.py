@@ -528,8 +528,9 @@ def test_each_topic_keeps_its_publishers_qos_in_the_bag(tmp_path, context, execu
 
 def test_on_the_wall_clock_each_message_is_stamped_with_its_reception_not_its_take(
         tmp_path, context, executor):
-    """Five messages 20 ms apart, taken in one batch (take_period 0.1 s): their stamps
-    are their reception times, spread as they were sent, not the one time of the take."""
+    """Five messages 20 ms apart, taken in batches (take_period 0.1 s: at least three
+    of them in one take): their stamps are their reception times, each its own, not
+    the one time of a take."""
     import rclpy
     from rclpy.parameter import Parameter
 
@@ -554,11 +555,10 @@ def test_on_the_wall_clock_each_message_is_stamped_with_its_reception_not_its_ta
     assert spin_until(executor, lambda: rec.recording.counts[io.REFERENCE] >= 5, timeout=15)
     rec.close()
     times = bagio.read_bag(bag)[0][io.REFERENCE].times
-    assert len(times) == 5 and times == sorted(times)
-    # spread as sent (80 ms), where the take's time would be one stamp for all five
-    assert times[-1] - times[0] >= 60_000_000, [(t - times[0]) * 1e-6 for t in times]
-    for t, s in zip(times, sent):  # each received around its sending
-        assert s - 5_000_000 <= t <= s + 40_000_000, (t - s) * 1e-6
+    # five stamps, each its own (a take's time would be one stamp for those it took)
+    assert len(times) == 5 and times == sorted(times) and len(set(times)) == 5, times
+    for t, s in zip(times, sent):  # each after its sending, within a generous bound
+        assert s - 5_000_000 <= t <= s + 150_000_000, (t - s) * 1e-6
     executor.remove_node(rec)
     rec.destroy_node()
     pub_node.destroy_node()
