@@ -10,6 +10,7 @@ from __future__ import annotations
 import math
 import os
 import subprocess
+import sys
 import textwrap
 from pathlib import Path
 
@@ -202,3 +203,46 @@ def test_a_class_that_cannot_be_loaded_ends_the_node_at_start_with_exit_2(instal
     lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert lines[0].startswith(f"{node}: {parameter}={spec!r}: ") and words in lines[0], lines[0]
+
+
+def test_heli_design_reports_the_students_classes_as_they_report_themselves(installed,
+                                                                             tmp_path):
+    """`heli design` on a file naming a law and an estimator of one's own: each section
+    is what the class, made as the node makes it, reports (not the built-in design's
+    parameters, which do not apply); a class that cannot be loaded is refused by name."""
+    import json
+
+    env, prefix = installed
+    scenario = prefix / "share/heli_my_controller/config/my_controller.yaml"
+    proc = subprocess.run(["heli", "design", "--json", str(scenario)], env=env,
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    controller, estimator = report["controller"], report["estimator"]
+    assert controller["law"] == LAW and controller["mode"] == "pole_placement"
+    # the law as the controller node makes it, in the environment the example's
+    # local_setup gives
+    made = subprocess.run([sys.executable, "-c", textwrap.dedent(f"""
+        import json
+        from heli_control.interface import load_law
+        from heli_plant.model import load_rig
+        report = load_law({LAW!r}, load_rig()).report()
+        print(json.dumps([report.K.tolist(), len(report.poles)]))""")],
+        env=env, capture_output=True, text=True, timeout=60)
+    assert made.returncode == 0, made.stderr
+    K, n_poles = json.loads(made.stdout)
+    np.testing.assert_allclose(controller["K"], K)
+    assert len(controller["closed_loop_poles"]) == n_poles > 0
+    assert "K_pp" not in controller  # a NaN scalar is left out, and the JSON is strict
+    assert estimator["estimator"] == "heli_my_controller.differencing:Differencing"
+    assert estimator["method"] == "differencing" and "L" not in estimator  # it has none
+    assert estimator["measured"] == ["pitch", "elevation", "travel"]
+    assert controller["V_s_star"] > 0 and "K_pp" not in controller
+
+    broken = tmp_path / "broken.yaml"
+    broken.write_text("controller:\n  ros__parameters:\n    law: no_such_pkg.mod:Law\n")
+    proc = subprocess.run(["heli", "design", str(broken)], env=env, capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 1
+    assert "controller: law='no_such_pkg.mod:Law': module no_such_pkg.mod is not " \
+           "importable" in proc.stderr, proc.stderr

@@ -8,6 +8,11 @@ The rig is the one in the file's `rig_file` (default config/helicopter.yaml), wi
 controller's `v_s0` if it sets one: the numbers the controller designs with. The
 estimator's arc rule needs the controller's closed-loop poles: the estimator section's
 `controller_poles` if set, else those of the file's controller design.
+
+Where the file names a class of one's own (the controller's `law`, the estimator's
+`estimator`: docs/your-own-controller.md), its section is what that class reports of
+itself (LawReport / EstimatorReport as_dict, with `law` or `estimator` naming it),
+made as the node makes it: the built-in design's parameters do not apply to it.
 """
 
 from __future__ import annotations
@@ -21,7 +26,9 @@ import numpy as np
 
 from heli_common.parameters import ParameterError
 from heli_common.params_file import ParamsFileError, node_params, read_params_file
+from heli_common.plugins import PluginError
 from heli_control.design import ControllerConfig, design_controller
+from heli_control.interface import load_law
 from heli_estimator.design import (
     DEFAULT_FR,
     DEFAULT_SPREAD,
@@ -31,6 +38,7 @@ from heli_estimator.design import (
     require_observable,
     triples_to_overrides,
 )
+from heli_estimator.interface import load_estimator
 from heli_estimator.kalman import (
     DEFAULT_INITIAL_COVARIANCE,
     DEFAULT_INPUT_NOISE,
@@ -83,6 +91,13 @@ def controller_section(rig: Rig, params: Params) -> dict | None:
     section, or None when it has none; DesignError with the reason when refused."""
     if "controller" not in params:
         return None
+    spec = node_params(params, "controller").get("law")
+    if spec:
+        try:
+            law = load_law(str(spec), rig)
+        except PluginError as err:
+            raise DesignError(f"controller: law={spec!r}: {err}") from None
+        return {"law": str(spec), **law.report().as_dict()}
     try:
         config = ControllerConfig.from_mapping(node_params(params, "controller"))
         design = design_controller(rig, config)
@@ -98,6 +113,17 @@ def estimator_section(rig: Rig, params: Params) -> dict | None:
     estimator section, with the simulated sensors' error std (sensor_noise_std) and the
     estimate noise it gives, or None when the file has none. An unobservable set or
     poles that cannot be placed raise DesignError, with the observability reported."""
+    spec = node_params(params, "estimator").get("estimator") if "estimator" in params \
+        else None
+    if spec:
+        p = node_params(params, "estimator")
+        v_s0 = float(p["v_s0"]) if p.get("v_s0") is not None else rig.params.v_s0
+        own_rig = rig.with_params(v_s0=v_s0, sample_time=_sample_time(rig, p))
+        try:
+            estimator = load_estimator(str(spec), own_rig)
+        except PluginError as err:
+            raise DesignError(f"estimator: estimator={spec!r}: {err}") from None
+        return {"estimator": str(spec), **estimator.report().as_dict()}
     built = estimator_for(rig, params)
     if built is None:
         return None

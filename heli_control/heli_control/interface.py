@@ -48,6 +48,25 @@ class LawReport:
     V_s_star: float = math.nan  # the voltage sum fed forward, V
     anti_windup: str = "none"
 
+    def as_dict(self) -> dict:
+        """What applies, JSON-ready: mode, closed_loop_poles as [re, im] pairs, the
+        matrices as nested lists, the scalars that are not NaN, anti_windup."""
+        out: dict = {"mode": self.mode,
+                     "closed_loop_poles": [[complex(p).real, complex(p).imag]
+                                           for p in self.poles]}
+        for name in MATRICES:
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = np.asarray(value, dtype=float).tolist()
+        if self.controllability_rank:
+            out["controllability_rank"] = int(self.controllability_rank)
+        for name in SCALARS:
+            value = float(getattr(self, name))
+            if not math.isnan(value):
+                out[name] = value
+        out["anti_windup"] = self.anti_windup
+        return out
+
 
 @runtime_checkable
 class ControlLaw(Protocol):

@@ -37,6 +37,21 @@ class EstimatorReport:
     Q: np.ndarray | None = None  # Kalman: per-sample process-noise covariance
     R: np.ndarray | None = None  # Kalman: measurement-noise covariance
 
+    def as_dict(self) -> dict:
+        """What applies, JSON-ready: method, measured, the error poles as [re, im]
+        pairs, the matrices as nested lists, the observability."""
+        out: dict = {"method": self.method, "measured": list(self.measured),
+                     "poles": [[complex(p).real, complex(p).imag] for p in self.poles]}
+        for name in ("L", "Q", "R"):
+            value = getattr(self, name)
+            if value is not None:
+                out[name] = np.asarray(value, dtype=float).tolist()
+        if self.observability_rank:
+            out["observability_rank"] = int(self.observability_rank)
+        if self.unobservable:
+            out["unobservable"] = list(self.unobservable)
+        return out
+
 
 @runtime_checkable
 class StateEstimator(Protocol):
