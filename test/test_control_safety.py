@@ -14,10 +14,18 @@ import numpy as np
 import pytest
 
 from heli_common.plugins import PluginError
+from heli_control import safety
 from heli_control.design import ControllerConfig, design_controller
 from heli_control.interface import ControlLaw, LawReport, describe, load_law
 from heli_control.laws import Law, gains_for
-from heli_control.safety import HOLD_SAMPLES, SAFE_OUTPUT, EstimateWatch, SafeLaw, StateBounds
+from heli_control.safety import (
+    HOLD_SAMPLES,
+    SAFE_OUTPUT,
+    EstimateWatch,
+    ReferenceAge,
+    SafeLaw,
+    StateBounds,
+)
 from heli_plant.model import load_rig
 from heli_plant.plant import saturate_motors
 
@@ -184,6 +192,59 @@ def test_a_restarted_simulator_restarts_the_estimate_clock():
     watch.on_estimate(0)
     assert watch.on_measurement(100, 200 * MS)
     assert not watch.on_measurement(0, 0)  # seq 0 again, its clock from 0
+
+
+def test_the_guard_tells_the_first_bad_sample_the_switch_to_0_V_and_the_recovery():
+    """What the node logs, note by note: the first bad sample at once, the ones after it
+    as repeats (the node throttles them), the one that puts 0 V on the motors at once,
+    the first good one after them once; good samples say nothing."""
+    guard = SafeLaw(built_in("pd"), V_MAX, law_saturates=True, bounds=BOUNDS)
+    r = (0.0, 0.0, 0.0, 0.0)
+    assert guard.answer(0, LEVEL, r, 0)[1] is None
+    bad = (math.nan,) * 6
+    notes = [guard.answer(k, bad, r, k * 2 * MS)[1] for k in range(1, HOLD_SAMPLES + 3)]
+    kinds = [n.kind for n in notes]
+    assert kinds == ([safety.BAD_SAMPLE] + [safety.STILL_BAD] * (HOLD_SAMPLES - 1)
+                     + [safety.SAFE_OUTPUT_NOW, safety.STILL_BAD])
+    assert notes[0].text.startswith("sample 1: state [nan")
+    assert "holding the last good output (1 samples so far)" in notes[0].text
+    assert notes[HOLD_SAMPLES].text.endswith(
+        f"{HOLD_SAMPLES + 1} bad samples in a row, 0 V on both motors until good samples "
+        "resume")
+    assert "answered with 0 V on both motors" in notes[-1].text
+    (v_s, v_d), note = guard.answer(9, LEVEL, r, 18 * MS)
+    assert note.kind == safety.GOOD_AGAIN and note.text == "sample 9: good again, controlling"
+    assert guard.answer(10, LEVEL, r, 20 * MS)[1] is None
+
+
+def test_a_reference_grown_old_is_told_once_and_so_is_a_fresh_one():
+    age = ReferenceAge(timeout_ns=100 * MS)
+    r = (0.1, 0.0, 0.0, 0.0)
+    assert age.check(r, 0, 50 * MS) == r and age.note(25) is None
+    assert age.check(r, 0, 150 * MS) == safety.NEUTRAL_REFERENCE
+    note = age.note(75)
+    assert note.kind == safety.REFERENCE_TOO_OLD and note.text.startswith(
+        "sample 75: the reference in force is 0.150 s old (> reference_timeout 0.1 s)")
+    age.check(r, 0, 152 * MS)
+    assert age.note(76) is None  # the same spell: said once
+    age.check(r, 160 * MS, 162 * MS)
+    assert age.note(81).kind == safety.REFERENCE_FRESH
+
+
+def test_stale_estimates_are_told_at_once_then_as_repeats_and_their_return_once():
+    watch = EstimateWatch(timeout_ns=10 * MS)
+    assert watch.measurement(0, 0, None) == (False, None)
+    assert watch.estimate(0, 0) is None  # not stale: nothing to say
+    safe, note = watch.measurement(6, 12 * MS, 0)
+    assert safe and note.kind == safety.ESTIMATES_STALE
+    assert note.text.startswith("state estimates are stale: no estimate for 0.012 s "
+                                "(> estimate_timeout 0.01 s) at measurement seq 6, newest "
+                                "estimate seq 0")
+    safe, note = watch.measurement(7, 14 * MS, 0)
+    assert safe and note.kind == safety.STILL_STALE
+    note = watch.estimate(7, 14 * MS)
+    assert note.kind == safety.ESTIMATES_BACK and note.text.startswith(
+        "state estimates are back at seq 7: controlling again (2 samples")
 
 
 # -- loading a user's law ------------------------------------------------------------------

@@ -7,7 +7,10 @@ from __future__ import annotations
 import subprocess
 import sys
 
+from heli_common import runs
+from heli_common.runs import Follow, RunFollower
 from heli_common.sequence import SEQ_WINDOW, Arrival, SeqRule, resync_message
+from heli_control import schedule
 from heli_control.schedule import ZERO_REFERENCE, ReferenceSchedule
 
 MS = 1_000_000  # ns
@@ -141,13 +144,54 @@ def test_after_a_restart_the_references_are_looked_up_afresh():
     assert s.at(8 * MS) == ref(0.3)
 
 
+def test_a_reference_for_another_run_or_not_finite_is_refused_and_told():
+    s = ReferenceSchedule()
+    assert s.offer(0, ref(0.1), run_id=5, answers=5) is None
+    note = s.offer(MS, ref(0.2), run_id=6, answers=5)
+    assert note.kind == schedule.FOREIGN_REFERENCE and s.foreign == 1
+    assert note.text == ("dropped a reference for run 00000006: this controller answers run "
+                         "00000005 (1 so far); another graph on this ROS domain?")
+    note = s.offer(MS, (float("nan"), 0.0, 0.0, 0.0), run_id=5, answers=5)
+    assert note.kind == schedule.BAD_REFERENCE and s.not_finite == 1
+    assert note.text == ("dropped a reference with pitch=nan, elevation_rate=0.0, "
+                         "travel_rate=0.0, elevation=0.0: not finite; the one in force stays")
+    assert s.offer(2 * MS, ref(0.3), run_id=0, answers=5) is None  # 0: for any run
+    assert s.offer(3 * MS, ref(0.4), run_id=9, answers=None) is None  # no run yet: any
+    assert s.received == 3 and s.at(2 * MS) == ref(0.3)
+
+
+# -- the run followed ---------------------------------------------------------------------
+
+def test_a_node_follows_the_first_run_heard_and_tells_the_others_it_refuses():
+    run = RunFollower()
+    follow, note = run.admit(5, 0.0, "samples")
+    assert follow is Follow.NEW_RUN and note.kind == runs.NEW_RUN and not run.starts_over
+    assert note.text == "following run 00000005"
+    assert run.admit(5, 0.1, "samples") == (Follow.SAME, None)
+    follow, note = run.admit(6, 0.2, "samples")
+    assert follow is Follow.FOREIGN and note.kind == runs.FOREIGN_RUN
+    assert note.text.startswith("ignored 1 samples of run 00000006: this node answers run "
+                                "00000005 (the first heard)")
+    follow, note = run.admit(6, 2.0, "samples")  # run 5 silent for more than 1 s
+    assert follow is Follow.NEW_RUN and run.starts_over and "starting over" in note.text
+
+
+def test_a_node_given_a_run_id_never_follows_another():
+    run = RunFollower(5)
+    assert run.admit(5, 0.0, "samples") == (Follow.SAME, None)
+    follow, note = run.admit(6, 10.0, "samples")
+    assert follow is Follow.FOREIGN and "(its run_id)" in note.text
+
+
 # -- no ROS -------------------------------------------------------------------------------
 
 def test_the_rules_are_plain_python_without_rclpy():
     code = ("import sys\n"
             "import heli_common.sequence, heli_common.plugins, heli_control.schedule\n"
             "import heli_control.safety, heli_control.interface, heli_control.laws\n"
+            "import heli_control.loop, heli_common.runs, heli_common.notes\n"
             "import heli_estimator.estimation, heli_estimator.interface\n"
+            "import heli_estimator.loop, heli_plant.clocking\n"
             "assert 'rclpy' not in sys.modules, 'rclpy imported'\n")
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                           timeout=60)

@@ -138,21 +138,21 @@ def test_the_controller_survives_any_measurement_and_reference_and_recovers(cont
             c.restart()
             base = 10_000
             for k in range(3):  # flying
-                c._on_measurement(good_measurement(base + k, 7))
+                c._on_sample(good_measurement(base + k, 7))
             for msg in messages:
                 if isinstance(msg, Reference):
                     c._on_reference(msg)
                 else:
-                    c._on_measurement(msg)
+                    c._on_sample(msg)
             assert all(within_motor_limits(v_s, v_d) for _, v_s, v_d, _ in out.messages)
             assert all(run_id == 7 for *_, run_id in out.messages)  # its run's only
             # Good samples again, as a new run's (the fuzz may have sent any seq and any
             # reference): the count and the references start over.
             c.restart()
-            c.references = ReferenceSchedule()
+            c.loop.references = ReferenceSchedule()
             del out.messages[:]
             for k in range(HOLD_SAMPLES + 2):
-                c._on_measurement(good_measurement(k, 7))
+                c._on_sample(good_measurement(k, 7))
             assert len(out.messages) == HOLD_SAMPLES + 2
             seq, v_s, v_d, _ = out.messages[-1]
             assert seq == HOLD_SAMPLES + 1 and within_motor_limits(v_s, v_d)
@@ -173,7 +173,7 @@ def test_the_controller_on_estimates_survives_any_estimate(context):
         def check(messages):
             for msg in messages:
                 if isinstance(msg, State):
-                    c._on_estimate(msg)
+                    c._on_sample(msg)
                 else:
                     c._on_measurement_seq(msg)
             assert all(within_motor_limits(v_s, v_d) for _, v_s, v_d, _ in out.messages)

@@ -20,10 +20,16 @@ import enum
 import os
 import secrets
 
+from heli_common.notes import Note
+
 #: The environment variable a supervisor sets to the run id of what it starts.
 RUN_ENV = "HELI_RUN_ID"
 #: Largest run id (the messages' uint32).
 RUN_ID_MAX = 2**32 - 1
+#: Note kinds of RunFollower.admit: another run's sample refused (comes with every such
+#: sample: throttle it); a run followed, the first or a new one (once a run).
+FOREIGN_RUN = "foreign run"
+NEW_RUN = "new run"
 #: A followed run silent this long (s, wall clock) is over: the next run heard is
 #: followed (a plant restarted by hand, with an id of its own).
 RUN_SILENCE = 1.0
@@ -117,6 +123,23 @@ class RunFollower:
         self.foreign += 1
         self.foreign_run = run_id
         return Follow.FOREIGN
+
+    def admit(self, run_id: int, now: float, what: str) -> tuple[Follow, Note | None]:
+        """follow(run_id, now), with what to say of it: nothing of the run followed, a
+        FOREIGN_RUN note of another run's `what` (not answered), a NEW_RUN note of a run
+        followed from now on (the node starts over when `starts_over`)."""
+        follow = self.follow(run_id, now)
+        if follow is Follow.SAME:
+            return follow, None
+        if follow is Follow.FOREIGN:
+            return follow, Note(FOREIGN_RUN, self.foreign_message(what))
+        return follow, Note(NEW_RUN, self.new_run_message())
+
+    @property
+    def starts_over(self) -> bool:
+        """Whether the run followed replaced another (not the first heard): what was
+        kept of that run (integrators, the seq count) is to be dropped."""
+        return self.previous is not None
 
     def foreign_message(self, what: str) -> str:
         """What a node says of the samples of another run it did not answer."""

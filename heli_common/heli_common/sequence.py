@@ -84,6 +84,11 @@ class SeqRule:
         self.last = seq
 
 
+#: The note kind of a resync (resync_message): may come with every sample of a confused
+#: count; throttle it.
+RESYNC_NOTE = "seq resync"
+
+
 def resync_message(rule: SeqRule, seq: int) -> str:
     """What a node says on a RESYNC to seq."""
     return (f"seq jumped back from {rule.jumped_from} to {seq}: starting over from seq "

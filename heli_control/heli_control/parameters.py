@@ -1,7 +1,7 @@
 """The controller's parameters: declared with descriptions and ranges (for the gains, the
 lab's tuning of the mode the node starts in as defaults), and the gain parameters read
 into a ControllerConfig with their types checked; refusals name the value
-(ParameterError).
+(ParameterError); GainTuner, the check-then-swap of a change of them.
 """
 
 from __future__ import annotations
@@ -9,7 +9,14 @@ from __future__ import annotations
 from rclpy.parameter import Parameter
 
 from heli_common.parameters import ParameterError, descriptor
-from heli_control.design import ANTI_WINDUP, LAB_Q, MODES, ControllerConfig
+from heli_control.design import (
+    ANTI_WINDUP,
+    LAB_Q,
+    MODES,
+    ControllerConfig,
+    ControllerDesign,
+    design_controller,
+)
 from heli_control.safety import ANGLE_MARGIN, HOLD_SAMPLES, MAX_RATE, REFERENCE_TIMEOUT
 
 #: Parameters that decide the gains (ControllerConfig fields), with their descriptions.
@@ -135,3 +142,37 @@ def check_mode_change(old: ControllerConfig, new: ControllerConfig) -> None:
             f"(full), but Q has {len(new.Q)}: set Q (e.g. the lab's "
             f"{list(LAB_Q[new.mode])}) in the same call as mode: heli param set "
             f"controller mode {new.mode} Q \"{list(LAB_Q[new.mode])}\"")
+
+
+class GainTuner:
+    """The built-in law's gains under parameter changes: check(params) designs with the
+    new values or refuses them (ParameterError; the design in force untouched), take(the
+    same params) makes that design the one in force and returns it to swap in whole
+    (None: the gains did not change). `config`, `design`: what is in force."""
+
+    def __init__(self, rig, config: ControllerConfig):
+        self.rig = rig
+        self.config = config
+        self.design: ControllerDesign = design_controller(rig, config)
+        self._pending: tuple | None = None  # (params, config, design) checked, not taken
+
+    def check(self, params: list[Parameter]) -> None:
+        self._pending = None
+        config = config_with(self.config, params)
+        check_mode_change(self.config, config)
+        self._pending = (params, config, self._design(config))
+
+    def take(self, params: list[Parameter]) -> ControllerDesign | None:
+        pending, self._pending = self._pending, None
+        if pending is None or pending[0] is not params:
+            # Not the list checked (rclpy calls the two in turn): design from these.
+            config = config_with(self.config, params)
+            pending = (params, config, self._design(config))
+        _, config, design = pending
+        if design is None:
+            return None
+        self.config, self.design = config, design
+        return design
+
+    def _design(self, config: ControllerConfig) -> ControllerDesign | None:
+        return design_controller(self.rig, config) if config != self.config else None

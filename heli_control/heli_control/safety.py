@@ -14,6 +14,7 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from heli_common.notes import Note
 from heli_common.sequence import Arrival, SeqRule
 from heli_control.interface import ControlLaw
 from heli_plant.model import Rig
@@ -34,6 +35,23 @@ NEUTRAL_REFERENCE = (0.0, 0.0, 0.0, 0.0)
 #: teleop send many a second).
 REFERENCE_TIMEOUT = 1.0
 _BIG = sys.float_info.max  # a bound that only excludes inf
+
+#: Note kinds of SafeLaw.answer: the first bad sample of a spell (at once); the ones
+#: after it (one a sample: throttle them); the one that puts 0 V on the motors (at once);
+#: the first good sample after a spell (once).
+BAD_SAMPLE = "bad sample"
+STILL_BAD = "still bad"
+SAFE_OUTPUT_NOW = "safe output"
+GOOD_AGAIN = "good again"
+#: Note kinds of ReferenceAge.note: the reference in force grew too old; a fresh one
+#: came after that (each once a spell).
+REFERENCE_TOO_OLD = "reference too old"
+REFERENCE_FRESH = "reference fresh"
+#: Note kinds of EstimateWatch: the first measurement of a stale spell (at once); the
+#: ones after it (one a sample: throttle them); the estimate that ends the spell (once).
+ESTIMATES_STALE = "estimates stale"
+STILL_STALE = "still stale"
+ESTIMATES_BACK = "estimates back"
 
 
 @dataclass(frozen=True)
@@ -129,6 +147,25 @@ class SafeLaw:
         self.last_good = (v_s, v_d)
         return v_s, v_d
 
+    def answer(self, seq: int, x: Sequence[float], r: Sequence[float], t_ns: int
+               ) -> tuple[tuple[float, float], Note | None]:
+        """step(x, r, t_ns) for sample seq, with what to say of it: a BAD_SAMPLE,
+        STILL_BAD or SAFE_OUTPUT_NOW note of a bad sample, GOOD_AGAIN of the first good
+        one after them, else None."""
+        failing, failures = self.failing, self.failures
+        out = self.step(x, r, t_ns)
+        if self.failures == failures:
+            return out, Note(GOOD_AGAIN, f"sample {seq}: good again, controlling") if (
+                failing) else None
+        text = (f"sample {seq}: {self.error}; "
+                + ("holding the last good output" if self.holding else
+                   "answered with 0 V on both motors")
+                + f" ({self.failures} samples so far)")
+        if self.bad_in_a_row == self.hold + 1:
+            return out, Note(SAFE_OUTPUT_NOW, f"{text}: {self.bad_in_a_row} bad samples in a "
+                                              "row, 0 V on both motors until good samples resume")
+        return out, Note(STILL_BAD if failing else BAD_SAMPLE, text)
+
     def reset(self) -> bool:
         """law.reset(); False (and counted) when it raised. No output to hold after."""
         self.last_good, self.bad_in_a_row = SAFE_OUTPUT, 0
@@ -178,6 +215,15 @@ class ReferenceAge:
                             "reference until a fresh one comes")
         return NEUTRAL_REFERENCE
 
+    def note(self, seq: int) -> Note | None:
+        """What to say of the last check, at sample seq: REFERENCE_TOO_OLD when it started
+        a spell of the neutral reference, REFERENCE_FRESH when it ended one, else None."""
+        if not self.changed:
+            return None
+        if self.too_old:
+            return Note(REFERENCE_TOO_OLD, f"sample {seq}: {self.message}")
+        return Note(REFERENCE_FRESH, f"sample {seq}: a fresh reference, following it again")
+
 
 class EstimateWatch:
     """state_source=estimate: whether the estimates have fallen behind, by the samples'
@@ -218,3 +264,27 @@ class EstimateWatch:
         self.stale_samples += 1
         self.stale = True
         return True
+
+    def estimate(self, seq: int, t_ns: int) -> Note | None:
+        """on_estimate(t_ns) of estimate seq, with an ESTIMATES_BACK note when it ends a
+        stale spell."""
+        if not self.on_estimate(t_ns):
+            return None
+        return Note(ESTIMATES_BACK, f"state estimates are back at seq {seq}: controlling "
+                                    f"again ({self.stale_samples} samples answered with 0 V "
+                                    "so far)")
+
+    def measurement(self, seq: int, t_ns: int, estimate_seq: int | None
+                    ) -> tuple[bool, Note | None]:
+        """on_measurement(seq, t_ns), with what to say when it is answered with the safe
+        output: ESTIMATES_STALE at the first of a spell, STILL_STALE after it
+        (estimate_seq: the newest estimate's seq, for the text)."""
+        first = not self.stale
+        if not self.on_measurement(seq, t_ns):
+            return False, None
+        text = (f"state estimates are stale: no estimate for "
+                f"{(t_ns - self.estimate_ns) * 1e-9:.3f} s (> estimate_timeout "
+                f"{self.timeout_ns * 1e-9:g} s) at measurement seq {seq}, newest "
+                f"estimate seq {estimate_seq}: commanding 0 V on both motors until "
+                f"estimates come ({self.stale_samples} samples so far)")
+        return True, Note(ESTIMATES_STALE if first else STILL_STALE, text)

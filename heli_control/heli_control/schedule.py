@@ -9,7 +9,11 @@ schedule holds only what is in force and what lies ahead. Plain Python, no ROS.
 from __future__ import annotations
 
 import bisect
+import math
 from collections.abc import Sequence
+
+from heli_common.notes import Note
+from heli_common.runs import run_text
 
 #: The reference vector's fields, in the order the laws take them.
 REFERENCE_FIELDS = ("pitch", "elevation_rate", "travel_rate", "elevation")
@@ -17,6 +21,11 @@ REFERENCE_FIELDS = ("pitch", "elevation_rate", "travel_rate", "elevation")
 ZERO_REFERENCE = (0.0, 0.0, 0.0, 0.0)
 
 Reference = tuple[float, float, float, float]
+
+#: Note kinds of ReferenceSchedule.offer: a reference for another run; one not finite
+#: (either may come with every reference: throttle them).
+FOREIGN_REFERENCE = "foreign reference"
+BAD_REFERENCE = "bad reference"
 
 
 class ReferenceSchedule:
@@ -30,6 +39,9 @@ class ReferenceSchedule:
         self.received = 0
         #: The newest stamp added (ns); None: none yet.
         self.newest_ns: int | None = None
+        #: References refused: for another run; not finite.
+        self.foreign = 0
+        self.not_finite = 0
 
     def __len__(self) -> int:
         return len(self._refs)
@@ -45,6 +57,26 @@ class ReferenceSchedule:
         self.received += 1
         if self.newest_ns is None or stamp_ns > self.newest_ns:
             self.newest_ns = stamp_ns
+
+    def offer(self, stamp_ns: int, r: Sequence[float], run_id: int = 0,
+              answers: int | None = None) -> Note | None:
+        """add(stamp_ns, r) unless refused, with why: a reference for run run_id (0: for any
+        run) when the controller answers run `answers` (None: none yet, any) is refused
+        with a FOREIGN_REFERENCE note; one not all finite with a BAD_REFERENCE note (the
+        one in force stays). None: taken."""
+        if run_id and answers is not None and run_id != answers:
+            self.foreign += 1
+            return Note(FOREIGN_REFERENCE, (
+                f"dropped a reference for run {run_text(run_id)}: this controller answers "
+                f"run {run_text(answers)} ({self.foreign} so far); another graph on this "
+                "ROS domain?"))
+        if not all(map(math.isfinite, r)):
+            self.not_finite += 1
+            return Note(BAD_REFERENCE, "dropped a reference with " + ", ".join(
+                f"{name}={v}" for name, v in zip(REFERENCE_FIELDS, r))
+                + ": not finite; the one in force stays")
+        self.add(stamp_ns, r)
+        return None
 
     def covers(self, t_ns: int) -> bool:
         """Whether r(t_ns) is settled: a reference stamped at or after t_ns has come. For

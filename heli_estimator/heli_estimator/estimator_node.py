@@ -7,8 +7,10 @@ covariances, steady-state or time-varying from an initial covariance), or a user
 own (`estimator: package.module:Class`, docs/your-own-controller.md).
 
 Thin shell: the designs come from heli_estimator.parameters (ObserverDesigner: where
-the poles come from), the estimate of each sample from heli_estimator.estimation, the
-seq rule from heli_common.sequence; whole designs are swapped between two samples.
+the poles come from), the estimate of each sample from heli_estimator.estimation, which
+measurements are estimated (run, seq) and what to say of them from heli_estimator.loop,
+the status message from heli_estimator.status; whole designs are swapped between two
+samples.
 Following the controller's poles, the node has no gain until it has heard them: it
 publishes nothing and says so once (a lockstep simulator re-sends the sample, so no
 sample is lost when the controller's status arrives).
@@ -25,14 +27,23 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
+from heli_common import runs, sequence
 from heli_common.parameters import accepted, refused
 from heli_common.plugins import PluginError
-from heli_common.runs import Follow, RunFollower, declare_run_id
+from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
-from heli_common.sequence import Arrival, SeqRule, resync_message
 from heli_estimator.design import ObserverDesignError
 from heli_estimator.estimation import Estimation, initial_estimate
 from heli_estimator.interface import SafeEstimator, angle_bounds, load_estimator
+from heli_estimator.loop import (
+    FAILED,
+    NO_GAIN,
+    RESET_FAILED,
+    SKIPPED,
+    STILL_FAILING,
+    EstimatorLoop,
+    Reply,
+)
 from heli_estimator.parameters import (
     DESIGN_PARAMETERS,
     ObserverDesigner,
@@ -40,6 +51,7 @@ from heli_estimator.parameters import (
     declare_estimator_parameters,
     plain,
 )
+from heli_estimator.status import estimator_status
 from heli_msgs.msg import ControllerStatus, EstimatorStatus, Measurement, State
 from heli_plant.rig_parameter import declare_rig
 
@@ -77,6 +89,7 @@ class Estimator(Node):
                 raise NodeExit(2, str(err)) from None
         self.guard = SafeEstimator(estimator, angle_bounds(
             self.rig, float(self.get_parameter("state_margin").value)))
+        self.loop = EstimatorLoop(self.guard, self.run, self.estimation, self.estimator_spec)
         self._pending: tuple[list, dict, Any] | None = None
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
@@ -91,10 +104,8 @@ class Estimator(Node):
         self.controller_sub = self.create_subscription(
             ControllerStatus, io.CONTROLLER_STATUS, self._on_controller_status, io.STATUS_QOS)
 
-        self.seq = SeqRule()
         self._estimate = State(run_id=self.run.run or 0)
-        #: Measurements that came while no observer gain was in force.
-        self.waiting = 0
+        self._say = self._sayings()
         if self.observer is not None or self.estimation is None:
             self._publish_status()
             self._log_design("estimator")
@@ -102,6 +113,26 @@ class Estimator(Node):
             self.get_logger().info(
                 f"measured {list(self.designer.config['measured'])}: waiting for the controller's "
                 f"closed-loop poles on {io.CONTROLLER_STATUS} to place the observer by the arc")
+
+    def _sayings(self) -> dict:
+        """How each kind of note is logged: its level and throttle, one line each (rclpy
+        keys a throttle by the line that logs)."""
+        log = self.get_logger()
+        return {
+            runs.FOREIGN_RUN: lambda text: log.warn(text, throttle_duration_sec=1.0),
+            runs.NEW_RUN: lambda text: log.info(text),
+            sequence.RESYNC_NOTE: lambda text: log.warn(text, throttle_duration_sec=1.0),
+            RESET_FAILED: lambda text: log.warn(text),
+            NO_GAIN: lambda text: log.warn(text, once=True),
+            SKIPPED: lambda text: log.warn(text, throttle_duration_sec=2.0),
+            FAILED: lambda text: log.warn(text),
+            STILL_FAILING: lambda text: log.warn(text, throttle_duration_sec=1.0),
+        }
+
+    # The loop's counts, as tests look at them.
+    seq = property(lambda self: self.loop.seq)
+    waiting = property(lambda self: self.loop.waiting)
+    skipped = property(lambda self: self.loop.skipped)
 
     # -- parameters -------------------------------------------------------------------
 
@@ -151,11 +182,6 @@ class Estimator(Node):
             self._swap(observer, f"parameters {sorted(names & set(DESIGN_PARAMETERS))}")
 
     @property
-    def skipped(self) -> int:
-        """Measurements whose angles or voltages were not all finite (the built-in's)."""
-        return self.estimation.skipped if self.estimation is not None else 0
-
-    @property
     def observer(self):
         """The observer in force (None while waiting for the controller's poles, or
         with an estimator of the user's)."""
@@ -199,86 +225,29 @@ class Estimator(Node):
 
     # -- samples ----------------------------------------------------------------------------
 
-    def _of_run(self, run_id: int) -> bool:
-        """Whether a sample of run run_id is estimated: the run followed (a new one
-        after the followed one went silent starts over); another's is counted, told."""
-        follow = self.run.follow(run_id, time.monotonic())
-        if follow is Follow.SAME:
-            return True
-        log = self.get_logger()
-        if follow is Follow.FOREIGN:
-            log.warn(self.run.foreign_message("measurements"), throttle_duration_sec=1.0)
-            return False
-        log.info(self.run.new_run_message())
-        self._estimate.run_id = run_id
-        if self.run.previous is not None:
-            self.seq.last = None
-            self.guard.reset()
-        return True
-
     def _on_measurement(self, msg: Measurement) -> None:
-        if not self._of_run(msg.run_id):
+        reply, notes = self.loop.measurement(
+            msg.run_id, msg.seq, (msg.pitch, msg.elevation, msg.travel), msg.v_f, msg.v_b,
+            time.monotonic())
+        for note in notes:
+            self._say[note.kind](note.text)
+        if reply is Reply.NONE:
             return
-        seq = msg.seq
-        arrival = self.seq.arrival(seq)
-        if arrival is not Arrival.NEW:
-            if arrival is Arrival.REPEAT:
-                self.estimate_pub.publish(self._estimate)  # a lockstep repeat: same answer
-                return
-            if arrival is Arrival.STALE:
-                return
-            if arrival is Arrival.RESYNC:
-                self.get_logger().warn(resync_message(self.seq, seq),
-                                       throttle_duration_sec=1.0)
-            if not self.guard.reset():  # a restarted simulator, or a jump of the count
-                self.get_logger().warn(f"{self.estimator_spec}: {self.guard.error}")
-        if self.estimation is not None and self.estimation.observer is None:
-            self.waiting += 1
-            self.get_logger().warn(
-                f"measurement {seq} not estimated: no observer gain yet (waiting for "
-                f"{io.CONTROLLER_STATUS}; or set controller_poles or poles)", once=True)
-            return
-        skipped = self.skipped
-        failing, failures = self.guard.failing, self.guard.failures
-        x = self.guard.step(seq, (msg.pitch, msg.elevation, msg.travel), msg.v_f, msg.v_b)
-        if self.skipped != skipped:
-            self.get_logger().warn(
-                f"measurement {seq} skipped: pitch={msg.pitch}, elevation={msg.elevation}, "
-                f"travel={msg.travel}, v_f={msg.v_f}, v_b={msg.v_b} not all finite; the "
-                f"estimate is the model's prediction ({self.skipped} skipped so far)",
-                throttle_duration_sec=2.0)
-        if self.guard.failures != failures:
-            text = (f"measurement {seq}: no estimate, {self.guard.error}; published as NaN "
-                    f"(the controller answers 0 V), {self.guard.failures} so far")
-            if failing:  # at once when the failures start, at most once a second on
-                self.get_logger().warn(text, throttle_duration_sec=1.0)
-            else:
-                self.get_logger().warn(text)
-        self.seq.answered(seq)
         est = self._estimate
-        est.header.stamp = msg.header.stamp
-        est.seq = seq
-        (est.pitch, est.pitch_rate, est.elevation, est.elevation_rate, est.travel,
-         est.travel_rate) = x.tolist() if x is not None else NO_ESTIMATE
-        self.estimate_pub.publish(est)
+        if reply is Reply.ESTIMATE:
+            x = self.loop.output
+            est.header.stamp = msg.header.stamp
+            est.seq = msg.seq
+            est.run_id = self.run.run
+            (est.pitch, est.pitch_rate, est.elevation, est.elevation_rate, est.travel,
+             est.travel_rate) = x.tolist() if x is not None else NO_ESTIMATE
+        self.estimate_pub.publish(est)  # a lockstep repeat: the same answer again
 
     # -- status -----------------------------------------------------------------------------
 
     def status_message(self) -> EstimatorStatus:
-        report = self.guard.estimator.report()
-        msg = EstimatorStatus()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.method = report.method
-        msg.measured = list(report.measured)
-        msg.l = io.matrix_to_msg(report.L)
-        msg.poles_real, msg.poles_imag = io.poles_to_lists(report.poles)
-        msg.observability_rank = report.observability_rank
-        msg.unobservable = list(report.unobservable)
-        if report.Q is not None:
-            msg.q = io.matrix_to_msg(report.Q)  # per-sample process-noise covariance
-        if report.R is not None:
-            msg.r = io.matrix_to_msg(report.R)
-        return msg
+        return estimator_status(self.guard.estimator.report(),
+                                self.get_clock().now().to_msg())
 
     def _publish_status(self) -> None:
         self.status_pub.publish(self.status_message())

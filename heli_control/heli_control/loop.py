@@ -1,0 +1,129 @@
+"""The controller's side of the loop, without ROS: which samples it answers (their run,
+their seq), the reference each gets (the schedule and its age), the law's answer through
+the safe law, and with state_source=estimate the watch that answers measurements with
+the safe output while the estimates fall behind. The node hands each message to one
+method, publishes the Reply, and logs the notes (heli_common.notes).
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Sequence
+
+from heli_common.notes import Note
+from heli_common.runs import Follow, RunFollower
+from heli_common.sequence import RESYNC_NOTE, Arrival, SeqRule, resync_message
+from heli_control.safety import SAFE_OUTPUT, EstimateWatch, ReferenceAge, SafeLaw
+from heli_control.schedule import ReferenceSchedule
+
+#: Note kinds of ControlLoop: the law's reset raised (at once); a sample not answered
+#: until its reference has come (wait_for_reference; one a sample: throttle it).
+RESET_FAILED = "reset failed"
+WAITING = "waiting for reference"
+
+
+class Reply(enum.Enum):
+    """What the node sends for a message."""
+
+    NONE = "none"  # nothing
+    REPEAT = "repeat"  # the last answer again (a lockstep repeat)
+    ANSWER = "answer"  # `output` answers the sample
+    SAFE = "safe"  # SAFE_OUTPUT answers the measurement (estimates behind)
+
+
+class ControlLoop:
+    """One controller's per-message rules. guard: the law behind its SafeLaw; run: the
+    run followed; watch_ns: the estimate timeout (None: state_source=measurement, no
+    watch); label: the law as the notes name it. `output`: the last answer (v_s, v_d)."""
+
+    def __init__(self, guard: SafeLaw, run: RunFollower, reference_age: ReferenceAge, *,
+                 wait_for_reference: bool = False, watch_ns: int | None = None,
+                 label: str = ""):
+        self.guard = guard
+        self.run = run
+        self.reference_age = reference_age
+        self.wait_for_reference = wait_for_reference
+        self.label = label
+        self.references = ReferenceSchedule()
+        self.seq = SeqRule()
+        self.watch = EstimateWatch(watch_ns) if watch_ns is not None else None
+        self.output = SAFE_OUTPUT
+        self.samples = 0
+        self.saturated_samples = 0
+
+    def reference(self, stamp_ns: int, r: Sequence[float], run_id: int) -> list[Note]:
+        """A reference of run run_id (0: any) holding from stamp_ns: taken, or refused."""
+        note = self.references.offer(stamp_ns, r, run_id, self.run.run)
+        return [note] if note is not None else []
+
+    def sample(self, run_id: int, seq: int, t_ns: int, x: Sequence[float], now: float
+               ) -> tuple[Reply, list[Note]]:
+        """Sample seq of run run_id, stamped t_ns, state x (measured or estimated),
+        arrived at now (monotonic s): answered by the law (ANSWER, `output`), by the last
+        answer (REPEAT), or not (NONE)."""
+        notes: list[Note] = []
+        if not self._of_run(run_id, now, notes):
+            return Reply.NONE, notes
+        arrival = self.seq.arrival(seq)
+        if arrival is Arrival.REPEAT:
+            return Reply.REPEAT, notes
+        if arrival is Arrival.STALE:
+            return Reply.NONE, notes
+        if arrival.starts_over:
+            if arrival is Arrival.RESYNC:
+                notes.append(Note(RESYNC_NOTE, resync_message(self.seq, seq)))
+            self.restart(notes)
+        if self.watch is not None:
+            note = self.watch.estimate(seq, t_ns)
+            if note is not None:
+                notes.append(note)
+        if self.wait_for_reference and not self.references.covers(t_ns):
+            # Not answered: the simulator re-sends the sample, and it is new again then.
+            notes.append(Note(WAITING, f"sample {seq}: waiting for a reference stamped at "
+                                       f"or after {t_ns * 1e-9:g} s (wait_for_reference)"))
+            return Reply.NONE, notes
+        r = self.reference_age.check(self.references.at(t_ns), self.references.in_force_ns,
+                                     t_ns)
+        note = self.reference_age.note(seq)
+        if note is not None:
+            notes.append(note)
+        self.output, note = self.guard.answer(seq, x, r, t_ns)
+        if note is not None:
+            notes.append(note)
+        self.seq.answered(seq)
+        self.samples += 1
+        if self.guard.saturated:
+            self.saturated_samples += 1
+        return Reply.ANSWER, notes
+
+    def measurement(self, run_id: int, seq: int, t_ns: int, now: float
+                    ) -> tuple[Reply, list[Note]]:
+        """state_source=estimate: measurement seq, looked at, not answered by the law: SAFE
+        when it is too far ahead of the newest estimate (EstimateWatch), else NONE. It is
+        no answer to an estimate: a late estimate of it is controlled."""
+        notes: list[Note] = []
+        if not self._of_run(run_id, now, notes):
+            return Reply.NONE, notes
+        safe, note = self.watch.measurement(seq, t_ns, self.seq.last)
+        if note is not None:
+            notes.append(note)
+        return (Reply.SAFE if safe else Reply.NONE), notes
+
+    def restart(self, notes: list[Note]) -> None:
+        """Integrators to zero and references looked up afresh (a restarted simulator)."""
+        if not self.guard.reset():
+            notes.append(Note(RESET_FAILED, f"law {self.label}: {self.guard.error}"))
+        self.seq.last = None
+        self.references.restart()
+
+    def _of_run(self, run_id: int, now: float, notes: list[Note]) -> bool:
+        """Whether a message of run run_id is taken (heli_common.runs): the run followed;
+        a new one after the followed one went silent starts over."""
+        follow, note = self.run.admit(run_id, now, "samples")
+        if note is not None:
+            notes.append(note)
+        if follow is Follow.NEW_RUN and self.run.starts_over:
+            self.restart(notes)
+            if self.watch is not None:
+                self.watch = EstimateWatch(self.watch.timeout_ns)
+        return follow is not Follow.FOREIGN
