@@ -9,6 +9,7 @@ import re
 
 import pytest
 
+from heli_plant import clocking
 from heli_plant.clocking import Answer, LockstepLoop, LoopLatency, RealtimeLoop
 from heli_plant.model import load_rig
 from heli_plant.plant import SimulatedRig
@@ -126,6 +127,31 @@ def test_the_realtime_summary_has_the_period_jitter_and_the_loop_latency():
     assert "deadline met 75.000% of 4 samples" in lines[1]  # sample 0 is not timed
 
 
+def test_what_a_realtime_loop_did_not_take_it_says_why_and_a_good_answer_says_nothing():
+    loop, _ = realtime()
+    said = loop.notes(loop.answer(0, RUN, 8.0, 1.0, now=0.0, now_ns=T0), 0, RUN, 8.0, 1.0)
+    assert [n.kind for n in said] == [clocking.NOT_TAKEN]
+    assert said[0].text == ("dropped Voltages seq 0: this plant has published up to seq 0 "
+                            "only (1 such so far)")
+    loop.tick(T0, 0.0, 0.1)
+    for k in range(1, 60):
+        loop.tick(T0 + k * DT_NS, 0.0, 0.1)
+    said = loop.notes(loop.answer(8, RUN, 8.0, 1.0, now=0.12, now_ns=T0), 8, RUN, 8.0, 1.0)
+    assert said[0].kind == clocking.NOT_TAKEN and "stale, the newest sample is seq 59 and "\
+        "commands older than command_timeout 0.1 s (50 samples)" in said[0].text
+    said = loop.notes(loop.answer(59, RUN + 1, 8.0, 1.0, now=0.12, now_ns=T0), 59, RUN + 1,
+                      8.0, 1.0)
+    assert said[0].kind == clocking.NOT_TAKEN and "another graph on this ROS domain" in \
+        said[0].text
+    assert loop.notes(loop.answer(59, RUN, 8.0, 1.0, now=0.12, now_ns=T0), 59, RUN, 8.0,
+                      1.0) == []
+    said = loop.notes(loop.answer(59, RUN, math.nan, 1.0, now=0.12, now_ns=T0), 59, RUN,
+                      math.nan, 1.0)
+    assert [n.kind for n in said] == [clocking.NOT_FINITE]
+    assert said[0].text == ("dropped Voltages seq 59 with v_s=nan, v_d=1.0: not finite; "
+                            "holding v_s=8, v_d=1 (1 dropped so far)")
+
+
 def lockstep(last_seq=None):
     published = []
     plant = SimulatedRig(RIG)
@@ -149,8 +175,14 @@ def test_in_lockstep_only_the_answer_to_the_waiting_sample_moves_the_rig():
 def test_in_lockstep_an_answer_of_another_run_never_moves_the_rig():
     loop, published = lockstep()
     loop.start()
-    assert loop.answer(0, RUN ^ 1, 7.0, 1.0) == Answer.FOREIGN
+    did = loop.answer(0, RUN ^ 1, 7.0, 1.0)
+    assert did == Answer.FOREIGN
     assert published == [0] and loop.foreign == 1 and (loop.v_s, loop.v_d) == (0.0, 0.0)
+    note, = loop.notes(did, 0, RUN ^ 1, 7.0, 1.0)
+    assert note.kind == clocking.NOT_TAKEN and note.text.startswith(
+        f"dropped Voltages of run {RUN ^ 1:08x} (this plant's run is {RUN:08x}): another "
+        "graph on this ROS domain? (1 dropped so far)")
+    assert loop.notes(loop.answer(5, RUN, 9.0, 0.0), 5, RUN, 9.0, 0.0) == []  # a stale one
     assert loop.answer(0, RUN, 7.0, 1.0) == Answer.NONE and published == [0, 1]
 
 
@@ -170,7 +202,10 @@ def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
     loop.answer(0, RUN, 7.0, 0.0)
     loop.answer(1, RUN, 7.0, 0.0)
     assert published == [0, 1, 2]
-    assert loop.answer(2, RUN, 7.0, 0.0) == Answer.HOLDING and loop.holding
+    did = loop.answer(2, RUN, 7.0, 0.0)
+    assert did == Answer.HOLDING and loop.holding
+    assert [n.text for n in loop.notes(did, 2, RUN, 7.0, 0.0)] == [
+        "lockstep: stop_at 0.004 s reached; holding at seq 2"]
     assert loop.answer(2, RUN, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2
 

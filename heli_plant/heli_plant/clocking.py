@@ -11,7 +11,8 @@ loop holds there.
 Both take only commands of the plant's own run (run_id), hold the last finite command
 over each sample (zero-order hold), 0 V until the first; a command holding NaN or Inf is
 dropped and counted, never applied. Both start by the same rule (StartGate): sample 0
-goes out once the graph it feeds is matched.
+goes out once the graph it feeds is matched. What an answer did, the loop tells in notes
+(heli_common.notes) for the node to log.
 """
 
 from __future__ import annotations
@@ -21,6 +22,8 @@ import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
+from heli_common.notes import Note
+from heli_common.runs import run_text
 from heli_common.timing import LatencyHistogram
 from heli_plant.plant import SimulatedRig
 from heli_plant.safety import FreshCommands, Verdict
@@ -37,6 +40,16 @@ class Answer(enum.Flag):
     FUTURE = enum.auto()  # realtime: it answers a sample not yet published
     FOREIGN = enum.auto()  # it carries another run's id: not taken
     HOLDING = enum.auto()  # lockstep: the last sample is out; the loop holds (said once)
+
+
+#: Note kinds of a loop's notes(): a command not taken (another run's; in realtime also
+#: a stale one or one ahead of the samples), a command not finite (either may come with
+#: every command: throttle them); commands back after the time-out, the lockstep loop
+#: holding at its last sample (each once).
+NOT_TAKEN = "not taken"
+NOT_FINITE = "not finite"
+RESUMED = "resumed"
+HOLDING = "holding"
 
 
 @dataclass(frozen=True)
@@ -137,6 +150,30 @@ class _Loop:
         self.rejected += 1
         return False
 
+    def notes(self, did: Answer, seq: int, run_id: int, v_s: float, v_d: float
+              ) -> list[Note]:
+        """What to say of an answer (Voltages seq of run run_id, v_s, v_d) that did `did`."""
+        if not did:
+            return []
+        refused = self._not_taken(did, seq, run_id)
+        if refused is not None:
+            return [Note(NOT_TAKEN, refused)]
+        notes = []
+        if Answer.DROPPED in did:
+            notes.append(Note(NOT_FINITE, (
+                f"dropped Voltages seq {seq} with v_s={v_s}, v_d={v_d}: not finite; holding "
+                f"v_s={self.v_s:g}, v_d={self.v_d:g} ({self.rejected} dropped so far)")))
+        if Answer.RESUMED in did:
+            notes.append(Note(RESUMED, "voltages are back: following them again"))
+        if Answer.HOLDING in did:
+            notes.append(Note(HOLDING, f"lockstep: stop_at {self.plant.t:g} s reached; "
+                                       f"holding at seq {self.plant.seq}"))
+        return notes
+
+    def _not_taken(self, did: Answer, seq: int, run_id: int) -> str | None:
+        """What to say of an answer not taken; None: it was taken (or is not told)."""
+        raise NotImplementedError
+
 
 class RealtimeLoop(_Loop):
     """The realtime rule (module docstring). publish(stamp_ns) puts the plant's current
@@ -146,6 +183,7 @@ class RealtimeLoop(_Loop):
                  command_timeout: float):
         super().__init__(plant, run_id)
         self.commands = FreshCommands(run_id, plant.dt, command_timeout)
+        self.command_timeout = float(command_timeout)
         self.publish = publish
         self.dt_ns = int(round(plant.dt * 1e9))
         self.t0_ns: int | None = None
@@ -155,6 +193,10 @@ class RealtimeLoop(_Loop):
         self.period_jitter = LatencyHistogram()
         self._prev_tick: tuple[int, int] | None = None  # (ns, seq) of the last tick
         self.latency = LoopLatency(plant.dt)
+
+    def set_timeout(self, command_timeout: float) -> None:
+        self.command_timeout = float(command_timeout)
+        self.commands.set_timeout(command_timeout)
 
     def tick(self, now_ns: int, now: float, command_timeout: float) -> bool:
         """Integrate and publish every sample due by now_ns (the node's clock; now: the
@@ -210,6 +252,14 @@ class RealtimeLoop(_Loop):
             self.latency.answered(seq, now_ns)
         return out
 
+    def _not_taken(self, did: Answer, seq: int, run_id: int) -> str | None:
+        if not did & (Answer.STALE | Answer.FUTURE | Answer.FOREIGN):
+            return None
+        verdict = (Verdict.FOREIGN if Answer.FOREIGN in did else Verdict.FUTURE
+                   if Answer.FUTURE in did else Verdict.STALE)
+        return self.commands.dropped_message(verdict, run_id, seq, self.plant.seq,
+                                             self.command_timeout)
+
     def summary(self) -> list[str]:
         """The run's period jitter and loop latency, for the log at shutdown."""
         lines = []
@@ -233,6 +283,13 @@ class LockstepLoop(_Loop):
         self.last_seq = last_seq
         self.started = False
         self.holding = False
+
+    def _not_taken(self, did: Answer, seq: int, run_id: int) -> str | None:
+        if Answer.FOREIGN not in did:
+            return None  # an answer to another sample is a repeat: said nothing of
+        return (f"dropped Voltages of run {run_text(run_id)} (this plant's run is "
+                f"{run_text(self.run_id)}): another graph on this ROS domain? "
+                f"({self.foreign} dropped so far)")
 
     def start(self) -> None:
         """The graph is ready: publish sample 0."""

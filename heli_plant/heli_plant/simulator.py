@@ -22,73 +22,28 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import interfaces as io
-from heli_common.parameters import ParameterError, accepted, descriptor, positive, refused
+from heli_common.parameters import ParameterError, accepted, positive, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
-from heli_plant.clocking import Answer, GraphCounts, LockstepLoop, RealtimeLoop, StartGate
+from heli_plant import clocking
+from heli_plant.clocking import GraphCounts, LockstepLoop, RealtimeLoop, StartGate
+from heli_plant.parameters import declare_simulator_parameters
 from heli_plant.plant import SimulatedRig
 from heli_plant.rig_parameter import declare_rig
-from heli_plant.safety import Verdict
 
 MODES = ("realtime", "lockstep")
 #: Samples between two looks at whether anyone reads /heli/state_true (a reader that
 #: joins mid-run misses at most this many; the start rule waits for those in the graph).
 TRUTH_LOOK = 25
-#: What a realtime loop did not take, and says so.
-NOT_TAKEN = Answer.STALE | Answer.FUTURE | Answer.FOREIGN
 
 
 class Simulator(Node):
     def __init__(self, *, context=None, stop: StopFlag | None = None, **kwargs):
         super().__init__("sim", context=context, **kwargs)
         self._stop = stop if stop is not None else StopFlag()
-        d = descriptor
         base = declare_rig(self)
-        self.declare_parameter("v_s0", base.params.v_s0, d(
-            "True hover voltage sum of the simulated rig, V (another rig: 7.0-7.7)",
-            0.1, 20.0, read_only=True))
-        self.declare_parameter("mode", "realtime", d(
-            "realtime: wall-clock timer; lockstep: wait for the answer to each sample",
-            read_only=True, constraints="realtime | lockstep"))
-        self.declare_parameter("rate_hz", 1.0 / base.params.sample_time, d(
-            "Sample rate, Hz (the rig runs at 500)", 1.0, 10000.0, read_only=True))
-        self.declare_parameter("initial_state", [0.0] * 6, d(
-            "Initial [p, p_dot, e, e_dot, travel, travel_rate] in rad, rad/s", read_only=True))
-        self.declare_parameter("command_timeout", 0.1, d(
-            "realtime: no voltage for this long (s) puts 0 V on both motors", 0.001, 10.0))
-        self.declare_parameter("lockstep_timeout", 10.0, d(
-            "lockstep: wall-clock seconds to wait for an answer (or for the graph at start) "
-            "before giving up with an error", 0.01, 3600.0))
-        self.declare_parameter("lockstep_resend", 0.5, d(
-            "lockstep: re-publish the waiting sample after this many wall-clock seconds "
-            "without an answer (a reader that matched late gets it; readers ignore repeats)",
-            0.001, 3600.0))
-        self.declare_parameter("stop_at", 0.0, d(
-            "lockstep: sim time (s) of the last sample; the loop holds there, so a run "
-            "ends exactly at its duration (0: run until stopped)", 0.0, 1e9, read_only=True))
-        self.declare_parameter("lockstep_min_subscribers", 1, d(
-            "lockstep: matched readers of /heli/measurement needed before sample 0",
-            0, 100, integer=True, read_only=True))
-        self.declare_parameter("realtime_min_subscribers", 0, d(
-            "realtime: matched readers of /heli/measurement (and a publisher of "
-            "/heli/voltages) needed before sample 0; 0: start at once", 0, 100,
-            integer=True, read_only=True))
-        self.declare_parameter("start_timeout", 20.0, d(
-            "realtime: wall-clock seconds to wait for that graph before giving up with an "
-            "error naming what did not match", 0.01, 3600.0, read_only=True))
-        self.declare_parameter("noise_std", [0.0, 0.0, 0.0], d(
-            "Gaussian measurement noise on pitch, elevation, travel, rad (after the encoder)",
-            read_only=True))
-        self.declare_parameter("noise_seed", 0, d(
-            "Seed of the measurement noise", 0, 2**31 - 1, integer=True, read_only=True))
-        self.declare_parameter("quantize", True, d(
-            "Quantize angles to the encoder counts ("
-            f"{'/'.join(map(str, base.params.counts_per_rev))} per rev)", read_only=True))
-        self.declare_parameter("substeps", 1, d(
-            "RK4 steps per sample", 1, 100, integer=True, read_only=True))
-        self.declare_parameter("executor", "events", d(
-            "events | single_threaded (read from the command line at start)", read_only=True))
+        declare_simulator_parameters(self, base)
         self.run_id = declare_run_id(self, "plant") or new_run_id()
 
         gp = lambda name: self.get_parameter(name).value  # noqa: E731
@@ -116,6 +71,7 @@ class Simulator(Node):
         self.state_pub = self.create_publisher(State, io.STATE_TRUE, pub_qos)
         self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
                                                     io.CONTROL_QOS)
+        self._say = self._sayings()
         self._measurement = Measurement(run_id=self.run_id)
         self._state = State(run_id=self.run_id)
         self._truth_read = False  # whether /heli/state_true had a reader at the last look
@@ -178,7 +134,7 @@ class Simulator(Node):
             if p.name == "lockstep_timeout" and self.mode == "lockstep":
                 self.gate.timeout = float(p.value)
             if p.name == "command_timeout" and self.mode == "realtime":
-                self.loop.commands.set_timeout(float(p.value))
+                self.loop.set_timeout(float(p.value))
 
     # -- publishing ---------------------------------------------------------------------
 
@@ -214,40 +170,30 @@ class Simulator(Node):
     # -- commands ---------------------------------------------------------------------
 
     def _on_voltages(self, msg: Voltages) -> None:
-        loop, log = self.loop, self.get_logger()
         if self.mode == "realtime":
-            did = loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, time.monotonic(),
-                              self.get_clock().now().nanoseconds)
-            if did & NOT_TAKEN:
-                verdict = (Verdict.FOREIGN if Answer.FOREIGN in did else Verdict.FUTURE
-                           if Answer.FUTURE in did else Verdict.STALE)
-                log.warn(loop.commands.dropped_message(verdict, msg.run_id, msg.seq,
-                                                       self.plant.seq, self.command_timeout),
-                         throttle_duration_sec=1.0)
-                return
+            did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, time.monotonic(),
+                                   self.get_clock().now().nanoseconds)
         else:
-            did = loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d)
-            if Answer.FOREIGN in did:
-                log.warn(f"dropped Voltages of run {run_text(msg.run_id)} (this plant's run "
-                         f"is {run_text(self.run_id)}): another graph on this ROS domain? "
-                         f"({loop.foreign} dropped so far)", throttle_duration_sec=1.0)
-                return
-        if Answer.DROPPED in did:
-            log.warn(f"dropped Voltages seq {msg.seq} with v_s={msg.v_s}, v_d={msg.v_d}: not "
-                     f"finite; holding v_s={loop.v_s:g}, v_d={loop.v_d:g} "
-                     f"({loop.rejected} dropped so far)", throttle_duration_sec=1.0)
-        if Answer.RESUMED in did:
-            log.info("voltages are back: following them again")
-        if Answer.HOLDING in did:
-            log.info(f"lockstep: stop_at {self.plant.t:g} s reached; holding at seq "
-                     f"{self.plant.seq}")
+            did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d)
+        for note in self.loop.notes(did, msg.seq, msg.run_id, msg.v_s, msg.v_d):
+            self._say[note.kind](note.text)
+
+    def _sayings(self) -> dict:
+        """How each kind of note is logged: its level and throttle, one line each (rclpy
+        keys a throttle by the line that logs)."""
+        log = self.get_logger()
+        return {
+            clocking.NOT_TAKEN: lambda text: log.warn(text, throttle_duration_sec=1.0),
+            clocking.NOT_FINITE: lambda text: log.warn(text, throttle_duration_sec=1.0),
+            clocking.RESUMED: lambda text: log.info(text),
+            clocking.HOLDING: lambda text: log.info(text),
+        }
 
     # -- the start rule -----------------------------------------------------------------
 
     def _graph(self) -> GraphCounts:
-        writers = self.voltage_sub.get_publisher_count() if hasattr(
-            self.voltage_sub, "get_publisher_count") else self.count_publishers(io.VOLTAGES)
-        return GraphCounts(self.measurement_pub.get_subscription_count(), writers,
+        return GraphCounts(self.measurement_pub.get_subscription_count(),
+                           self.voltage_sub.get_publisher_count(),
                            self.state_pub.get_subscription_count(),
                            self.count_subscribers(io.STATE_TRUE))
 
