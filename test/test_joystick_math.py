@@ -208,3 +208,29 @@ def test_a_bad_recorded_event_names_its_line(tmp_path, line, named):
     with pytest.raises(dev.DeviceError) as err:
         dev.read_events(path)
     assert f"{path}:2" in str(err.value) and named in str(err.value)
+
+
+# -- the stick as the teleop reads it --------------------------------------------------------
+
+def test_a_silent_stick_times_out_once_and_its_return_and_the_dead_man_are_told():
+    from heli_joystick import stick
+    from heli_joystick.mapping import Shaping
+    from heli_joystick.stick import Stick
+
+    s, shaping = Stick("manual"), Shaping(enable_button=1)
+    assert not s.live and s.watch(10.0, 0.5) is None  # nothing heard: nothing to time out
+    notes = s.joy([0.2, 0.5], [0, 1], 0.0, shaping, [0, 1])
+    assert [(n.kind, n.text) for n in notes] == [(stick.DEAD_MAN, "dead-man button 1 held: flying")]
+    assert s.live and s.joy([0.2, 0.5], [0, 1], 0.1, shaping, [0, 1]) == []
+    assert s.watch(0.5, 0.5) is None
+    note = s.watch(0.7, 0.5)
+    assert note.kind == stick.TIMED_OUT and note.text == (
+        "no /joy for 0.5 s: 0 V on both motors until it is back")
+    assert not s.live and s.axes == [] and s.watch(0.9, 0.5) is None  # said once
+    notes = s.joy([0.0], [0, 0], 1.0, shaping, [0, 1])
+    assert [n.kind for n in notes] == [stick.BACK, stick.SHORT, stick.DEAD_MAN]
+    assert notes[1].text.startswith("axis [1] is mapped but /joy has 1 axes: reads 0")
+    assert notes[2].text == "dead-man button 1 released: 0 V on both motors"
+    assert s.joy([0.0], [0, 0], 1.1, shaping, [0, 1]) == []  # a short /joy is told once
+    s.mapping_changed()
+    assert [n.kind for n in s.joy([0.0], [0, 0], 1.2, shaping, [0, 1])] == [stick.SHORT]

@@ -139,8 +139,8 @@ def test_manual_mode_answers_each_measurement_with_open_loop_voltages(context, e
         """Publish Joy until teleop holds it, then measurement k; the answer to k."""
         stick = joy(axes, buttons)
         assert spin_until(executor, lambda: (joy_pub.publish(stick) or
-                                             list(teleop._buttons) == list(buttons)
-                                             and list(teleop._axes) == pytest.approx(axes)),
+                                             list(teleop.stick.buttons) == list(buttons)
+                                             and list(teleop.stick.axes) == pytest.approx(axes)),
                           TIMEOUT, step=0.05)
         seq[0] += 1
         m = Measurement()

@@ -20,60 +20,27 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 
 from heli_common import interfaces as io
+from heli_common import runs
 from heli_common.interfaces import JOY_QOS, PUBLISH_QOS
-from heli_common.parameters import ParameterError, accepted, descriptor, refused
+from heli_common.parameters import ParameterError, accepted, refused
 from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_common.sequence import Arrival, SeqRule
-from heli_joystick.mapping import DEAD_ZONE, DEAD_ZONE_GAIN, teleop_mappings
+from heli_joystick import stick
+from heli_joystick.mapping import teleop_mappings
+from heli_joystick.parameters import declare_manual_parameters, declare_teleop_parameters
 from heli_joystick.profile import FIELDS
+from heli_joystick.stick import Stick
 from heli_msgs.msg import Measurement, Reference, Voltages
 from heli_plant.model import RigConfigError, load_rig
 
 MODES = ("reference", "manual")
 
-#: Per Reference field: (axis, scale at full deflection, invert, unit). x (axis 0) to
-#: pitch and travel rate, inverted so that stick right is positive; y (axis 1, forward
-#: +1) to elevation rate and elevation. Each controller mode reads the fields it needs.
-FIELD_DEFAULTS = {
-    "pitch": (0, 0.4, True, "rad"),
-    "elevation_rate": (1, 0.5, False, "rad/s"),
-    "travel_rate": (0, 1.0, True, "rad/s"),
-    "elevation": (1, 0.4, False, "rad"),
-}
-#: Manual mode: (axis, scale, invert) of V_s (y) and V_d (x).
-MANUAL_DEFAULTS = {"v_s": (1, 3.0, False), "v_d": (0, 1.0, True)}
-
-
 class Teleop(Node):
     def __init__(self, *, context=None, stop: StopFlag | None = None, **kwargs):
         super().__init__("teleop", context=context, **kwargs)
         self._stop = stop if stop is not None else StopFlag()
-        d = descriptor
-        self.declare_parameter("mode", "reference", d(
-            "reference: /joy to /heli/reference; manual: /joy to /heli/voltages (open loop)",
-            read_only=True, constraints="reference | manual"))
-        self.declare_parameter("rig_file", "", d(
-            "Rig YAML giving V_s* for manual mode; empty: the installed config/helicopter.yaml",
-            read_only=True))
-        self.declare_parameter("dead_zone", DEAD_ZONE, d(
-            "Dead zone of every axis, normalized (the rig: 0.1)", 0.0, 0.99))
-        self.declare_parameter("dead_zone_gain", DEAD_ZONE_GAIN, d(
-            "Gain after the dead zone (the rig: 10/9, so that full deflection stays 1)",
-            0.01, 100.0))
-        self.declare_parameter("enable_button", 4, d(
-            "Dead-man button index in /joy buttons, held to fly; -1: none needed",
-            -1, 127, integer=True))
-        self.declare_parameter("joy_timeout", 0.5, d(
-            "No /joy for this long (s): neutral reference, or 0 V in manual mode",
-            0.01, 60.0))
-        for field, (axis, scale, invert, unit) in FIELD_DEFAULTS.items():
-            self.declare_parameter(f"{field}.axis", axis, d(
-                f"/joy axis driving the {field} reference; -1: none", -1, 127, integer=True))
-            self.declare_parameter(f"{field}.scale", scale, d(
-                f"{field} reference at full deflection, {unit}", -100.0, 100.0))
-            self.declare_parameter(f"{field}.invert", invert, d(
-                f"Flip the sign of the {field} reference"))
+        declare_teleop_parameters(self)
         self.mode = self.get_parameter("mode").value
         if self.mode not in MODES:
             raise NodeExit(2, f"mode={self.mode!r} must be one of {list(MODES)}")
@@ -83,15 +50,7 @@ class Teleop(Node):
             v_s_star = load_rig(self.get_parameter("rig_file").value or None).V_s_star
         except RigConfigError as err:
             raise NodeExit(2, str(err)) from None
-        for name, (axis, scale, invert) in MANUAL_DEFAULTS.items():
-            what = "voltage sum V_s" if name == "v_s" else "voltage difference V_d"
-            self.declare_parameter(f"{name}.axis", axis, d(
-                f"manual: /joy axis driving the {what}; -1: none", -1, 127, integer=True))
-            self.declare_parameter(f"{name}.scale", scale, d(
-                f"manual: {what} added at full deflection, V", -20.0, 20.0))
-            self.declare_parameter(f"{name}.invert", invert, d(f"manual: flip the {what}"))
-        self.declare_parameter("v_s.offset", float(v_s_star), d(
-            "manual: V_s with the stick centred, V (default V_s* of the rig file)", 0.0, 20.0))
+        declare_manual_parameters(self, v_s_star)
 
         try:
             self._build(self._current())
@@ -100,12 +59,16 @@ class Teleop(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
 
-        self._axes: list[float] = []
-        self._buttons: list[int] = []
-        self._last_joy: float | None = None  # monotonic time of the last /joy
-        self._timed_out = False
-        self._was_enabled: bool | None = None
-        self._warned_short: set[str] = set()
+        self.stick = Stick(self.mode)
+        log = self.get_logger()
+        self._say = {  # how each kind of note is logged, one line each (rclpy's call site)
+            stick.BACK: lambda text: log.info(text),
+            stick.DEAD_MAN: lambda text: log.info(text),
+            stick.TIMED_OUT: lambda text: log.warn(text),
+            stick.SHORT: lambda text: log.warn(text),
+            runs.FOREIGN_RUN: lambda text: log.warn(text, throttle_duration_sec=1.0),
+            runs.NEW_RUN: lambda text: log.info(text),
+        }
         self.joy_sub = self.create_subscription(Joy, io.JOY, self._on_joy, JOY_QOS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(0.05, self._check_joy, clock=wall)
@@ -153,57 +116,25 @@ class Teleop(Node):
 
     def _take_parameters(self, params: list[Parameter]) -> None:
         self._build(self._current())
-        self._warned_short.clear()
+        self.stick.mapping_changed()
         self.get_logger().info("teleop mapping changed: " + ", ".join(
             f"{p.name}={p.value}" for p in params))
 
     # -- input ------------------------------------------------------------------------
 
     def _on_joy(self, msg: Joy) -> None:
-        self._axes = list(msg.axes)
-        self._buttons = list(msg.buttons)
-        self._last_joy = time.monotonic()
-        if self._timed_out:
-            self._timed_out = False
-            self.get_logger().info(f"{io.JOY} is back")
-        self._check_lengths()
-        enabled = self.shaping.enabled(self._buttons)
-        if enabled != self._was_enabled and self.shaping.enable_button >= 0:
-            self.get_logger().info(
-                f"dead-man button {self.shaping.enable_button} "
-                + ("held: flying" if enabled else
-                   "released: " + ("neutral reference" if self.mode == "reference"
-                                   else "0 V on both motors")))
-        self._was_enabled = enabled
-        if self.mode == "reference":
-            self._publish_reference(self.reference_mapping.reference(self._axes, self._buttons))
-
-    def _check_lengths(self) -> None:
         used = (self.reference_mapping.axes_used() if self.mode == "reference"
                 else self.manual.axes_used())
-        missing = [a for a in used if a >= len(self._axes)]
-        if missing and "axes" not in self._warned_short:
-            self._warned_short.add("axes")
-            self.get_logger().warn(
-                f"axis {missing} is mapped but {io.JOY} has {len(self._axes)} axes: reads 0; "
-                "set <field>.axis to an index below that (or -1)")
-        b = self.shaping.enable_button
-        if b >= len(self._buttons) and "buttons" not in self._warned_short:
-            self._warned_short.add("buttons")
-            self.get_logger().warn(
-                f"enable_button={b} but {io.JOY} has {len(self._buttons)} buttons: never "
-                "held; set enable_button to an index below that (or -1 for none)")
+        for note in self.stick.joy(msg.axes, msg.buttons, time.monotonic(), self.shaping, used):
+            self._say[note.kind](note.text)
+        if self.mode == "reference":
+            self._publish_reference(self.reference_mapping.reference(self.stick.axes,
+                                                                     self.stick.buttons))
 
     def _check_joy(self) -> None:
-        if self._timed_out or self._last_joy is None:
-            return
-        if time.monotonic() - self._last_joy > self.joy_timeout:
-            self._timed_out = True
-            self._axes, self._buttons = [], []
-            self.get_logger().warn(
-                f"no {io.JOY} for {self.joy_timeout:g} s: "
-                + ("neutral reference" if self.mode == "reference" else "0 V on both motors")
-                + " until it is back")
+        note = self.stick.watch(time.monotonic(), self.joy_timeout)
+        if note is not None:
+            self._say[note.kind](note.text)
             if self.mode == "reference":
                 self._publish_reference(self.reference_mapping.neutral())
 
@@ -219,13 +150,12 @@ class Teleop(Node):
         self.reference_pub.publish(r)
 
     def _on_measurement(self, msg: Measurement) -> None:
-        follow = self.run.follow(msg.run_id, time.monotonic())
+        follow, note = self.run.admit(msg.run_id, time.monotonic(), "measurements")
+        if note is not None:
+            self._say[note.kind](note.text)
         if follow is Follow.FOREIGN:
-            self.get_logger().warn(self.run.foreign_message("measurements"),
-                                   throttle_duration_sec=1.0)
             return
         if follow is Follow.NEW_RUN:
-            self.get_logger().info(self.run.new_run_message())
             self._voltages.run_id = msg.run_id
             self.seq.last = None
         seq = msg.seq
@@ -239,10 +169,10 @@ class Teleop(Node):
         v = self._voltages
         v.header.stamp = msg.header.stamp
         v.seq = seq
-        if self._timed_out or self._last_joy is None:
-            v.v_s, v.v_d = 0.0, 0.0
+        if self.stick.live:
+            v.v_s, v.v_d = self.manual.voltages(self.stick.axes, self.stick.buttons)
         else:
-            v.v_s, v.v_d = self.manual.voltages(self._axes, self._buttons)
+            v.v_s, v.v_d = 0.0, 0.0
         if not (math.isfinite(v.v_s) and math.isfinite(v.v_d)):
             v.v_s, v.v_d = 0.0, 0.0
         self.voltage_pub.publish(v)
