@@ -4,11 +4,12 @@ everything, and a node that dies (at start or mid-run) ends the run, named."""
 import os
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
 import pytest
+
+from bagtools import read_without_project
 
 SCENARIOS = Path(__file__).parent / "scenarios"
 
@@ -106,24 +107,20 @@ def test_ctrl_c_stops_the_run_and_closes_the_bag(tmp_path):
     code, out = finish(proc)
     assert code == 0, out
     assert "stopped by SIGINT" in out and "[record]" in out and "closed" in out
-    sys.path.insert(0, str(Path(__file__).parent))
-    from bagtools import read_without_project
     topics = read_without_project(bag)
     seqs = sorted(set(topics["/heli/measurement"]["seqs"]))
     assert seqs and seqs == list(range(len(seqs)))
 
 
-def test_a_node_that_dies_mid_run_ends_the_run_named():
-    proc = heli("up", "open_loop", "--duration", "1000")
+def test_a_node_that_dies_mid_run_ends_the_run_named(tmp_path):
+    bag = tmp_path / "bag"
+    proc = heli("up", "open_loop", "--duration", "1000", "--record", str(bag))
+    victim = node_pids(proc, ("sim", "open_loop"))["open_loop"]
     deadline = time.monotonic() + 30
-    victim = None
-    while victim is None:
-        assert time.monotonic() < deadline and proc.poll() is None, "did not start"
-        kids = children(proc.pid)
-        if any("heli_plant/sim" in c for c in kids.values()):
-            victim = next(p for p, c in kids.items() if "open_loop" in c)
+    while recorded(bag) < 500:  # mid-run: the recorder's checkpoints say samples flow
+        assert time.monotonic() < deadline and proc.poll() is None, "did not run"
         time.sleep(0.1)
-    time.sleep(0.5)
+    kids = children(proc.pid)
     os.kill(victim, signal.SIGKILL)
     code, out = finish(proc)
     assert code == 1, out

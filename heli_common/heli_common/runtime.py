@@ -229,10 +229,11 @@ class TakenReaders:
     """Subscriptions that wake no executor: they live on a hidden node of their own that
     nothing spins (`_<owner>_taken`), and the owner takes what they hold in batches,
     from a timer of its own, with take_all(). A message then costs a take, not an
-    executor wake-up: for what a node needs to look at, not to answer each time."""
+    executor wake-up: for what a node needs to look at, not to answer each time. name:
+    the hidden node's, for a graph that looks for it by name (not renamed by -r)."""
 
-    def __init__(self, owner: Node, context: Context | None = None):
-        self.node = Node(f"_{owner.get_name()}_taken", context=context,
+    def __init__(self, owner: Node, context: Context | None = None, name: str | None = None):
+        self.node = Node(name or f"_{owner.get_name()}_taken", context=context,
                          start_parameter_services=False, use_global_arguments=False,
                          enable_rosout=False)
 

@@ -29,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_common import interfaces as io
 from heli_common.parameters import descriptor
-from heli_common.runtime import NodeExit, StopFlag, main_for
+from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for
 from heli_record.recording import (
     RecordError,
     Recording,
@@ -86,9 +86,7 @@ class Recorder(Node):
         self._warned: set[str] = set()  # once a topic: rclpy's once=True is once a call site
         # The readers live on a second node that no executor spins: a timer takes
         # their messages in batches (see _take_all).
-        self._readers = Node(READERS_NODE, context=context, start_parameter_services=False,
-                             use_global_arguments=False,  # not renamed by -r __node:=
-                             enable_rosout=False)
+        self._readers = TakenReaders(self, context, name=READERS_NODE)
         # On sim time the newest /clock is read here too, right before each take: the
         # node's time source follows /clock through the executor, which on a busy machine
         # lags the batch. Best effort and depth 1, as rclpy's time source reads it: only
@@ -100,9 +98,8 @@ class Recorder(Node):
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         if self._sim_time:
             from rosgraph_msgs.msg import Clock as ClockMsg
-            self._clock_reader = self._readers.create_subscription(
-                ClockMsg, io.CLOCK, _never_called,
-                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+            self._clock_reader = self._readers.subscribe(
+                ClockMsg, io.CLOCK, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
 
         latched_qos = QoSProfile(depth=io.RECORD_QOS.depth,
                                  reliability=ReliabilityPolicy.RELIABLE,
@@ -159,8 +156,7 @@ class Recorder(Node):
             self._warn_skipped()
             return
         # On the readers' node, which no executor spins: _take_all takes the messages.
-        self.subscriptions_by_topic[topic] = self._readers.create_subscription(
-            cls, topic, _never_called, qos, raw=True)
+        self.subscriptions_by_topic[topic] = self._readers.subscribe(cls, topic, qos, raw=True)
 
     def _warn_skipped(self) -> None:
         for topic, why in self.recording.skipped.items():
@@ -241,12 +237,8 @@ class Recorder(Node):
                                f"in {time.monotonic() - t0:.2f} s")
 
     def destroy_node(self):
-        self._readers.destroy_node()
+        self._readers.destroy()
         return super().destroy_node()
-
-
-def _never_called(_msg) -> None:
-    raise AssertionError("the readers' node is never spun")
 
 
 def main(args=None) -> None:
