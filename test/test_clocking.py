@@ -206,6 +206,10 @@ def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
     assert did == Answer.HOLDING and loop.holding
     assert [n.text for n in loop.notes(did, 2, RUN, 7.0, 0.0)] == [
         "lockstep: stop_at 0.004 s reached; holding at seq 2"]
+    assert loop.report(0.5, 1) == [
+        "lockstep: 2 samples, 0.004 s simulated in 0.500 s wall (4 samples/s); 0 non-finite "
+        "voltages dropped, 0 answers to other samples ignored, 0 of other runs dropped, 1 "
+        "re-sent"]
     assert loop.answer(2, RUN, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2
 

@@ -128,7 +128,7 @@ class Controller(Node):
             WAITING: lambda text: log.info(text, throttle_duration_sec=1.0),
         }
 
-    # The loop's parts, as tests and the offline engine look at them.
+    # The loop's parts, as the tests look at them.
     guard = property(lambda self: self.loop.guard)
     references = property(lambda self: self.loop.references)
     seq = property(lambda self: self.loop.seq)

@@ -150,6 +150,21 @@ class _Loop:
         self.rejected += 1
         return False
 
+    MODE = ""  # the time mode's name, as the logs say it
+
+    def report(self, wall: float, resent: int) -> list[str]:
+        """What the run did, for the log at shutdown: samples, sim time in wall s (from
+        sample 0), the answers not taken, samples re-sent (resent); then summary()."""
+        plant = self.plant
+        return [f"{self.MODE}: {plant.seq} samples, {plant.t:.3f} s simulated in {wall:.3f} s "
+                f"wall ({plant.seq / wall if wall > 0 else 0:.0f} samples/s); {self.rejected} "
+                f"non-finite voltages dropped, {self.stale} answers to other samples ignored, "
+                f"{self.foreign} of other runs dropped, {resent} re-sent", *self.summary()]
+
+    def summary(self) -> list[str]:
+        """Lines on the loop's timing (realtime: period jitter, loop latency)."""
+        return []
+
     def notes(self, did: Answer, seq: int, run_id: int, v_s: float, v_d: float
               ) -> list[Note]:
         """What to say of an answer (Voltages seq of run run_id, v_s, v_d) that did `did`."""
@@ -178,6 +193,8 @@ class _Loop:
 class RealtimeLoop(_Loop):
     """The realtime rule (module docstring). publish(stamp_ns) puts the plant's current
     sample out, stamped stamp_ns; the node calls tick() from its timer."""
+
+    MODE = "realtime"
 
     def __init__(self, plant: SimulatedRig, publish: Callable[[int], None], run_id: int,
                  command_timeout: float):
@@ -275,6 +292,8 @@ class RealtimeLoop(_Loop):
 class LockstepLoop(_Loop):
     """The lockstep rule (module docstring). publish() puts the plant's current sample
     out at its sim time; last_seq: the seq of the last sample (None: no end)."""
+
+    MODE = "lockstep"
 
     def __init__(self, plant: SimulatedRig, publish: Callable[[], None], run_id: int,
                  last_seq: int | None = None):

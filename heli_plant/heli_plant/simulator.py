@@ -105,16 +105,8 @@ class Simulator(Node):
     def close(self) -> None:
         """At shutdown: say what the run did (samples, sim time, rejected commands);
         wall time counts from sample 0 (in lockstep, once the graph was ready)."""
-        wall = time.monotonic() - self._started_at
-        log, loop = self.get_logger(), self.loop
-        log.info(
-            f"{self.mode}: {self.plant.seq} samples, {self.plant.t:.3f} s simulated in "
-            f"{wall:.3f} s wall ({self.plant.seq / wall if wall > 0 else 0:.0f} samples/s); "
-            f"{loop.rejected} non-finite voltages dropped, "
-            f"{loop.stale} answers to other samples ignored, {loop.foreign} of other runs "
-            f"dropped, {self.resent} re-sent")
-        for line in loop.summary() if self.mode == "realtime" else ():
-            log.info(line)
+        for line in self.loop.report(time.monotonic() - self._started_at, self.resent):
+            self.get_logger().info(line)
 
     # -- parameters -------------------------------------------------------------------
 
