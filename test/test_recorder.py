@@ -279,8 +279,8 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
     n = rec.write_all("/heli/note", lambda: next(messages, None), lambda: next(clock))
     assert n == 40 and rec.counts["/heli/note"] == 40
     # a stamped type on sim time: each message its own stamp, the first sample's 0
-    # included, up to one clock step ahead of the newest clock; a stamp beyond (a node
-    # on the wall clock) or before 0 is the clock's
+    # included, up to the horizon ahead of the newest clock (2 us here; 10 s in the
+    # recorder); a stamp beyond (a node on the wall clock) or before 0 is the clock's
     assert rec.add("/heli/stamped", "std_msgs/msg/Header") is not None
     assert "/heli/stamped" in rec.stamped and "/heli/note" not in rec.stamped
 
@@ -292,7 +292,7 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
                     header(1_700_000_000, 0), header(-1, 0)])
     clock = iter([5_000, 6_000, 6_000, 6_000])
     assert rec.write_all("/heli/stamped", lambda: next(stamped, None), lambda: next(clock),
-                         ahead=2_000) == 6
+                         horizon=2_000) == 6
     assert json.loads(rec.report({"/heli/note": 1})) == {
         "matched": {"/heli/note": 1}, "counts": {"/heli/note": 40, "/heli/stamped": 6}}
     rec.close()

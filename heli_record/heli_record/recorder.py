@@ -4,17 +4,18 @@ heli_record.recording, this is the ROS wiring.
 
 Messages are taken raw (the serialized CDR bytes, stored as they came, no decode) in
 batches every take_period, and stamped with their receive time: on the wall clock the
-reception time the middleware reports with each message (not the time of the take);
-on sim time (lockstep, use_sim_time) the stamp the message opens with (its header's),
-at most the newest /clock read right before each take, which keeps lockstep bags
-deterministic; the newest /clock for a message with no stamp. The bag carries its type
-definitions: heli_msgs from their installed .msg files, the rest from rosbags' Jazzy
-store. Topics: the heli topics, any other /heli/* topic as it appears, /joy and
-/parameter_events; or those named in `topics`. Each topic's offered_qos_profiles are
-its publishers' QoS as the graph shows them (looked up at every discovery), so that
-rosbag2's player offers them again. Every
-`checkpoint_period` s the bag is made durable (heli_bag.bagio), so a kill loses at most
-that much; Ctrl-C or SIGTERM closes it cleanly.
+reception time the middleware reports with each message (not the time of the take); on
+sim time (lockstep, use_sim_time) the stamp the message opens with (its header's: the
+sim time it was sent at, or for a reference sent ahead the time it is for), which keeps
+lockstep bags deterministic; the newest /clock, read right before each take, for a
+message with no stamp or one stamped beyond recording.SIM_STAMP_HORIZON_NS ahead. The
+bag carries its type definitions: heli_msgs from their installed .msg files, the rest
+from rosbags' Jazzy store. Topics: the heli topics, any other /heli/* topic as it
+appears, /joy and /parameter_events; or those named in `topics`. Each topic's
+offered_qos_profiles are its publishers' QoS as the graph shows them (looked up at every
+discovery), so that rosbag2's player offers them again. Every `checkpoint_period` s the
+bag is made durable (heli_bag.bagio), so a kill loses at most that much; Ctrl-C or
+SIGTERM closes it cleanly.
 """
 
 from __future__ import annotations
@@ -94,7 +95,6 @@ class Recorder(Node):
         # until a lost packet was repaired.
         self._clock_reader = None
         self._clock_ns: int | None = None
-        self._clock_step_ns = 0  # between the last two clocks: how far a sample may lead
         self._sim_time = bool(self.get_parameter("use_sim_time").value)
         if self._sim_time:
             from rosgraph_msgs.msg import Clock as ClockMsg
@@ -173,10 +173,8 @@ class Recorder(Node):
         n = 0
         # On the wall clock each message has its reception time; on sim time its own
         # stamp, or the newest /clock (the middleware's times are wall-clock).
-        if self._sim_time:
-            write = partial(self.recording.write_all, ahead=self._clock_step_ns)
-        else:
-            write = self.recording.write_all_received
+        write = self.recording.write_all if self._sim_time else \
+            self.recording.write_all_received
         for topic, sub in list(self.subscriptions_by_topic.items()):
             handle, msg_type = sub.handle, sub.msg_type
             try:
@@ -197,10 +195,7 @@ class Recorder(Node):
                 with handle:
                     while (got := handle.take_message(msg_type, False)) is not None:
                         t = got[0].clock
-                        t_ns = t.sec * 1_000_000_000 + t.nanosec
-                        if self._clock_ns is not None and t_ns > self._clock_ns:
-                            self._clock_step_ns = t_ns - self._clock_ns
-                        self._clock_ns = t_ns
+                        self._clock_ns = t.sec * 1_000_000_000 + t.nanosec
             except Exception:  # a destroyed handle at shutdown: the node's clock then
                 self._clock_reader = None
             if self._clock_ns is not None:

@@ -45,6 +45,10 @@ DEFAULT_EXTRA = (topics.JOY,)
 STORAGES = tuple(bagio.STORAGES)
 #: Types a message may open with whose stamp is its receive time on sim time.
 STAMP_TYPES = ("std_msgs/msg/Header", "builtin_interfaces/msg/Time")
+#: How far ahead of the newest clock (ns) a message may be stamped on sim time and keep
+#: its stamp: a scripted reference is sent up to its lead (1 s) ahead of the time it is
+#: for. A stamp beyond (a node on the wall clock: decades ahead) is the clock's.
+SIM_STAMP_HORIZON_NS = 10_000_000_000
 #: Messages taken from one topic between two readings of the clock.
 RESTAMP_EVERY = 16
 #: The highest rate a recorded topic runs at (the rig's loop at 1 kHz), Hz, and how
@@ -240,16 +244,16 @@ class Recording:
             self.writer.offer_qos(conn, profiles)
 
     def write_all(self, topic: str, take: Callable[[], tuple | None],
-                  now: Callable[[], int], ahead: int = 0) -> int:
+                  now: Callable[[], int], horizon: int = SIM_STAMP_HORIZON_NS) -> int:
         """Write every message take() returns ((CDR bytes, info), None when empty),
-        stamped on sim time; returns how many. The receive time on sim time is the
-        stamp a message opens with: in lockstep nothing is received before its sample
-        is sent, and the clock waits for every answer. A stamp may be at most `ahead`
-        ns past now() (the newest clock, in ns; a sample goes out just before its
-        clock): beyond that, and for a message with no stamp, the stamp is now().
-        Which messages a take finds cannot change the stamps. A take can go on while
-        messages keep coming (a fast lockstep loop, a recorder slowed by load): now()
-        is read again every RESTAMP_EVERY messages and for a stamp past it."""
+        stamped on sim time; returns how many. A message's stamp is the one it opens
+        with: the sim time it was sent at (in lockstep nothing is received before its
+        sample, and the clock waits for every answer), or, for one sent ahead, the time
+        it is for (a scripted reference's lead). A stamp more than `horizon` ns past
+        now() (the newest clock, ns), and a message with no stamp, get now(). Which
+        messages a take finds, and when, cannot change the stamps. A take can go on
+        while messages keep coming (a fast lockstep loop, a recorder slowed by load):
+        now() is read again every RESTAMP_EVERY messages and for a stamp past it."""
         conn, write = self.connections[topic], self.writer.write
         keep = self.keep.get(topic)
         stamped = topic in self.stamped
@@ -261,9 +265,9 @@ class Recording:
                 if keep is not None and not keep(raw):
                     continue
                 opening = opening_stamp_ns(raw) if stamped else -1
-                if opening > stamp + ahead:
+                if opening > stamp + horizon:
                     stamp = now()
-                write(conn, opening if 0 <= opening <= stamp + ahead else stamp, raw)
+                write(conn, opening if 0 <= opening <= stamp + horizon else stamp, raw)
                 taken += 1
                 if not taken % RESTAMP_EVERY:
                     stamp = now()
