@@ -38,9 +38,10 @@ def heli(*args, timeout: float) -> subprocess.CompletedProcess:
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tmp_path):
-    """Every message, field by field and bit by bit (the CDR bytes compared), over the
-    full run; a scenario that cannot be flown offline is refused by name (exit 2), and
-    one whose node refuses its configuration fails as that node does in the graph."""
+    """Every message, field by field and bit by bit (the CDR bytes compared), and its
+    bag stamp, over the full run; a scenario that cannot be flown offline is refused by
+    name (exit 2), and one whose node refuses its configuration fails as that node does
+    in the graph."""
     offline = heli("sim", name, "--record", str(tmp_path / "sim"), timeout=120)
     scenario = load_scenario(name)
     if offline.returncode == 2:
@@ -60,7 +61,7 @@ def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tm
     assert offline.returncode == 0, offline.stderr
     assert up.returncode == 0, up.stdout[-3000:] + up.stderr
     assert "did not catch up" not in up.stdout, up.stdout[-3000:]
-    assert compare_bags(tmp_path / "up", tmp_path / "sim") == []
+    assert compare_bags(tmp_path / "up", tmp_path / "sim", stamps=True) == []
 
 
 def test_the_offline_graph_reads_each_nodes_parameters_with_the_nodes_defaults(context):

@@ -331,7 +331,7 @@ def test_two_runs_of_the_same_inputs_compare_equal_whatever_their_run_ids(tmp_pa
     old = get_typestore(Stores.ROS2_JAZZY)
     old.register(get_types_from_msg(OLD_MEASUREMENT, "heli_msgs/msg/Measurement"))
 
-    def bag(name, run_id=None, pitch_at=None):
+    def bag(name, run_id=None, pitch_at=None, late_at=None):
         ts = bagio.project_typestore() if run_id is not None else old
         M = ts.types["heli_msgs/msg/Measurement"]
         H, T = ts.types["std_msgs/msg/Header"], ts.types["builtin_interfaces/msg/Time"]
@@ -343,7 +343,8 @@ def test_two_runs_of_the_same_inputs_compare_equal_whatever_their_run_ids(tmp_pa
             if k == pitch_at:
                 fields[0] += 1e-15
             extra = [] if run_id is None else [run_id]
-            w.write(c, k * 2_000_000, ts.serialize_cdr(M(H(T(0, k), ""), k, *fields, *extra),
+            t = k * 2_000_000 + (1_000 if k == late_at else 0)
+            w.write(c, t, ts.serialize_cdr(M(H(T(0, k), ""), k, *fields, *extra),
                                                        "heli_msgs/msg/Measurement"))
         w.close()
         return tmp_path / name
@@ -354,6 +355,11 @@ def test_two_runs_of_the_same_inputs_compare_equal_whatever_their_run_ids(tmp_pa
     assert diff.first_difference == 7
     [diff] = compare_bags(a, b, ignore=())
     assert diff.first_difference == 0
+    # the bag stamps, compared only when asked
+    late = bag("late", 1, late_at=5)
+    assert compare_bags(a, late) == []
+    [diff] = compare_bags(a, late, stamps=True)
+    assert diff.first_difference == 5
 
 
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])

@@ -42,6 +42,7 @@ class TopicDifference:
 class _Topic:
     msgtype: str
     messages: list[bytes]
+    stamps: list[int] = dataclasses.field(default_factory=list)  # the bag's, ns
 
 
 def _read(path: str | Path, skip: tuple[str, ...]):
@@ -54,13 +55,14 @@ def _read(path: str | Path, skip: tuple[str, ...]):
     out: dict[str, _Topic] = {}
     with Reader(Path(path)) as reader:
         typestore = bag_typestore(reader.connections)
-        for conn, _t, raw in reader.messages():
+        for conn, t, raw in reader.messages():
             if conn.topic in skip:
                 continue
             data = bytes(raw)
             topic = out.setdefault(conn.topic, _Topic(conn.msgtype, []))
             if not topic.messages or topic.messages[-1] != data:
                 topic.messages.append(data)
+                topic.stamps.append(t)
     return out, typestore
 
 
@@ -86,9 +88,12 @@ def _fields(value, ignore: tuple[str, ...]):
 
 
 def compare_bags(a: str | Path, b: str | Path, skip: tuple[str, ...] = (),
-                 ignore: tuple[str, ...] = IGNORED) -> list[TopicDifference]:
+                 ignore: tuple[str, ...] = IGNORED,
+                 stamps: bool = False) -> list[TopicDifference]:
     """The topics on which bags a and b differ (empty: the same messages), fields
-    named in ignore not compared."""
+    named in ignore not compared; with stamps, each message's bag stamp too (two
+    lockstep bags, or a lockstep bag and heli sim's: on sim time the stamps are the
+    messages' own)."""
     A, store_a = _read(a, skip)
     B, store_b = _read(b, skip)
     out = []
@@ -97,6 +102,9 @@ def compare_bags(a: str | Path, b: str | Path, skip: tuple[str, ...] = (),
         y = B.get(topic, _Topic("", []))
         first = None
         for i, (p, q) in enumerate(zip(x.messages, y.messages)):
+            if stamps and x.stamps[i] != y.stamps[i]:
+                first = i
+                break
             if p == q:
                 continue
             if _fields(store_a.deserialize_cdr(p, x.msgtype), ignore) != _fields(

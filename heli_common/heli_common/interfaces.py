@@ -6,9 +6,11 @@ QoS, chosen on purpose:
   writer with keep-last history drops samples a reader has not acknowledged once the
   history is full: 1000 samples (2 s at 500 Hz, about half a second at lockstep
   speed) let a recorder or test that was descheduled for a moment catch up losslessly.
-- LOCKSTEP_PUBLISH_QOS (reliable, keep all): the simulator's publishers in lockstep,
-  where it runs as fast as its controller answers and could outrun a recorder: with
-  keep-all, a reader that falls behind holds the writer back instead of losing data.
+- LOCKSTEP_PUBLISH_QOS (reliable, keep all): the loop's publishers in lockstep (the
+  simulator's; the estimator's, controller's and reference's on sim time,
+  `publish_qos(sim_time)`), where the loop runs as fast as it answers and could outrun
+  a recorder: with keep-all, a reader that falls behind holds the writer back instead
+  of losing data.
 - CONTROL_QOS (reliable, keep last 10): the loop's subscriptions. Reliable because
   lockstep must not lose the one message it waits for; a short queue so a slow
   reader works on the newest samples, never an old backlog.
@@ -63,6 +65,13 @@ PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
 LOCKSTEP_PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                   reliability=ReliabilityPolicy.RELIABLE,
                                   durability=DurabilityPolicy.VOLATILE)
+
+
+def publish_qos(sim_time: bool) -> QoSProfile:
+    """A loop publisher's QoS: keep-all on sim time (lockstep), else PUBLISH_QOS."""
+    return LOCKSTEP_PUBLISH_QOS if sim_time else PUBLISH_QOS
+
+
 REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)

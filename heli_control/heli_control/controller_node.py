@@ -83,7 +83,7 @@ class Controller(Node):
             guard, self.run, ReferenceAge(int(round(
                 float(self.get_parameter("reference_timeout").value) * 1e9))),
             wait_for_reference=bool(self.get_parameter("wait_for_reference").value),
-            watch_ns=self.estimate_timeout_ns if self.state_source == "estimate" else None,
+            watch_ns=self.estimate_timeout_ns if self._watching() else None,
             label=self.law_spec)
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
@@ -91,7 +91,8 @@ class Controller(Node):
         self._out = Voltages(run_id=self.run.run or 0)
         self._safe = Voltages(run_id=self.run.run or 0)  # v_s = v_d = 0
         self._say = self._sayings()
-        self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
+        self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES,
+                                                 io.publish_qos(self._sim_time()))
         self.status_pub = self.create_publisher(ControllerStatus, io.CONTROLLER_STATUS,
                                                 io.STATUS_QOS)
         self.create_subscription(Reference, io.REFERENCE, self._on_reference, io.REFERENCE_QOS)
@@ -99,7 +100,8 @@ class Controller(Node):
             self.create_subscription(Measurement, io.MEASUREMENT, self._on_sample,
                                      io.CONTROL_QOS)
         else:
-            self._watch_measurements(context)
+            if self._watching():
+                self._watch_measurements(context)
             self.create_subscription(State, io.STATE_ESTIMATE, self._on_sample,
                                      io.CONTROL_QOS)
         self.publish_status()
@@ -230,6 +232,16 @@ class Controller(Node):
         notes: list = []
         self.loop.restart(notes)
         self._reply(None, Reply.NONE, notes)
+
+    def _sim_time(self) -> bool:
+        return bool(self.get_parameter("use_sim_time").value)
+
+    def _watching(self) -> bool:
+        """Whether the estimates are watched: on them, and not on sim time, where the
+        lockstep loop waits for each estimate so they cannot fall behind the samples'
+        stamps (heli_offline's engine asserts it): the measurements then need no reader
+        here."""
+        return self.state_source == "estimate" and not self._sim_time()
 
     def _watch_measurements(self, context) -> None:
         """state_source=estimate: the measurements are looked at, not answered, so they

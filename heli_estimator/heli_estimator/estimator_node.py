@@ -94,9 +94,11 @@ class Estimator(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
 
-        # Loop publishers offer a deep history (PUBLISH_QOS) so that a reader that was
-        # descheduled for a moment loses nothing.
-        self.estimate_pub = self.create_publisher(State, io.STATE_ESTIMATE, io.PUBLISH_QOS)
+        # Loop publishers offer a deep history (PUBLISH_QOS; keep-all on sim time) so
+        # that a reader that was descheduled for a moment loses nothing.
+        self.estimate_pub = self.create_publisher(
+            State, io.STATE_ESTIMATE,
+            io.publish_qos(bool(self.get_parameter("use_sim_time").value)))
         self.status_pub = self.create_publisher(EstimatorStatus, io.ESTIMATOR_STATUS,
                                                 io.STATUS_QOS)
         self.measurement_sub = self.create_subscription(

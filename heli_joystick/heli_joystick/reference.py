@@ -20,7 +20,6 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
-from heli_common.interfaces import PUBLISH_QOS
 from heli_common.parameters import descriptor
 from heli_common.runs import declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -95,7 +94,7 @@ class ScriptedReference(Node):
                                       self.origin_ns, first)
         self.run_id = declare_run_id(self, "reference")
 
-        self.publisher = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
+        self.publisher = self.create_publisher(Reference, io.REFERENCE, io.publish_qos(sim_time))
         self._reset()
         self._timer = self.create_timer(TICK, self._tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -162,7 +162,7 @@ def _write(rec: Recording, flight: Flight) -> None:
     ref_conn = conns[topics.REFERENCE]
     for k, t in enumerate(ts):
         while r < len(refs) and refs[r][0] <= t:
-            write(ref_conn, t, ref_bytes[r])
+            write(ref_conn, refs[r][1], ref_bytes[r])  # its own stamp, as the recorder's
             r += 1
         for conn, _topic, messages in streams:
             if k < len(messages):
