@@ -14,7 +14,9 @@ def test_each_goal_says_met_or_by_how_much_it_missed():
                        "realtime_500hz_p99_minus_ring_ms": 0.2,
                        "composed_1000hz_deadline_met_pct": 99.9,
                        "lockstep_part4_samples_per_s": 816.0},
-                "heli_bench.offline": {"error": "RuntimeError: no heli sim"}}
+                "heli_bench.offline": {"error": "RuntimeError: heli sim failed: [INFO] x\n"
+                                                "Traceback (most recent call last):\n"
+                                                "  File x\nAttributeError: no heli sim"}}
     verdicts = {v.goal.figure: v for v in judge(sections)}
     deadlines = verdicts["realtime_500hz_deadline_minus_ring_points"]
     assert deadlines.met is False and deadlines.short_by == pytest.approx(20.8)
@@ -29,7 +31,9 @@ def test_each_goal_says_met_or_by_how_much_it_missed():
     assert verdicts["realtime_1000hz_deadline_met_pct"].met is None
     assert "no figure realtime_1000hz_deadline_met_pct" in str(
         verdicts["realtime_1000hz_deadline_met_pct"])
-    assert "no heli sim" in str(verdicts["offline_part4_realtime_factor"])
+    # a section's traceback, told in one line: its first and its last
+    assert ("RuntimeError: heli sim failed: [INFO] x ... AttributeError: no heli sim"
+            in str(verdicts["offline_part4_realtime_factor"]))
     assert "heli_bench.control not run" in str(verdicts["controller_callback_p99_us"])
     assert len(verdicts) == len(GOALS)
     # the JSON make bench writes

@@ -39,7 +39,7 @@ def _callback_times(node, samples: int) -> list[int]:
     from heli_common import interfaces as io
     from heli_msgs.msg import Measurement
 
-    callback = node._on_measurement
+    callback = node._on_sample  # the measurement's callback (state_source measurement)
     msgs = []
     for k in range(samples + WARMUP):
         m = Measurement()

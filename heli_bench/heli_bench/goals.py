@@ -100,6 +100,14 @@ GOALS = (
 )
 
 
+def _one_line(text: str) -> str:
+    """A section's error as one line: its first and, for a traceback, its last."""
+    lines = [ln.strip() for ln in text.strip().splitlines() if ln.strip()]
+    if len(lines) <= 1:
+        return lines[0] if lines else text
+    return f"{lines[0][:100]} ... {lines[-1]}"
+
+
 def judge(sections: dict[str, dict], goals=GOALS) -> list[Verdict]:
     """A Verdict per goal from `make bench`'s sections ({section: {figure: value}})."""
     out = []
@@ -111,8 +119,8 @@ def judge(sections: dict[str, dict], goals=GOALS) -> list[Verdict]:
         value = figures.get(goal.figure)
         if not isinstance(value, (int, float)) or isinstance(value, bool) \
                 or not math.isfinite(value):
-            why = figures.get("error") or f"no figure {goal.figure}"
-            out.append(Verdict(goal, None, str(why)))
+            why = _one_line(str(figures.get("error") or f"no figure {goal.figure}"))
+            out.append(Verdict(goal, None, why))
             continue
         out.append(Verdict(goal, float(value)))
     return out

@@ -232,11 +232,12 @@ def lockstep_graph(seconds: float = WINDOW_S, rt: int | None = None) -> dict:
             # The observer placed (its first design imports scipy: seconds on a busy
             # machine), so that the window times the loop, not the start.
             _wait_for(next(p for p in nodes if p.name == "estimator"), "poles:", 60)
-            # Readers of the measurement: estimator, recorder, the controller's watch.
+            # Readers of the measurement: estimator and recorder (on sim time the
+            # controller on estimates has no watch on the measurements).
             sim = processes.start_node("heli_plant", "sim", name="sim",
                                        params_files=[params_file],
                                        params={"mode": "lockstep",
-                                               "lockstep_min_subscribers": 3},
+                                               "lockstep_min_subscribers": 2},
                                        env=_scheduling_env("sim", rt))
             nodes.append(sim)
             _wait_for(sim, "lockstep at", 60)
