@@ -248,7 +248,9 @@ def _lockstep_run(processes, run_env, samples=1500):
         from rclpy.experimental import EventsExecutor
         ex = EventsExecutor(context=ctx)
         node = rclpy.create_node("tester", context=ctx)
-        meas = Collector(node, Measurement, io.MEASUREMENT, io.RECORD_QOS)
+        # Keep-all, as the recorder on sim time: a test reader that lags the loop (seen on
+        # a loaded CI host: 739 samples lost past a 1000-deep history) holds it back.
+        meas = Collector(node, Measurement, io.MEASUREMENT, io.LOCKSTEP_RECORD_QOS)
         ex.add_node(node)
         echo = procs.start_node("heli_bench", "echo", params={
             "gain_pitch": 8.0, "gain_rate": 3.0, "v_s": RIG.V_s_star + 0.3}, env=run_env)

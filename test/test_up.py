@@ -243,7 +243,9 @@ def test_the_graph_stops_at_0_volts_when_heli_up_dies_or_loses_its_terminal(tmp_
     while not any("following /heli/voltages" in ln for ln in lines):
         assert time.monotonic() < deadline, "".join(lines)
         lines.append(proc.stdout.readline())
-    time.sleep(0.5)  # the motors at 4 V for a while
+    # The rig flies at 4 V for half a second: the run's length, not a wait (the bridge
+    # writes 4 V from the sample that said it follows the voltages).
+    time.sleep(0.5)
     os.kill(proc.pid, how)
     killed = time.monotonic()
     while alive(nodes.values()) and time.monotonic() - killed < 2.0:
@@ -305,7 +307,12 @@ def _rt_run(tmp_path, *prefix):
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=dict(os.environ, HELI_CONFIG_PATH=str(SCENARIOS)), start_new_session=True)
     pids = node_pids(proc, ("sim", "open_loop", "record"))
-    time.sleep(1.0)  # every thread started
+    # Samples flowing and recorded (the recorder's checkpoints say so): every node's
+    # executor and DDS threads exist by then.
+    deadline = time.monotonic() + 30
+    while recorded(tmp_path / "bag") < 100:
+        assert time.monotonic() < deadline and proc.poll() is None, "did not run"
+        time.sleep(0.05)
     seen = {name: _scheduling(pid) for name, pid in pids.items()}
     code, out = finish(proc)
     return code, out, seen
