@@ -248,12 +248,16 @@ def test_a_restarted_observer_reinitializes_and_meanwhile_the_controller_command
     t_back, first = next((t, e) for t, e in watch.estimates if t >= t_restart)
     # Re-initialized: it joined a run under way, so its first estimate starts from
     # initial_estimate (zeros) with the measured angles of that sample, not from the
-    # dead process's state (nor from the run start's angles: the rig has sunk).
+    # dead process's state (nor from the run start's angles: the rig has sunk at 0 V,
+    # the last unpowered sample before the estimates came back says). This test's
+    # reader may match the new observer after the controller has (seen on a loaded CI
+    # host): its first estimate seen can then come once the rig is lifting again.
     assert first.seq > last_estimate.seq + 100
     meas_by_seq = {m.seq: m for _, m in watch.measurements}
     m0 = meas_by_seq[first.seq]
-    assert m0.elevation < -0.45 and abs(first.elevation - m0.elevation) < 0.005, \
-        (first.elevation, m0.elevation)
+    sunk = [m for t, m in watch.measurements if t_kill <= t < t_back and not powered(m)]
+    assert sunk and sunk[-1].elevation < -0.45, [m.elevation for m in sunk[-3:]]
+    assert abs(first.elevation - m0.elevation) < 0.005, (first.elevation, m0.elevation)
     assert abs(first.elevation_rate) < 0.5, first.elevation_rate
     watch.until(lambda: watch.estimates[-1][1].seq > first.seq + 150, 10.0,
                 "0.3 s of new estimates", [obs2])
