@@ -190,14 +190,13 @@ class Recorder(Node):
         newest /clock published (a restarted simulator's clock included)."""
         reader = self._clock_reader
         if reader is not None:
-            handle, msg_type = reader.handle, reader.msg_type
             try:
-                with handle:
-                    while (got := handle.take_message(msg_type, False)) is not None:
-                        t = got[0].clock
-                        self._clock_ns = t.sec * 1_000_000_000 + t.nanosec
+                taken = TakenReaders.take_all(reader)
             except Exception:  # a destroyed handle at shutdown: the node's clock then
                 self._clock_reader = None
+                taken = []
+            if taken:
+                self._clock_ns = io.stamp_to_nanoseconds(taken[-1][0].clock)
             if self._clock_ns is not None:
                 return self._clock_ns
         return self.get_clock().now().nanoseconds
