@@ -1,13 +1,13 @@
 # The real rig: the hardware bridge on a Quanser Q8-USB in the simulator's place, and
 # the controller flying it (Part III.3, LQR with integral action, holding the rig).
 #   heli up rig_q8usb                      # bridge + controller, realtime
-#   heli run heli_plant bridge --ros-args --params-file config/rig_q8usb.yaml
+#   heli run heli_hardware bridge --ros-args --params-file config/rig_q8usb.yaml
 #   ... -p board_type:=emulated            # the same, on the emulated board (no rig)
 # Needs Quanser's Python HIL SDK (README, "Flying the real rig"). Start with the rig at rest
 # on its lower elevation stop, head level: the encoders are zeroed there.
 heli_scenario:
   ros__parameters:
-    nodes: [heli_plant/bridge, heli_control/controller]
+    nodes: [heli_hardware/bridge, heli_control/controller]
     mode: realtime
     duration: 60.0
     description: "The real rig (Q8-USB bridge) held by LQR with integral action"

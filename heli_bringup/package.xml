@@ -10,6 +10,7 @@
   <exec_depend>heli_msgs</exec_depend>
   <exec_depend>heli_common</exec_depend>
   <exec_depend>heli_plant</exec_depend>
+  <exec_depend>heli_hardware</exec_depend>
   <exec_depend>heli_control</exec_depend>
   <exec_depend>heli_estimator</exec_depend>
   <exec_depend>heli_joystick</exec_depend>

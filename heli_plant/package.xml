@@ -3,7 +3,7 @@
 <package format="3">
   <name>heli_plant</name>
   <version>0.1.0</version>
-  <description>Model of the 3-DOF lab helicopter, its simulator node and the bridge to the real rig.</description>
+  <description>Model of the 3-DOF lab helicopter, the simulated rig and its simulator node.</description>
   <maintainer email="heli@example.org">heli developers</maintainer>
   <license>Apache-2.0</license>
 

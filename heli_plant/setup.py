@@ -23,6 +23,5 @@ setup(
     license="Apache-2.0",
     entry_points={"console_scripts": [
         "sim = heli_plant.executables:sim",
-        "bridge = heli_plant.executables:bridge",
     ]},
 )

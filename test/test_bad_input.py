@@ -633,7 +633,7 @@ def test_the_bridge_starts_on_any_good_parameter_or_refuses_it_and_leaves_0_V(co
     """Any value for any start parameter of the bridge on the emulated board: it runs and
     closes at 0 V with the board closed, or it is refused at start naming the value;
     never another exception, never a board left open and driven."""
-    from heli_plant.bridge import Bridge
+    from heli_hardware.bridge import Bridge
 
     def make(extra):
         return Bridge(context=context, parameter_overrides=[
@@ -657,7 +657,7 @@ def test_the_bridge_starts_on_any_good_parameter_or_refuses_it_and_leaves_0_V(co
 
 
 def test_the_bridge_refuses_a_bad_command_timeout_live_and_keeps_its_own(context):
-    from heli_plant.bridge import Bridge
+    from heli_hardware.bridge import Bridge
 
     bridge = Bridge(context=context, parameter_overrides=[
         Parameter("board_type", value="emulated")])

@@ -16,12 +16,12 @@ from rclpy.parameter import Parameter
 from heli_bringup import processes as procs
 from heli_common import interfaces as io
 from heli_common.runtime import NodeExit, StopFlag
+from heli_hardware.board import BoardConfig, HilBoard, SdkMissing
+from heli_hardware.bridge import Bridge
+from heli_hardware.emulated import EmulatedHIL, EmulatedHILError, open_emulated_board
+from heli_hardware.hardware import HardwareRig, open_board
 from heli_msgs.msg import Measurement, Reference, Voltages
-from heli_plant.board import BoardConfig, HilBoard, SdkMissing
-from heli_plant.bridge import Bridge
-from heli_plant.emulated import EmulatedHIL, EmulatedHILError, open_emulated_board
 from heli_plant.encoder import Encoders
-from heli_plant.hardware import HardwareRig, open_board
 from heli_plant.model import ANGLE_STATES, load_rig
 from heli_plant.plant import SimulatedRig
 from heli_plant.rate_filter import FilteredDerivative
@@ -576,7 +576,7 @@ def test_a_board_that_does_not_start_is_closed_and_the_node_refused(context):
 
 def test_sigterm_leaves_zero_volts_and_a_closed_board(context, executor, processes, tmp_path):
     record = tmp_path / "board.json"
-    bridge = procs.start_node("heli_plant", "bridge", params={
+    bridge = procs.start_node("heli_hardware", "bridge", params={
         "board_type": "emulated", "board_watchdog": WATCHDOG, "emulated.record": str(record)})
     processes.append(bridge)
     node = rclpy.create_node("tester", context=context)
@@ -598,7 +598,7 @@ def test_an_error_in_a_real_process_leaves_zero_volts_a_closed_board_and_status_
     # A board watchdog shorter than the sample period expires at once: the read fails,
     # as it would on a rig whose bridge stalled.
     record = tmp_path / "board.json"
-    bridge = procs.start_node("heli_plant", "bridge", params={
+    bridge = procs.start_node("heli_hardware", "bridge", params={
         "board_type": "emulated", "board_watchdog": 0.001, "emulated.record": str(record)})
     processes.append(bridge)
     assert bridge.popen.wait(timeout=20) == 1, bridge.output()
@@ -616,7 +616,7 @@ def test_an_error_in_a_real_process_leaves_zero_volts_a_closed_board_and_status_
 @pytest.mark.skipif(importlib.util.find_spec("quanser") is not None,
                     reason="Quanser's SDK is installed here")
 def test_without_the_sdk_the_bridge_says_what_to_install_and_exits_2(processes):
-    bridge = procs.start_node("heli_plant", "bridge", params={"board_type": "q8_usb"})
+    bridge = procs.start_node("heli_hardware", "bridge", params={"board_type": "q8_usb"})
     processes.append(bridge)
     assert bridge.popen.wait(timeout=20) == 2
     bridge._reader.join(timeout=2)
@@ -637,7 +637,7 @@ def fly(executor, answer, seconds):
 def test_bridge_and_emulated_board_and_a_controller_fly_a_realtime_loop(
         context, executor, processes, tmp_path):
     record = tmp_path / "board.json"
-    bridge = procs.start_node("heli_plant", "bridge", params={
+    bridge = procs.start_node("heli_hardware", "bridge", params={
         "board_type": "emulated", "board_watchdog": WATCHDOG, "emulated.record": str(record)})
     processes.append(bridge)
     node = rclpy.create_node("controller_stand_in", context=context)
@@ -666,7 +666,7 @@ def test_the_real_controller_flies_the_emulated_rig_through_the_bridge(
         procs.executable_path("heli_control", "controller")
     except procs.ExecutableNotFound as err:
         pytest.skip(str(err))
-    bridge = procs.start_node("heli_plant", "bridge", params={"board_type": "emulated",
+    bridge = procs.start_node("heli_hardware", "bridge", params={"board_type": "emulated",
                                                                        "board_watchdog": WATCHDOG})
     controller = procs.start_node("heli_control", "controller", params={
         "mode": "lqr_integral", "Q": [90.0, 25.0, 90.0, 50.0, 40.0], "R": [1.0, 1.0],
@@ -789,10 +789,10 @@ def test_a_node_says_its_domain_and_range_and_the_bridge_warns_beyond_localhost(
 
 
 def test_a_bridge_started_by_hand_stays_on_localhost_and_says_so(processes):
-    """No discovery range in the environment (a plain `ros2 run heli_plant bridge`):
+    """No discovery range in the environment (a plain `ros2 run heli_hardware bridge`):
     the executable itself keeps to this machine, and the node says so with its domain."""
     env = {k: v for k, v in os.environ.items() if k != "ROS_AUTOMATIC_DISCOVERY_RANGE"}
-    bridge = procs.start_node("heli_plant", "bridge", params={
+    bridge = procs.start_node("heli_hardware", "bridge", params={
         "board_type": "emulated", "board_watchdog": WATCHDOG}, env=env)
     processes.append(bridge)
     said = f"ROS domain {os.environ['ROS_DOMAIN_ID']}, discovery LOCALHOST"

@@ -20,7 +20,7 @@ LAYERS = (
     ("heli_msgs",),
     ("heli_common",),
     ("heli_plant",),
-    ("heli_control", "heli_estimator", "heli_joystick"),
+    ("heli_hardware", "heli_control", "heli_estimator", "heli_joystick"),
     ("heli_bag",),
     ("heli_record", "heli_analysis", "heli_scope", "heli_foxglove"),
     ("heli_offline",),
@@ -51,6 +51,7 @@ NOT_IMPORTED = {
     "heli_offline": {"python3-pyarrow": "pandas writes sweep.parquet through it"},
     "heli_bringup": {p: "starts its executables (scenarios name them)" for p in
                      ("heli_plant", "heli_control", "heli_estimator", "heli_record")},
+    "heli_bench": {"heli_hardware": "starts its bridge on the emulated board"},
 }
 #: A string naming a module of a heli package (`importlib`, `heli_common.entry.run`).
 MODULE_STRING = re.compile(r"^(heli_[a-z]+)(?:\.[A-Za-z_][A-Za-z0-9_]*)+(?::[A-Za-z_]\w*)?$")

@@ -23,8 +23,8 @@ from heli_control.controller_node import Controller
 from heli_control.safety import HOLD_SAMPLES
 from heli_control.schedule import ReferenceSchedule
 from heli_estimator.estimator_node import Estimator
+from heli_hardware.bridge import Bridge
 from heli_msgs.msg import Measurement, Reference, State, Voltages
-from heli_plant.bridge import Bridge
 from heli_plant.model import load_rig
 from heli_plant.simulator import Simulator
 

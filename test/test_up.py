@@ -214,7 +214,7 @@ def test_a_bad_cpu_is_refused_before_anything_starts(arg, says):
 BRIDGE_SCENARIO = """
 heli_scenario:
   ros__parameters:
-    nodes: [heli_plant/bridge, heli_control/open_loop]
+    nodes: [heli_hardware/bridge, heli_control/open_loop]
     mode: realtime
     duration: 600.0
 bridge:

@@ -38,7 +38,7 @@ def emulated_loop(window_s: float = WINDOW_S) -> dict:
         ex.add_node(node)
         echo = processes.start_node("heli_bench", "echo",
                                     params={"gain_pitch": 8.0, "gain_rate": 3.0})
-        bridge = processes.start_node("heli_plant", "bridge", params={"board_type": "emulated"})
+        bridge = processes.start_node("heli_hardware", "bridge", params={"board_type": "emulated"})
         try:
             deadline = time.monotonic() + 30
             while time.monotonic() < deadline and not seen:

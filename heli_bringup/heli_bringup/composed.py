@@ -17,7 +17,7 @@ from heli_common.runtime import run_nodes
 #: node name -> (module, class)
 NODES = {
     "sim": ("heli_plant.simulator", "Simulator"),
-    "bridge": ("heli_plant.bridge", "Bridge"),
+    "bridge": ("heli_hardware.bridge", "Bridge"),
     "controller": ("heli_control.controller_node", "Controller"),
     "estimator": ("heli_estimator.estimator_node", "Estimator"),
     "reference": ("heli_joystick.reference", "ScriptedReference"),

@@ -41,7 +41,7 @@ RECORDER = NodeSpec("heli_record", "record", "record")
 FOXGLOVE = NodeSpec("heli_foxglove", "bridge", "foxglove")
 #: The nodes of the loop (package, executable): with --rt, SCHED_FIFO and locked memory;
 #: every other node then runs beside them at BESIDE_NICE (heli_common.priority).
-LOOP_NODES = {("heli_plant", "sim"), ("heli_plant", "bridge"), ("heli_estimator", "estimator"),
+LOOP_NODES = {("heli_plant", "sim"), ("heli_hardware", "bridge"), ("heli_estimator", "estimator"),
               ("heli_control", "controller"), ("heli_control", "open_loop")}
 BESIDE_NICE = 10
 RT_PRIORITY = 80

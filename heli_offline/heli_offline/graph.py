@@ -59,7 +59,7 @@ REFERENCE = ("heli_joystick", "reference")
 LIVE = {("heli_joystick", "joy"): "a gamepad, read live",
         ("heli_joystick", "teleop"): "a gamepad's axes, read live",
         ("heli_joystick", "keyboard"): "a person at the keyboard",
-        ("heli_plant", "bridge"): "the real rig (the Q8-USB board)"}
+        ("heli_hardware", "bridge"): "the real rig (the Q8-USB board)"}
 
 #: The parameters of each node that an offline run reads, with the node's defaults
 #: (test_offline holds them equal to what the nodes declare).

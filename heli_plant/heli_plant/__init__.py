@@ -1,2 +1,1 @@
-"""The 3-DOF helicopter's model, the simulated rig, its simulator node and the bridge to
-the real rig."""
+"""The 3-DOF helicopter's model, the simulated rig and its simulator node."""

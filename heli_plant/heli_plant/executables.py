@@ -6,7 +6,3 @@ from heli_common.entry import run
 
 def sim() -> None:
     run("heli_plant.simulator:main")
-
-
-def bridge() -> None:
-    run("heli_plant.bridge:main")

@@ -26,11 +26,11 @@ from heli_common import interfaces as io
 from heli_common.parameters import ParameterError, accepted, positive, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
+from heli_hardware.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
+from heli_hardware.hardware import HardwareRig, open_board
+from heli_hardware.parameters import BOARD_WATCHDOG, declare_bridge_parameters
 from heli_msgs.msg import Measurement, Voltages
-from heli_plant.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
 from heli_plant.encoder import Encoders
-from heli_plant.hardware import HardwareRig, open_board
-from heli_plant.parameters import BOARD_WATCHDOG, declare_bridge_parameters
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
 

@@ -13,7 +13,7 @@ from collections.abc import Sequence
 from dataclasses import replace
 from types import SimpleNamespace
 
-from heli_plant.board import BoardConfig, HilBoard
+from heli_hardware.board import BoardConfig, HilBoard
 from heli_plant.encoder import Encoders
 from heli_plant.model import ANGLE_STATES, Rig
 from heli_plant.plant import SimulatedRig

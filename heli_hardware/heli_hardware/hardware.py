@@ -12,8 +12,8 @@ import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-from heli_plant.board import SOFTWARE_CLOCK, BoardConfig, HilBoard, error_text
-from heli_plant.emulated import EMULATED, open_emulated_board
+from heli_hardware.board import SOFTWARE_CLOCK, BoardConfig, HilBoard, error_text
+from heli_hardware.emulated import EMULATED, open_emulated_board
 from heli_plant.encoder import Encoders
 from heli_plant.model import Rig
 from heli_plant.rate_filter import FilteredDerivative

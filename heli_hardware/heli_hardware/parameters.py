@@ -1,0 +1,71 @@
+"""The bridge's parameters, declared with descriptions and ranges (the rig file's values
+as defaults); the node reads them once at start."""
+
+from __future__ import annotations
+
+from heli_common.parameters import descriptor as d
+from heli_plant.model import Rig
+
+#: The board watchdog's default, s: the rig's (config/rig_q8usb.yaml).
+BOARD_WATCHDOG = 0.1
+
+
+def declare_bridge_parameters(node, rig: Rig) -> None:
+    """The bridge's own parameters (the rig's: heli_plant.rig_parameter)."""
+    p = rig.params
+    node.declare_parameter("board_type", "q8_usb", d(
+        "HIL board type as Quanser's SDK names it (q8_usb), or 'emulated' for the "
+        "simulated rig behind an emulated board", read_only=True))
+    node.declare_parameter("board_identifier", "0", d(
+        "Which board of that type ('0': the first)", read_only=True))
+    node.declare_parameter("encoder_channels", [0, 1, 2], d(
+        "Encoder input channels of pitch, elevation, travel", read_only=True))
+    node.declare_parameter("counts_per_rev", list(p.counts_per_rev), d(
+        "Encoder counts per revolution of pitch, elevation, travel", read_only=True))
+    node.declare_parameter("encoder_signs", [1, 1, 1], d(
+        "+1 or -1 per encoder: counting direction against the angle's", read_only=True))
+    node.declare_parameter("elevation_offset", float(p.elevation_offset), d(
+        "Elevation (rad) at encoder count 0, the rig at rest on its lower stop when "
+        "the encoders are zeroed", -1.5, 0.0, read_only=True))
+    node.declare_parameter("analog_channels", [0, 1], d(
+        "Analog output channels of the front and back motor", read_only=True))
+    node.declare_parameter("rate_hz", 1.0 / p.sample_time, d(
+        "Sample rate of the encoder task, Hz (the rig runs at 500)", 1.0, 10000.0,
+        read_only=True))
+    node.declare_parameter("clock", "HARDWARE_CLOCK_0", d(
+        "Clock of the encoder task (quanser.hardware.Clock name), or 'software' for "
+        "immediate reads timed by the OS", read_only=True))
+    node.declare_parameter("v_max", float(p.v_max), d(
+        "Saturation of each motor voltage, V", 0.1, 10.0, read_only=True))
+    node.declare_parameter("command_timeout", 0.1, d(
+        "No voltage for this long (s) puts 0 V on both motors until commands resume",
+        0.001, 10.0))
+    node.declare_parameter("fault_margin", 0.15, d(
+        "Angles this far (rad) beyond the mechanical stops are an encoder fault: 0 V, "
+        "latched until restart", 0.0, 3.0, read_only=True))
+    node.declare_parameter("reset_encoders", True, d(
+        "Zero the encoders at start (the rig at rest on its lower stop, head level)",
+        read_only=True))
+    node.declare_parameter("board_watchdog", BOARD_WATCHDOG, d(
+        "Board watchdog, s: the board itself puts the motors at 0 V when the bridge "
+        "misses it this long (crash, SIGKILL); 0: off, refused on a real board unless "
+        "board_watchdog_off is true", 0.0, 10.0, read_only=True))
+    node.declare_parameter("board_watchdog_off", False, d(
+        "true: a real board may run with board_watchdog 0 (nothing then puts its "
+        "motors at 0 V if this process is killed); say so in the rig file",
+        read_only=True))
+    node.declare_parameter("watchdog_digital_channels", list(range(8)), d(
+        "Digital outputs that go tristate when the board watchdog expires (the "
+        "Q8-series resets its analog outputs to 0 V only together with these)",
+        read_only=True))
+    node.declare_parameter("emulated.initial_state", [0.0] * 6, d(
+        "emulated board: initial [p, p_dot, e, e_dot, travel, travel_rate]; all zero: "
+        "at rest on the lower elevation stop", read_only=True))
+    node.declare_parameter("emulated.v_s0", float(p.v_s0), d(
+        "emulated board: true hover voltage sum of the emulated rig, V", 0.1, 20.0,
+        read_only=True))
+    node.declare_parameter("emulated.record", "", d(
+        "emulated board: file to write what reached its outputs to, at close (JSON)",
+        read_only=True))
+    node.declare_parameter("executor", "events", d(
+        "events | single_threaded (read from the command line at start)", read_only=True))

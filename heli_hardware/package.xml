@@ -1,0 +1,20 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>heli_hardware</name>
+  <version>0.1.0</version>
+  <description>The real 3-DOF helicopter rig: its Quanser HIL board, an emulated board and the bridge node.</description>
+  <maintainer email="heli@example.org">heli developers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>heli_msgs</exec_depend>
+  <exec_depend>heli_common</exec_depend>
+  <exec_depend>heli_plant</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
