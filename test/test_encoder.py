@@ -58,12 +58,20 @@ def test_the_quantization_variance_is_q_squared_over_12_of_the_rig_files_counts(
     assert np.var(error) == pytest.approx(e.quantization_variance, rel=0.01)
 
 
-def test_the_kalman_filter_takes_its_default_r_from_the_same_model():
+def _closed_form_variance(noise_std=(0.0, 0.0, 0.0)) -> tuple[float, ...]:
+    """(2 pi / counts)^2 / 12 + sigma^2 per angle, from the rig file's counts alone."""
+    counts = yaml.safe_load(RIG_FILE.read_text())["rig"]["counts_per_rev"]
+    return tuple((2 * math.pi / n) ** 2 / 12 + s ** 2 for n, s in zip(counts, noise_std))
+
+
+def test_the_kalman_filter_takes_its_default_r_from_the_rig_files_counts():
     std = (4.43e-4, 4.43e-4, 2.21e-4)
     assert tuple(measurement_variance(RIG.params.counts_per_rev, ANGLE_NAMES)) == \
-        Encoders.of_rig(RIG).quantization_variance()
+        pytest.approx(_closed_form_variance(), rel=1e-12)
     assert tuple(measurement_variance(RIG.params.counts_per_rev, ANGLE_NAMES, std)) == \
-        Encoders.of_rig(RIG).measurement_variance(std)
+        pytest.approx(_closed_form_variance(std), rel=1e-12)
+    assert tuple(measurement_variance(RIG.params.counts_per_rev, ["travel"], std)) == \
+        pytest.approx(_closed_form_variance(std)[2:], rel=1e-12)
 
 
 def test_the_simulated_rig_makes_the_error_its_noise_model_says():
@@ -83,8 +91,8 @@ def test_the_simulated_rig_makes_the_error_its_noise_model_says():
         errors.append(np.array(s.angles) - np.array(s.state)[[0, 2, 4]])
     variance = np.var(np.array(errors), axis=0)
     expected = plant.measurement_variance()
-    assert expected == Encoders.of_rig(RIG).measurement_variance(std)
-    np.testing.assert_allclose(variance, expected, rtol=0.015)
+    assert expected == pytest.approx(_closed_form_variance(std), rel=1e-12)
+    np.testing.assert_allclose(variance, _closed_form_variance(std), rtol=0.015)
 
 
 def test_the_elevation_encoder_reads_zero_at_the_stop_where_it_was_zeroed():

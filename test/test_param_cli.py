@@ -3,6 +3,7 @@ services (values as ros2 param reads them, refusals printed with their reason, e
 non-zero), and `heli run` resolving executables exactly as the ament index does."""
 
 import os
+import re
 import subprocess
 from pathlib import Path
 
@@ -60,20 +61,29 @@ def test_param_on_a_node_that_is_not_there_says_so():
     assert r.returncode == 1 and "no node /nobody_here found" in r.stderr, r.stderr
 
 
-def test_heli_run_resolves_executables_as_the_ament_index_does():
-    from ament_index_python.packages import get_package_prefix, get_packages_with_prefixes
+def _declared_executables() -> dict[str, list[str]]:
+    """Each package's console_scripts, read from its setup.py in the source tree."""
+    root = Path(__file__).resolve().parents[1]
+    declared = {}
+    for setup_py in sorted(root.glob("heli_*/setup.py")):
+        text = setup_py.read_text()
+        if '"console_scripts"' not in text:
+            continue
+        scripts = text.split('"console_scripts"', 1)[1].split("]", 1)[0]
+        declared[setup_py.parent.name] = re.findall(r'"([\w-]+) = [\w.]+:\w+"', scripts)
+    return declared
 
+
+def test_heli_run_finds_each_declared_executable_where_colcon_installed_it():
     from heli_bringup.processes import executable_path
 
-    heli_packages = [p for p in get_packages_with_prefixes() if p.startswith("heli_")]
-    checked = 0
-    for pkg in heli_packages:
-        base = Path(get_package_prefix(pkg)) / "lib" / pkg
-        for exe in (sorted(base.iterdir()) if base.is_dir() else []):
-            if os.access(exe, os.X_OK) and exe.is_file():
-                assert executable_path(pkg, exe.name) == exe
-                checked += 1
-    assert checked >= 3  # sim, record, open_loop at least
+    install = Path(os.environ["HELI_ROOT"]) / "install"
+    declared = _declared_executables()
+    assert {"heli_plant", "heli_control", "heli_record"} <= set(declared)
+    assert {"sim", "controller", "record"} <= {n for names in declared.values() for n in names}
+    for pkg, names in declared.items():
+        for name in names:
+            assert executable_path(pkg, name) == install / pkg / "lib" / pkg / name
     r = heli("run", "heli_control", "no_such_exe")
     assert r.returncode == 2 and "open_loop" in r.stderr and "controller" in r.stderr
     r = heli("run", "no_such_package", "x")
