@@ -24,6 +24,7 @@ LAYERS = (
     ("heli_bag",),
     ("heli_record", "heli_analysis", "heli_scope", "heli_foxglove"),
     ("heli_offline",),
+    ("heli_grade",),
     ("heli_bringup",),
     ("heli_bench",),
 )

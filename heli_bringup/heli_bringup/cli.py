@@ -38,6 +38,7 @@ VERBS = {
             "a lockstep scenario offline, in one Python loop: the node graph's bag, faster"),
     "sweep": ("heli_offline.sweep",
               "fly many designs of a scenario offline: metrics table, CSV/Parquet, figures"),
+    "check": ("heli_grade.check", "judge a design or a recorded run against a lab part's spec"),
 }
 
 

@@ -1,0 +1,1 @@
+"""Grading: the lab's specs and `heli check`."""

@@ -1,0 +1,171 @@
+"""`heli check SPEC [--config FILE] [--law pkg.mod:Class] [--estimator pkg.mod:Class]`:
+a design flown offline on the spec's scenario (heli_offline, lockstep) and judged
+against the spec's bounds; `--bag RUN` judges a recorded run instead. Prints each bound,
+the value measured, the margin, and for a failure the time where it shows.
+
+Exit status: 0 every bound passes, 1 any fails, 2 a spec, design or run it cannot use
+(the message names it and what would be right).
+"""
+
+from __future__ import annotations
+
+import html
+import json
+import math
+import sys
+import tempfile
+from pathlib import Path
+
+from heli_grade.judge import Verdict
+
+#: Where the table goes in the page heli report writes.
+BODY = "<body>\n"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("spec", metavar="SPEC",
+                        help="a spec name (part3_lqr_integral: config/specs/) or file")
+    parser.add_argument("--config", metavar="FILE", type=Path,
+                        help="a params file whose controller and estimator sections set the "
+                        "design (a copy of the scenario file will do)")
+    parser.add_argument("--law", metavar="PKG.MOD:CLASS", help="a control law of your own")
+    parser.add_argument("--estimator", metavar="PKG.MOD:CLASS",
+                        help="a state estimator of your own")
+    parser.add_argument("--bag", metavar="RUN",
+                        help="judge this recorded run (a bag, or a run directory with bag/) "
+                        "instead of flying the design")
+    parser.add_argument("-o", "--output", metavar="DIR",
+                        help="also write the flight's bag into DIR (as heli sim --record)")
+    parser.add_argument("--overwrite", action="store_true", help="replace an existing -o bag")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--html", metavar="FILE", type=Path,
+                        help="write the page heli report writes of the run, the table on top")
+
+
+def run(args) -> int:
+    from heli_offline.graph import OfflineError
+
+    from heli_analysis.report import ReportError, find_bag
+    from heli_bag.bagio import BagError
+    from heli_common.params_file import ParamsFileError
+    from heli_common.scenario import ScenarioError, load_scenario
+    from heli_grade import design, judge, spec
+    from heli_plant.model import RigConfigError
+    from heli_record.recording import RecordError
+
+    d = design.Design(args.config, args.law, args.estimator)
+    try:
+        s = spec.load_spec(args.spec)
+        if args.bag:
+            if args.config or args.law or args.estimator or args.output:
+                raise spec.SpecError("--bag judges a recorded run: --config, --law, "
+                                     "--estimator and -o fly a design instead; give one")
+            scenario = load_scenario(s.scenario)
+            bag = find_bag(Path(args.bag))
+            r = judge.run_of_bag(bag, _rig(scenario))
+            what = f"run {bag}"
+        else:
+            if args.output and Path(args.output).exists() and not args.overwrite:
+                raise spec.SpecError(f"-o {args.output} exists; choose another directory or "
+                                     "pass --overwrite")
+            g = design.build(s, d)
+            scenario = g.scenario
+            flight, r = design.fly(g)
+            what = d.label()
+            bag = None
+            if args.output:
+                bag = _write_bag(flight, Path(args.output), args.overwrite)
+        verdicts = judge.judge(s, r)
+        if args.html:
+            with tempfile.TemporaryDirectory(prefix="heli-check-") as tmp:
+                if bag is None:
+                    bag = _write_bag(flight, Path(tmp) / "bag", False)
+                _html(args.html, bag, scenario.path, s, what, verdicts)
+    except (spec.SpecError, design.DesignError, OfflineError, ScenarioError, ParamsFileError,
+            RigConfigError, RecordError, ReportError, BagError) as err:
+        print(f"heli check: {err}", file=sys.stderr)
+        return 2
+    failed = [v for v in verdicts if not v.passed]
+    if args.json:
+        print(json.dumps({"spec": s.name, "part": s.part, "scenario": s.scenario,
+                          "design": what, "response": r.source, "passed": not failed,
+                          "bounds": [v.as_dict() for v in verdicts]}, indent=2))
+    else:
+        print(f"heli check {s.name} ({s.part}): {what}, scenario {s.scenario}, "
+              f"metrics on the {r.source}")
+        print(text(verdicts))
+        print(f"heli check: {'FAIL' if failed else 'PASS'}: "
+              f"{len(verdicts) - len(failed)} of {len(verdicts)} bounds pass"
+              + (f"; bag {args.output}" if args.output else "")
+              + (f"; page {args.html}" if args.html else ""))
+    return 1 if failed else 0
+
+
+def _rig(scenario):
+    from heli_offline.graph import SIM
+
+    from heli_common.params_file import node_params
+    from heli_plant.model import load_rig
+
+    sims = [n.name for n in scenario.nodes if (n.package, n.executable) == SIM]
+    rig_file = node_params(scenario.params, sims[0]).get("rig_file") if sims else None
+    return load_rig(rig_file or None)
+
+
+def _write_bag(flight, out: Path, overwrite: bool) -> Path:
+    from heli_offline import bag
+
+    bag.write(flight, out, "mcap", overwrite)
+    return out
+
+
+def _number(v: float) -> str:
+    return "—" if v is None or not math.isfinite(v) else f"{v:.4g}"
+
+
+def rows(verdicts: list[Verdict]) -> list[list[str]]:
+    """The table's rows: bound, measured, at most, margin, verdict (with the time of a
+    failure, and why a value could not be measured)."""
+    out = []
+    for v in verdicts:
+        verdict = "pass" if v.passed else "FAIL" + (f" at {v.at:.3f} s" if v.at is not None
+                                                   else "")
+        if v.note:
+            verdict += f" ({v.note})"
+        margin = v.margin
+        out.append([v.name, _number(v.measured), _number(v.bound),
+                    "—" if not math.isfinite(margin) else f"{margin:+.4g}", verdict])
+    return out
+
+
+HEADER = ["bound", "measured", "at most", "margin", "verdict"]
+
+
+def text(verdicts: list[Verdict]) -> str:
+    """The table for a terminal."""
+    table = [HEADER, *rows(verdicts)]
+    widths = [max(len(r[i]) for r in table) for i in range(4)]
+    return "\n".join("  " + r[0].ljust(widths[0]) + "".join(
+        "  " + r[i].rjust(widths[i]) for i in (1, 2, 3)) + "  " + r[4] for r in table)
+
+
+def _html(out: Path, bag: Path, scenario_path: Path, s, what: str,
+          verdicts: list[Verdict]) -> None:
+    """heli report's page of the run, the spec's table inserted at the top of its body."""
+    from heli_analysis.report import build_report
+
+    build_report(bag, out, str(scenario_path), enabled=False)
+    failed = sum(not v.passed for v in verdicts)
+    cells = "".join(
+        "<tr>" + "".join(f'<td class="text">{html.escape(c)}</td>' if i in (0, 4)
+                         else f"<td>{html.escape(c)}</td>" for i, c in enumerate(row))
+        + "</tr>\n" for row in rows(verdicts))
+    table = (f"<h1>heli check {html.escape(s.name)}: {'FAIL' if failed else 'PASS'}</h1>\n"
+             f"<p>{html.escape(s.part)}: {html.escape(what)}, scenario "
+             f"{html.escape(s.scenario)}; {len(verdicts) - failed} of {len(verdicts)} "
+             "bounds pass.</p>\n<table><tr>"
+             + "".join(f'<th class="text">{h}</th>' if i in (0, 4) else f"<th>{h}</th>"
+                       for i, h in enumerate(HEADER))
+             + "</tr>\n" + cells + "</table>\n")
+    page = out.read_text(encoding="utf-8")
+    out.write_text(page.replace(BODY, BODY + table, 1), encoding="utf-8")

@@ -1,0 +1,126 @@
+"""A design to grade (a params file over the scenario's, a law or an estimator of one's
+own), flown offline on the spec's scenario: heli_offline's graph.build and engine.fly,
+so the law runs inside the controller node's own safety wrapper (SafeLaw).
+
+A design sets the controller's and the estimator's parameters only: the rig, the
+simulator and the references are the spec's, or the grade would not be of the lab part.
+A copy of the scenario file is a design: its other sections must be the scenario's, its
+heli_scenario section is not read.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from heli_common.params_file import ParamsFileError, read_params_file
+from heli_common.scenario import SCENARIO_SECTION, Scenario, ScenarioError, load_scenario
+from heli_grade.judge import Run, run_of_flight
+from heli_grade.spec import Spec
+from heli_offline import engine, graph
+
+
+class DesignError(ValueError):
+    """A design that cannot be flown; the message names the value and what would be right."""
+
+
+@dataclass(frozen=True)
+class Design:
+    """What is graded: `config` a params file whose controller and estimator sections
+    replace the scenario's (each node then has that section and its defaults), `law`
+    and `estimator` classes of one's own (pkg.mod:Class)."""
+
+    config: Path | None = None
+    law: str | None = None
+    estimator: str | None = None
+
+    def label(self) -> str:
+        parts = [f"config {self.config}" if self.config else "",
+                 f"law {self.law}" if self.law else "",
+                 f"estimator {self.estimator}" if self.estimator else ""]
+        return ", ".join(p for p in parts if p) or "the scenario's own design"
+
+
+def _node_name(scenario: Scenario, kind: tuple[str, str]) -> str | None:
+    names = [n.name for n in scenario.nodes if (n.package, n.executable) == kind]
+    return names[0] if names else None
+
+
+def sections(scenario: Scenario, design: Design) -> dict[str, dict[str, Any]]:
+    """{node: {parameter: value}}: the design's sections, each in place of the
+    scenario's section of that node, then its own classes set over them."""
+    controller = _node_name(scenario, graph.CONTROLLER)
+    estimator = _node_name(scenario, graph.ESTIMATOR)
+    allowed = [n for n in (controller, estimator) if n]
+    out: dict[str, dict[str, Any]] = {}
+    if design.config is not None:
+        try:
+            params = read_params_file(design.config)
+        except ParamsFileError as err:
+            raise DesignError(f"--config: {err}") from None
+        for node, values in params.items():
+            if node in allowed:
+                out[node] = dict(values)
+            elif node != SCENARIO_SECTION:
+                _same_as_scenario(design.config, scenario, node, values, allowed)
+    if design.law:
+        if ":" not in design.law:
+            raise DesignError(f"--law {design.law!r}: name a class as pkg.module:Class")
+        out[controller] = {**out.get(controller, scenario.params.get(controller, {})),
+                           "law": design.law}
+    if design.estimator:
+        if estimator is None:
+            raise DesignError(f"--estimator {design.estimator!r}: scenario "
+                              f"{scenario.path.stem} has no estimator node")
+        if ":" not in design.estimator:
+            raise DesignError(f"--estimator {design.estimator!r}: name a class as "
+                              "pkg.module:Class")
+        out[estimator] = {**out.get(estimator, scenario.params.get(estimator, {})),
+                          "estimator": design.estimator}
+    return out
+
+
+def _same_as_scenario(path: Path, scenario: Scenario, node: str, values: dict,
+                      allowed: list[str]) -> None:
+    """A section of another node (a copy of the scenario file) must be the scenario's."""
+    own = scenario.params.get(node)
+    for key in sorted(set(values) | set(own or {})):
+        if own is None or values.get(key) != own.get(key):
+            raise DesignError(
+                f"--config {path}: {node}.{key}={values.get(key)!r} differs from scenario "
+                f"{scenario.path.stem}'s {(own or {}).get(key)!r}: a design sets the "
+                f"parameters of {allowed} only (the rig, the simulator and the references "
+                "are the spec's)")
+
+
+def build(spec: Spec, design: Design) -> graph.Graph:
+    """The spec's scenario with the design, as heli_offline builds it (graph.OfflineError
+    for a node's refusal, DesignError for a design that is none)."""
+    try:
+        scenario = load_scenario(spec.scenario)
+    except ScenarioError as err:
+        raise DesignError(f"{spec.path.name}: scenario: {err}") from None
+    params = {**scenario.params, **sections(scenario, design)}
+    return graph.build(dataclasses.replace(scenario, params=params), spec.duration)
+
+
+def fly(g: graph.Graph, progress=None) -> tuple[engine.Flight, Run]:
+    """The flight of a graph and its Run, with per sample whether the controller's safety
+    wrapper answered in place of the law (held or 0 V)."""
+    guard = g.controller.guard
+    stepped = guard.step
+    fallback: list[bool] = []
+
+    def step(x, r, t_ns):
+        out = stepped(x, r, t_ns)
+        fallback.append(guard.failing)
+        return out
+
+    guard.step = step  # the engine takes the controller's step from its guard
+    try:
+        flight = engine.fly(g, progress=progress)
+    finally:
+        del guard.step
+    return flight, run_of_flight(flight, fallback)

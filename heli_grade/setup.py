@@ -1,0 +1,25 @@
+"""Build of the heli_grade ament_python package; the lab's specs go to share/heli_grade/specs."""
+
+from glob import glob
+
+from setuptools import find_packages, setup
+
+package_name = "heli_grade"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(exclude=["test"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+        ("share/" + package_name + "/specs", glob("specs/*.yaml")),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="heli developers",
+    maintainer_email="heli@example.org",
+    description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
+    license="Apache-2.0",
+    entry_points={"console_scripts": []},
+)
