@@ -262,3 +262,53 @@ def test_a_spec_or_design_it_cannot_use_exits_2_naming_it(args, says, tmp_path, 
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith("heli check: ") and says in err, err
+
+
+def check_json(argv: list[str], capsys) -> tuple[int, dict]:
+    status = main(["check", *argv, "--json"])
+    return status, json.loads(capsys.readouterr().out)
+
+
+def test_a_family_without_spread_is_the_rig_file_flown_again(lab, capsys):
+    status, report = check_json(["part2_pd", "--rigs", "2", "--rig-spread", "v_s0=0"], capsys)
+    assert status == 0 and report["rigs"] == [{"v_s0": 6.6}, {"v_s0": 6.6}]
+    assert [b["name"] for b in report["bounds"]] == [v.name for v in lab["part2_pd"]]
+    for b, v in zip(report["bounds"], lab["part2_pd"]):
+        assert b["passing_fraction"] == 1.0 and b["worst"]["measured"] == v.measured
+
+
+def test_the_familys_fractions_are_its_rigs_flown_one_by_one(tmp_path, capsys):
+    """III.2 on rigs of another hover voltage: without integral action the climb's
+    stationary error depends on V_s0, so some rigs fail it; each rig the report lists,
+    flown on its own, gives the verdicts counted."""
+    status, report = check_json(["part3_lqr", "--rigs", "3", "--rig-spread", "v_s0=0.1",
+                                 "--seed", "0"], capsys)
+    s = spec.load_spec("part3_lqr")
+    per_rig = []
+    for i, values in enumerate(report["rigs"]):
+        rig = tmp_path / f"rig{i}.yaml"
+        rig.write_text(f"base: {ROOT / 'config' / 'helicopter.yaml'}\n"
+                       f"rig:\n  v_s0: {values['v_s0']!r}\n")
+        g = design.build(s, design.Design(), {"rig_file": str(rig), "v_s0": values["v_s0"]})
+        assert g.plant.rig.rig.params.v_s0 == values["v_s0"]
+        assert g.controller.rig.params.v_s0 == 6.6  # the design believes the rig file
+        per_rig.append(judge.judge(s, design.fly(g)[1]))
+    for j, b in enumerate(report["bounds"]):
+        column = [verdicts[j] for verdicts in per_rig]
+        assert b["passing_fraction"] == sum(v.passed for v in column) / 3, b["name"]
+        assert b["worst"]["measured"] == pytest.approx(column[b["worst_rig"]].measured)
+    sse = next(b for b in report["bounds"]
+               if b["name"] == "elevation_rate step at 7 s (0 -> 0.5): steady_state_error")
+    assert sse["passing_fraction"] < 1.0
+    assert status == 1 and not report["passed"]
+
+
+@pytest.mark.parametrize("args, says", [
+    (["--rig-spread", "J_p=0.1"], "'J_p' is not a rig parameter a family varies"),
+    (["--rig-spread", "v_s0=1.5"], "the spread must be a fraction in [0, 1)"),
+    (["--rigs", "0"], "--rigs 0: the family needs at least one rig"),
+    (["--rigs", "2", "-o", "somewhere"], "--rigs flies a family of rigs"),
+])
+def test_a_family_it_cannot_draw_exits_2_naming_it(args, says, capsys):
+    assert main(["check", "part2_pd", *args]) == 2
+    assert says in capsys.readouterr().err

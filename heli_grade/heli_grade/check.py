@@ -40,6 +40,13 @@ def add_arguments(parser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
     parser.add_argument("--html", metavar="FILE", type=Path,
                         help="write the page heli report writes of the run, the table on top")
+    parser.add_argument("--rigs", metavar="N", type=int,
+                        help="fly the design on N rigs drawn around the rig file and report "
+                        "per bound the fraction of rigs passing and the worst rig")
+    parser.add_argument("--rig-spread", metavar="NAME=FRACTION,...",
+                        help="the family's relative half-widths (default: v_s0=0.1,m_p=0.02,"
+                        "m_c=0.02)")
+    parser.add_argument("--seed", type=int, default=0, help="the family's seed (default 0)")
 
 
 def run(args) -> int:
@@ -49,13 +56,18 @@ def run(args) -> int:
     from heli_bag.bagio import BagError
     from heli_common.params_file import ParamsFileError
     from heli_common.scenario import ScenarioError, load_scenario
-    from heli_grade import design, judge, spec
+    from heli_grade import design, family, judge, spec
     from heli_plant.model import RigConfigError
     from heli_record.recording import RecordError
 
     d = design.Design(args.config, args.law, args.estimator)
     try:
         s = spec.load_spec(args.spec)
+        if args.rigs is not None or args.rig_spread is not None:
+            if args.bag or args.output or args.html:
+                raise spec.SpecError("--rigs flies a family of rigs: --bag, -o and --html "
+                                     "are of one run; give one or the other")
+            return _family(args, s, d)
         if args.bag:
             if args.config or args.law or args.estimator or args.output:
                 raise spec.SpecError("--bag judges a recorded run: --config, --law, "
@@ -81,8 +93,9 @@ def run(args) -> int:
                 if bag is None:
                     bag = _write_bag(flight, Path(tmp) / "bag", False)
                 _html(args.html, bag, scenario.path, s, what, verdicts)
-    except (spec.SpecError, design.DesignError, OfflineError, ScenarioError, ParamsFileError,
-            RigConfigError, RecordError, ReportError, BagError) as err:
+    except (spec.SpecError, design.DesignError, family.FamilyError, OfflineError,
+            ScenarioError, ParamsFileError, RigConfigError, RecordError, ReportError,
+            BagError) as err:
         print(f"heli check: {err}", file=sys.stderr)
         return 2
     failed = [v for v in verdicts if not v.passed]
@@ -99,6 +112,58 @@ def run(args) -> int:
               + (f"; bag {args.output}" if args.output else "")
               + (f"; page {args.html}" if args.html else ""))
     return 1 if failed else 0
+
+
+def _family(args, s, d) -> int:
+    """The design on the family of rigs: per bound the fraction passing, the worst rig."""
+    from heli_grade import design, family, judge
+
+    spread = family.parse_spread(args.rig_spread)
+    g = design.build(s, d)
+    sim = g.plant.rig.rig.params
+    draws = family.draw(sim, args.rigs if args.rigs is not None else 8, spread, args.seed)
+    per_rig = []
+    with tempfile.TemporaryDirectory(prefix="heli-check-rigs-") as tmp:
+        for i, values in enumerate(draws):
+            path = family.overlay(_rig_file(g), values, Path(tmp) / f"rig{i}.yaml")
+            sim_params = {"rig_file": str(path)}
+            if "v_s0" in values:
+                sim_params["v_s0"] = float(values["v_s0"])
+            _, r = design.fly(design.build(s, d, sim_params))
+            per_rig.append(judge.judge(s, r))
+    bounds = family.over_rigs(per_rig)
+    failed = [b for b in bounds if b.passing < b.rigs]
+    spread_text = ", ".join(f"{k} ±{v * 100:g} %" for k, v in sorted(spread.items()))
+    if args.json:
+        print(json.dumps({"spec": s.name, "part": s.part, "scenario": s.scenario,
+                          "design": d.label(), "seed": args.seed, "spread": spread,
+                          "rigs": draws, "passed": not failed,
+                          "bounds": [b.as_dict() for b in bounds]}, indent=2))
+        return 1 if failed else 0
+    print(f"heli check {s.name} ({s.part}): {d.label()}, scenario {s.scenario}, on "
+          f"{len(draws)} rigs (seed {args.seed}; {spread_text})")
+    table = [["bound", "rigs passing", "worst rig", "its value", "at most"]]
+    for b in bounds:
+        table.append([b.name, f"{b.passing}/{b.rigs}", str(b.worst),
+                      _number(b.verdict.measured), _number(b.bound)])
+    widths = [max(len(r[i]) for r in table) for i in range(5)]
+    for r in table:
+        print("  " + r[0].ljust(widths[0]) + "".join("  " + r[i].rjust(widths[i])
+                                                     for i in range(1, 5)))
+    for i, values in enumerate(draws):
+        print(f"  rig {i}: " + ", ".join(f"{k} = {v:.4g}" for k, v in values.items()))
+    print(f"heli check: {'FAIL' if failed else 'PASS'}: {len(bounds) - len(failed)} of "
+          f"{len(bounds)} bounds pass on every rig")
+    return 1 if failed else 0
+
+
+def _rig_file(g) -> Path:
+    """The rig file the scenario's simulator reads."""
+    from heli_common.params_file import node_params
+    from heli_plant.model import default_rig_file
+
+    rig_file = node_params(g.scenario.params, g.plant.name).get("rig_file")
+    return Path(rig_file) if rig_file else default_rig_file()
 
 
 def _rig(scenario):

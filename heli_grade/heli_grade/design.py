@@ -95,14 +95,18 @@ def _same_as_scenario(path: Path, scenario: Scenario, node: str, values: dict,
                 "are the spec's)")
 
 
-def build(spec: Spec, design: Design) -> graph.Graph:
+def build(spec: Spec, design: Design, sim: dict[str, Any] | None = None) -> graph.Graph:
     """The spec's scenario with the design, as heli_offline builds it (graph.OfflineError
-    for a node's refusal, DesignError for a design that is none)."""
+    for a node's refusal, DesignError for a design that is none); `sim` sets simulator
+    parameters over the scenario's (another rig of a family: heli_grade.family)."""
     try:
         scenario = load_scenario(spec.scenario)
     except ScenarioError as err:
         raise DesignError(f"{spec.path.name}: scenario: {err}") from None
     params = {**scenario.params, **sections(scenario, design)}
+    if sim:
+        name = _node_name(scenario, graph.SIM)
+        params[name] = {**params.get(name, {}), **sim}
     return graph.build(dataclasses.replace(scenario, params=params), spec.duration)
 
 
