@@ -15,8 +15,10 @@ import math
 import sys
 import tempfile
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from heli_grade.judge import Verdict
+if TYPE_CHECKING:  # the parser of every heli verb imports this module: no numpy here
+    from heli_grade.judge import Verdict
 
 #: Where the table goes in the page heli report writes.
 BODY = "<body>\n"
