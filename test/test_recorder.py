@@ -416,11 +416,13 @@ def test_a_missing_empty_or_cut_metadata_yaml_is_rebuilt_from_the_storage_file(
         meta.unlink()
     else:  # a power loss before the data reached the disk, or in the middle of it
         meta.write_text("" if damage == "empty" else text[:len(text) // 2])
+    why = "cut or unreadable" if damage == "cut" else damage
     series, notes = bagio.read_bag(bag)
     assert [m.seq for m in series["/heli/measurement"].messages] == list(range(100))
-    assert notes == [f"metadata.yaml {'cut or unreadable' if damage == 'cut' else damage}; "
-                     "rebuilt from bag.mcap"]
+    assert notes == [f"metadata.yaml {why}; read from bag.mcap, file untouched"]
+    assert bagio.repair(bag) == [f"metadata.yaml {why}; rebuilt from bag.mcap"]
     assert bagio.repair(bag) == []  # whole again
+    assert bagio.read_bag(bag)[1] == []
 
 
 def test_the_checkpoint_period_is_the_one_set(tmp_path, context, executor, monkeypatch):

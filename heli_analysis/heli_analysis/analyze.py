@@ -338,7 +338,7 @@ def analyze(bag, out_dir, compare=None, echo=print) -> dict:
     plt = _plt()
     run = load_run(bag)
     for note in run.notes:
-        echo(f"{run.path}: repaired: {note}")
+        echo(f"{run.path}: {note} (heli bag repair makes it whole)")
     other = load_run(compare) if compare else None
     report = {"run": run_metrics(run), "figures": [], "skipped": []}
     if other is not None:

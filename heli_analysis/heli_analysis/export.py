@@ -135,7 +135,7 @@ def run(args) -> int:
         print(f"heli export: {err}", file=sys.stderr)
         return 2
     for note in recorded.notes:
-        print(f"{recorded.bag}: repaired: {note}")
+        print(f"{recorded.bag}: {note} (heli bag repair makes it whole)")
     out = Path(args.output) if args.output else default_output(recorded, args.format)
     with Progress("heli export: writing", unit="table", total=len(recorded.tables)) as bar:
         files = write(recorded, out, args.format, bar)

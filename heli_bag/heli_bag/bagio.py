@@ -16,9 +16,15 @@ adds `checkpoint()`, which the recorder calls every checkpoint_period (1 s):
   directory fsync'd) with the counts so far.
 So a kill, or a power loss, loses at most what came since the last checkpoint (not
 the kernel's writeback delay). A kill in the few microseconds while a checkpoint
-writes an MCAP file leaves a file with no footer; `repair()` (run by `read_bag`) cuts
-it after the last complete chunk and appends a footer, and rebuilds metadata.yaml
-from the storage file when it is missing, empty or cut.
+writes an MCAP file leaves a file with no footer, and a power loss can leave
+metadata.yaml missing, empty or cut.
+
+Reading never writes. `read_bag` opens a whole bag where it is, read-only; a bag a
+killed recorder left is read through `readable()`: a temporary directory where each
+whole file is a symbolic link to the bag's, an MCAP file without a footer is a copy up
+to its last complete chunk with a footer after it, and metadata.yaml is rebuilt from
+the storage file. Only `repair()` (`heli bag repair RUN`) makes such a bag whole where
+it is.
 """
 
 from __future__ import annotations
@@ -26,7 +32,9 @@ from __future__ import annotations
 import os
 import shutil
 import struct
+import tempfile
 from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from io import BytesIO
 from pathlib import Path
@@ -243,8 +251,17 @@ class BagWriter(Writer):
         super().__init__(path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
 
     def open(self) -> None:
+        """Create the bag directory with its metadata.yaml, durably: the parent of each
+        directory created is fsync'd too, or a power loss could leave no bag at all."""
+        created = []
+        for directory in (self.path, *self.path.parents):
+            if directory.exists():
+                break
+            created.append(directory)
         super().open()
         self.write_metadata()
+        for directory in created:
+            _fsync_directory(directory.parent)
 
     def write(self, connection, timestamp: int, data) -> None:
         """Writer.write without its per-message checks (the recorder only writes to
@@ -395,6 +412,12 @@ def _fsync_directory(path: Path) -> None:
 
 # -- repair -------------------------------------------------------------------------------
 
+#: What ends the data of an MCAP file whose writer was killed: DataEnd, then a footer
+#: without summary (readers then scan the chunks), then the magic.
+MCAP_END = (b"\x0f" + struct.pack("<Q", 4) + struct.pack("<I", 0)
+            + b"\x02" + struct.pack("<Q", 20) + struct.pack("<QQI", 0, 0, 0) + MCAP_MAGIC)
+
+
 def _mcap_footer_ok(f) -> bool:
     f.seek(0, 2)
     if f.tell() < 8 + 37:
@@ -404,14 +427,12 @@ def _mcap_footer_ok(f) -> bool:
     return tail[:1] == b"\x02" and tail[-8:] == MCAP_MAGIC
 
 
-def repair_mcap(path: Path) -> bool:
-    """Make an MCAP file whose writer was killed readable: cut it after the last
-    complete chunk (and its message indexes) and append DataEnd and a footer without
-    summary (readers then scan the chunks). Returns True if the file was changed."""
-    with open(path, "r+b") as f:
+def mcap_cut_at(path: Path) -> int | None:
+    """None when the MCAP file at path ends with its footer; otherwise the offset just
+    after its last complete chunk (and that chunk's message indexes). Reads only."""
+    with open(path, "rb") as f:
         if _mcap_footer_ok(f):
-            return False
-        f.seek(0, 2)
+            return None
         size = f.tell()
         f.seek(0)
         if f.read(8) != MCAP_MAGIC:
@@ -428,34 +449,144 @@ def repair_mcap(path: Path) -> bool:
                 break
             f.seek(length, 1)
             good = f.tell()
+    return good
+
+
+def repair_mcap(path: Path) -> bool:
+    """Make an MCAP file whose writer was killed whole where it is: cut it after its
+    last complete chunk and append MCAP_END. Returns True if the file was changed; a
+    whole file is opened read-only and left untouched."""
+    good = mcap_cut_at(path)
+    if good is None:
+        return False
+    with open(path, "r+b") as f:
+        f.truncate(good)
         f.seek(good)
-        f.truncate()
-        f.write(b"\x0f" + struct.pack("<Q", 4) + struct.pack("<I", 0))      # DataEnd
-        f.write(b"\x02" + struct.pack("<Q", 20) + struct.pack("<QQI", 0, 0, 0))  # Footer
-        f.write(MCAP_MAGIC)
+        f.write(MCAP_END)
+        f.flush()
+        os.fsync(f.fileno())
     return True
 
 
-def repair(bag: Path) -> list[str]:
-    """Make a bag directory a killed recorder left readable; returns what was done."""
+def _copy_cut(src: Path, dst: Path, good: int) -> None:
+    """dst: the first `good` bytes of the MCAP file src, then MCAP_END."""
+    with open(src, "rb") as fin, open(dst, "wb") as fout:
+        left = good
+        while left:
+            data = fin.read(min(left, 1 << 20))
+            if not data:
+                raise BagError(f"{src}: shorter than its {good} bytes of chunks while read")
+            fout.write(data)
+            left -= len(data)
+        fout.write(MCAP_END)
+
+
+def _hot_journal(db3: Path) -> bool:
+    journal = db3.with_name(db3.name + "-journal")
+    return journal.is_file() and journal.stat().st_size > 0
+
+
+@dataclass(frozen=True)
+class Damage:
+    """What a killed recorder left in a bag directory, found without writing a byte:
+    MCAP files without a footer (name: offset after the last complete chunk), SQLite
+    files with a hot journal, and why metadata.yaml needs rebuilding ('' if it doesn't)."""
+
+    cut: dict[str, int]
+    journals: list[str]
+    metadata: str
+    storage: Path | None   # the file a rebuilt metadata.yaml describes
+
+    def notes(self, done: bool) -> list[str]:
+        """One line per fault: what a repair did (done) or how a reader reads it."""
+        out = [f"{name}: no footer (writer killed); "
+               + ("cut after the last complete chunk" if done else
+                  "read up to its last complete chunk, file untouched") for name in self.cut]
+        out += [f"{name}: a transaction the writer left open; "
+                + ("rolled back" if done else "read without it, file untouched")
+                for name in self.journals]
+        if self.metadata:
+            out.append(f"metadata.yaml {self.metadata}; "
+                       + (f"rebuilt from {self.storage.name}" if done else
+                          f"read from {self.storage.name}, file untouched"))
+        return out
+
+    def __bool__(self) -> bool:
+        return bool(self.cut or self.journals or self.metadata)
+
+
+def damage(bag: Path) -> Damage:
+    """The faults of a bag directory that a reader must work around (see Damage)."""
     bag = Path(bag)
-    done = []
     mcaps = sorted(bag.glob("*.mcap"))
-    for m in mcaps:
-        if repair_mcap(m):
-            done.append(f"{m.name}: no footer (writer killed); cut after the last "
-                        "complete chunk")
+    cut = {m.name: good for m in mcaps if (good := mcap_cut_at(m)) is not None}
+    journals = [d.name for d in sorted(bag.glob("*.db3")) if _hot_journal(d)]
     meta = bag / "metadata.yaml"
     named = _metadata_files(bag)
+    why, storage = "", None
     if named is None or not all((bag / f).is_file() for f in named):
         files = mcaps or sorted(bag.glob("*.db3"))
         if not files:
             raise BagError(f"{bag}: neither a readable metadata.yaml nor a .mcap/.db3 file")
         why = ("missing" if not meta.exists() else "empty" if meta.stat().st_size == 0
                else "cut or unreadable" if named is None else "naming files not there")
-        _rebuild_metadata(bag, files[0])
-        done.append(f"metadata.yaml {why}; rebuilt from {files[0].name}")
-    return done
+        storage = files[0]
+    return Damage(cut, journals, why, storage)
+
+
+def repair(bag: Path) -> list[str]:
+    """Make a bag directory a killed recorder left whole where it is (`heli bag
+    repair`): MCAP files cut after the last complete chunk, open SQLite transactions
+    rolled back, metadata.yaml rebuilt; returns what was done ([] for a whole bag)."""
+    import sqlite3
+
+    bag = Path(bag)
+    found = damage(bag)
+    for name in found.cut:
+        repair_mcap(bag / name)
+    for name in found.journals:
+        with sqlite3.connect(bag / name) as conn:  # SQLite rolls the hot journal back
+            conn.execute("PRAGMA quick_check").fetchall()
+        conn.close()
+    if found.metadata:
+        _rebuild_metadata(bag, found.storage)
+    return found.notes(done=True)
+
+
+@contextmanager
+def readable(bag) -> Iterator[tuple[Path, list[str]]]:
+    """(path to read, notes): the bag itself when whole, else a temporary directory
+    that reads as the bag made whole (see the module doc), removed on exit. Never
+    writes in the bag: a read-only bag, or one being recorded, reads as it is."""
+    import sqlite3
+
+    bag = Path(bag)
+    if not bag.is_dir():
+        yield bag, []
+        return
+    found = damage(bag)
+    if not found:
+        yield bag, []
+        return
+    with tempfile.TemporaryDirectory(prefix="heli-bag-") as tmp:
+        view = Path(tmp)
+        for entry in bag.iterdir():
+            if entry.name == "metadata.yaml" and found.metadata:
+                continue
+            if entry.name in found.cut:
+                _copy_cut(entry, view / entry.name, found.cut[entry.name])
+            elif entry.name in found.journals or entry.name.removesuffix("-journal") in \
+                    found.journals:
+                shutil.copyfile(entry, view / entry.name)
+            else:
+                (view / entry.name).symlink_to(entry.resolve())
+        for name in found.journals:   # the copy rolls back, the bag's file stays
+            with sqlite3.connect(view / name) as conn:
+                conn.execute("PRAGMA quick_check").fetchall()
+            conn.close()
+        if found.metadata:
+            _rebuild_metadata(view, view / found.storage.name)
+        yield view, found.notes(done=False)
 
 
 def _rebuild_metadata(bag: Path, storage_file: Path) -> None:
@@ -486,7 +617,8 @@ def read_bag(path, topics: Iterable[str] | None = None,
              progress: Callable[[int, int], None] | None = None
              ) -> tuple[dict[str, Series], list[str]]:
     """{topic: Series} of a bag (all topics, or those named that it has), decoded with
-    the definitions the bag carries; and the notes of any repair made first.
+    the definitions the bag carries; and notes on what a killed recorder left, read
+    around without writing (readable()).
     `progress(done, total)`, if given, is called every PROGRESS_EVERY messages and at
     the end (total: the messages of those topics that the bag's index counts)."""
     path = Path(path)
@@ -495,8 +627,7 @@ def read_bag(path, topics: Iterable[str] | None = None,
     wanted = None if topics is None else set(topics)
     out: dict[str, Series] = {}
     try:  # a file or directory that is no bag: rosbags says why
-        notes = repair(path) if path.is_dir() else []
-        with Reader(path) as reader:
+        with readable(path) as (view, notes), Reader(view) as reader:
             typestore = bag_typestore(reader.connections)
             conns = [c for c in reader.connections if wanted is None or c.topic in wanted]
             for c in conns:
@@ -521,6 +652,6 @@ def read_bag(path, topics: Iterable[str] | None = None,
 
 def iter_raw(path) -> Iterator[tuple[str, int, bytes]]:
     """(topic, time ns, CDR bytes) of every message of a bag, in time order."""
-    with Reader(Path(path)) as reader:
+    with readable(path) as (view, _notes), Reader(view) as reader:
         for conn, t, raw in reader.messages():
             yield conn.topic, t, raw

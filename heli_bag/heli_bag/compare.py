@@ -50,10 +50,10 @@ def _read(path: str | Path, skip: tuple[str, ...]):
     typestore)."""
     from rosbags.rosbag2 import Reader
 
-    from heli_bag.bagio import bag_typestore
+    from heli_bag.bagio import bag_typestore, readable
 
     out: dict[str, _Topic] = {}
-    with Reader(Path(path)) as reader:
+    with readable(Path(path)) as (view, _notes), Reader(view) as reader:
         typestore = bag_typestore(reader.connections)
         for conn, t, raw in reader.messages():
             if conn.topic in skip:

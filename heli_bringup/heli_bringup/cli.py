@@ -19,6 +19,7 @@ VERBS = {
            "start a scenario's nodes (lockstep or realtime), optionally recording"),
     "record": ("heli_record.record", "record the heli topics to a bag (as `ros2 bag record`)"),
     "analyze": ("heli_analysis.analyze", "figures and step metrics of a bag"),
+    "bag": ("heli_bag.command", "repair a bag a killed recorder left (heli bag repair RUN)"),
     "param": ("heli_bringup.param", "get, set or list a running node's parameters"),
     "demo": ("heli_bringup.demo", "the lab's headline experiments, recorded and analyzed"),
     "scope": ("heli_scope.scope", "live plots and tuning panel"),
