@@ -7,10 +7,13 @@ names, decimation, who can reach the server, and the layout file."""
 
 from __future__ import annotations
 
+import base64
 import json
 import os
 import re
 import shutil
+import socket
+import struct
 import subprocess
 import time
 from pathlib import Path
@@ -94,6 +97,46 @@ def start_bridge(processes, **params) -> str:
         assert proc.poll() is None, f"the bridge exited:\n{proc.output()}"
         time.sleep(0.05)
     pytest.fail(f"the bridge did not serve within 30 s:\n{proc.output()}")
+
+
+def handshake(port: int, origin: str | None = None, *, origins: tuple[str, ...] = (),
+              timeout: float = 10.0) -> tuple[int, object, socket.socket]:
+    """A browser's WebSocket handshake, byte by byte: (HTTP status, the serverInfo
+    message after a 101 or the refusal's text, the open socket)."""
+    sock = socket.create_connection(("127.0.0.1", port), timeout=timeout)
+    key = base64.b64encode(os.urandom(16)).decode()
+    lines = ["GET / HTTP/1.1", f"Host: 127.0.0.1:{port}", "Upgrade: websocket",
+             "Connection: Upgrade", f"Sec-WebSocket-Key: {key}", "Sec-WebSocket-Version: 13",
+             "Sec-WebSocket-Protocol: foxglove.sdk.v1"]
+    lines += [f"Origin: {o}" for o in ((origin,) if origin else ()) + origins]
+    sock.sendall(("\r\n".join(lines) + "\r\n\r\n").encode())
+    f = sock.makefile("rb")
+    status = int(f.readline().split()[1])
+    headers = {}
+    while (line := f.readline().strip()):
+        name, _, value = line.decode().partition(":")
+        headers[name.strip().lower()] = value.strip()
+    if status != 101:
+        return status, f.read(int(headers.get("content-length", 0))).decode(), sock
+    b0, b1 = f.read(2)                   # the server's first frame: serverInfo, text
+    n = b1 & 0x7F
+    n = struct.unpack(">H", f.read(2))[0] if n == 126 else (
+        struct.unpack(">Q", f.read(8))[0] if n == 127 else n)
+    assert b0 & 0x0F == 1, f"opcode {b0 & 0x0F}"
+    return status, json.loads(f.read(n)), sock
+
+
+def closed_by_peer(sock: socket.socket, timeout: float = 10.0) -> bool:
+    """Whether the other end closes sock within timeout (whatever it sends first)."""
+    sock.settimeout(timeout)
+    try:
+        while sock.recv(65536):
+            pass
+    except TimeoutError:
+        return False
+    except ConnectionError:
+        pass
+    return True
 
 
 def measurement(k: int):
@@ -193,8 +236,8 @@ def test_the_parameters_panel_retunes_the_controller_and_a_refusal_comes_back_wi
 
     processes.append(start_node("heli_control", "controller",
                                 params_files=[str(CONFIG / "part3_lqr_integral.yaml")]))
-    url = start_bridge(processes)
-    viewer = start_bridge(processes, read_only=True)
+    url = start_bridge(processes, read_only=False)
+    viewer = start_bridge(processes)   # read_only by default
     deadline = time.monotonic() + 60.0   # the controller imports python-control first
     while not any(p["name"] == "/controller.Q" for e in client(url, "--get", "--seconds", "2")
                   if e["event"] == "parameters" for p in e["parameters"]):
@@ -218,9 +261,11 @@ def test_the_parameters_panel_retunes_the_controller_and_a_refusal_comes_back_wi
     assert statuses[0]["q"]["data"][0] == 90.0
     assert statuses[-1]["q"]["data"][0] == 200.0 and statuses[-1]["k"] != statuses[0]["k"]
 
-    events = client(viewer, "--set", "/controller.Q=[300, 25, 90, 50, 40]", "--seconds", "8")
-    assert any("read-only" in e["message"] for e in events if e["event"] == "status")
-    assert _parameter(events, "set-0", "/controller.Q")["value"] == [200, 25, 90, 50, 40]
+    events = client(viewer, "--set", "/controller.Q=[300, 25, 90, 50, 40]", "--seconds", "5")
+    (info,) = [e["info"] for e in events if e["event"] == "serverInfo"]
+    assert "parameters" not in info["capabilities"]
+    events = client(url, "--get", "--seconds", "5")
+    assert _parameter(events, "get", "/controller.Q")["value"] == [200, 25, 90, 50, 40]
 
 
 def test_tls_when_asked_and_plain_websocket_refused_then(client, processes, tmp_path):
@@ -283,6 +328,82 @@ def test_heli_up_foxglove_serves_the_running_graph_with_the_schemas_its_bag_carr
         assert carried[topic] == schemas[topic], topic
 
 
+def test_the_bridge_serves_viewers_only_and_refuses_a_web_page_that_is_not_the_foxglove_app(
+        processes):
+    """A browser sends its page's Origin and the page cannot change it: a web site open
+    in the lab PC's browser is refused; the Foxglove app and native clients (no Origin)
+    are served, without the parameters capability unless read_only:=false."""
+    url = start_bridge(processes)
+    proc = processes[-1]
+    port = int(url.rsplit(":", 1)[1])
+    status, text, sock = handshake(port, "https://evil.example")
+    sock.close()
+    assert status == 403 and "Origin 'https://evil.example' is not the Foxglove app's" in text
+    for origin in (None, "https://app.foxglove.dev"):
+        status, info, sock = handshake(port, origin)
+        sock.close()
+        assert status == 101, (origin, info)
+        assert info["op"] == "serverInfo" and "parameters" not in info["capabilities"]
+    deadline = time.monotonic() + 10.0
+    while "refused a connection: Origin 'https://evil.example'" not in proc.output():
+        assert time.monotonic() < deadline, proc.output()
+        time.sleep(0.05)
+    tuner = start_bridge(processes, read_only=False)
+    status, info, sock = handshake(int(tuner.rsplit(":", 1)[1]), "https://app.foxglove.dev")
+    sock.close()
+    assert status == 101 and "parameters" in info["capabilities"]
+
+
+@pytest.fixture
+def gated():
+    """The SDK's server on a free loopback port behind a Gate, in this process."""
+    import foxglove
+    from heli_foxglove.gate import Gate
+
+    server = foxglove.start_server(name="test", host="127.0.0.1", port=0,
+                                   context=foxglove.Context())
+    refused = []
+    gate = Gate("127.0.0.1", 0, server.port, list(access.APP_ORIGINS), refused=refused.append)
+    yield gate, server, refused
+    gate.stop()
+    server.stop()
+
+
+def test_the_gate_refuses_any_origin_but_the_apps_and_passes_the_rest_to_the_sdk(gated):
+    gate, _server, refused = gated
+    for origin in ("https://evil.example", "null", "file://", "http://localhost:8080",
+                   "https://app.foxglove.dev.evil.example"):
+        status, text, sock = handshake(gate.port, origin)
+        assert status == 403 and repr(origin) in text, (origin, text)
+        assert closed_by_peer(sock)
+    status, text, sock = handshake(gate.port, origins=("https://app.foxglove.dev",
+                                                       "https://evil.example"))
+    assert status == 403 and "2 Origin headers" in text
+    assert len(refused) == 6 and gate.refusals == 6
+    for origin in (None, "https://app.foxglove.dev", "https://studio.foxglove.dev",
+                   "https://APP.foxglove.dev/"):
+        status, info, sock = handshake(gate.port, origin)
+        sock.close()
+        assert status == 101 and info["op"] == "serverInfo", (origin, info)
+    assert gate.refusals == 6
+
+
+def test_a_connection_around_the_gate_to_the_sdks_port_is_cut(gated):
+    """A page can try every port of 127.0.0.1: one that finds the SDK's is cut, the
+    connections through the gate are not."""
+    gate, server, _ = gated
+    status, _, through = handshake(gate.port)
+    assert status == 101
+    status, _, around = handshake(server.port)
+    assert status == 101     # the SDK itself accepts anyone: hence the gate
+    host, port = around.getsockname()
+    here = f"{host}:{port}"
+    assert gate.cut_bypassers() == [here]
+    assert closed_by_peer(around)
+    assert gate.cut_bypassers() == []
+    through.close()
+
+
 # -- without ROS --------------------------------------------------------------------
 
 def test_a_value_is_typed_as_the_node_declared_it_or_refused_naming_value_and_type():
@@ -320,6 +441,19 @@ def test_the_server_stays_on_this_machine_unless_asked_and_says_who_can_reach_it
     warning = access.exposure_warning("0.0.0.0", False, False)
     assert "anyone" in warning and "retune" in warning and "not encrypted" in warning
     assert "cannot change" in access.exposure_warning("0.0.0.0", True, True)
+    # beyond this machine: TLS, or plain ws:// only when said on purpose
+    refusal = access.listening_refusal("0.0.0.0", tls=False, insecure=False)
+    assert "address='0.0.0.0' is not localhost" in refusal
+    assert "tls_cert and tls_key" in refusal and "insecure:=true" in refusal
+    assert "heli foxglove --insecure" in refusal
+    assert access.listening_refusal("0.0.0.0", tls=True, insecure=False) is None
+    assert access.listening_refusal("0.0.0.0", tls=False, insecure=True) is None
+    assert access.listening_refusal("127.0.0.1", tls=False, insecure=False) is None
+    app = list(access.APP_ORIGINS)
+    assert access.origin_refusal([], app) is None   # a native client
+    assert access.origin_refusal(["https://app.foxglove.dev"], app) is None
+    assert "'https://evil.example' is not the Foxglove app's (https://app.foxglove.dev" in \
+        access.origin_refusal(["https://evil.example"], app)
     with pytest.raises(access.AccessError, match="give both"):
         access.read_tls(str(tmp_path / "cert.pem"), "")
     with pytest.raises(access.AccessError, match="cannot read"):
@@ -358,12 +492,15 @@ def test_heli_foxglove_passes_its_flags_as_the_bridges_parameters():
 
     parser = argparse.ArgumentParser()
     command.add_arguments(parser)
-    args = parser.parse_args(["--port", "0", "--read-only", "--decimate", "measurement=5",
-                              "--decimate", "/heli/voltages=2", "--sim-time"])
-    argv = command.argv(args)
-    pairs = [argv[i + 1] for i, a in enumerate(argv) if a == "-p"]
-    assert {"port:=0", "address:=127.0.0.1", "read_only:=true", "use_sim_time:=true",
-            "decimation.measurement:=5", "decimation.voltages:=2"} == set(pairs)
+    def pairs(*flags):
+        argv = command.argv(parser.parse_args(list(flags)))
+        return {argv[i + 1] for i, a in enumerate(argv) if a == "-p"}
+
+    assert pairs("--port", "0", "--decimate", "measurement=5", "--decimate",
+                 "/heli/voltages=2", "--sim-time") == {
+        "port:=0", "address:=127.0.0.1", "read_only:=true", "use_sim_time:=true",
+        "decimation.measurement:=5", "decimation.voltages:=2"}
+    assert {"read_only:=false", "insecure:=true"} <= pairs("--allow-tuning", "--insecure")
     with pytest.raises(SystemExit, match="TOPIC=N"):
         command.decimation(["clock=2"])
     assert Path(command.layout_path()).read_text() == (

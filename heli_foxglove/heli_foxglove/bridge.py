@@ -1,7 +1,7 @@
 """Foxglove bridge node (`ros2 run heli_foxglove bridge`, `heli foxglove`): a Foxglove
 WebSocket server (the official foxglove-sdk) that offers every heli topic as a channel
-with its ros2msg schema and CDR encoding, and the controller's and estimator's
-parameters through the protocol's parameters capability.
+with its ros2msg schema and CDR encoding and, only with read_only:=false, the
+controller's and estimator's parameters through the protocol's parameters capability.
 
 A topic is read only while a client is subscribed to it: best effort (SCOPE_QOS; the
 status topics transient-local, so a client gets the gains in force at once), raw (the
@@ -9,8 +9,10 @@ CDR bytes, never decoded), taken in batches every `take_period` on a second node
 no executor spins, and forwarded at full rate or one in `decimation.<topic>`. Each
 message is logged with its receive time on the node's clock (sim time with
 use_sim_time), as the recorder stamps a bag. The process runs below the loop's
-priority (`priority`). The server listens on `address` (localhost by default), with TLS
-when `tls_cert` and `tls_key` are given.
+priority (`priority`). Clients reach the SDK's server through a gate (heli_foxglove.gate)
+on `address` (localhost by default) that refuses a web page other than the Foxglove
+app's and serves TLS when `tls_cert` and `tls_key` are given; another address than
+localhost is refused without TLS unless `insecure`.
 """
 
 from __future__ import annotations
@@ -29,7 +31,14 @@ from heli_common.parameters import descriptor
 from heli_common.priority import POLICIES, run_below_the_loop
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_foxglove import channels
-from heli_foxglove.access import AccessError, exposure_warning, read_tls
+from heli_foxglove.access import (
+    APP_ORIGINS,
+    AccessError,
+    exposure_warning,
+    listening_refusal,
+    tls_context,
+)
+from heli_foxglove.gate import Gate
 from heli_foxglove.tuning import Tuning
 
 READERS_NODE = "_foxglove_readers"
@@ -51,9 +60,15 @@ class FoxgloveBridge(Node):
             read_only=True))
         self.declare_parameter("tls_key", "", d(
             "PEM PKCS#8 private key file of tls_cert", read_only=True))
-        self.declare_parameter("read_only", False, d(
-            "Refuse every parameter change from a client (a viewer-only bridge)",
+        self.declare_parameter("insecure", False, d(
+            "Serve an address other than localhost without TLS (plain ws://)",
             read_only=True))
+        self.declare_parameter("allowed_origins", list(APP_ORIGINS), d(
+            "Web origins whose pages may connect (the Foxglove app's); a client that sends "
+            "no Origin (not a browser) always may", read_only=True))
+        self.declare_parameter("read_only", True, d(
+            "Viewers only: no parameters capability, every change refused; false lets "
+            "clients retune the controller and estimator", read_only=True))
         self.declare_parameter("nodes", ["controller", "estimator"], d(
             "Nodes whose parameters clients read and set", read_only=True))
         self.declare_parameter("take_period", 0.02, d(
@@ -91,10 +106,13 @@ class FoxgloveBridge(Node):
         for topic, msgtype in channels.KNOWN_TOPICS.items():
             self._offer(topic, msgtype)
         try:
-            cert, key = read_tls(gp("tls_cert"), gp("tls_key"))
+            tls = tls_context(gp("tls_cert"), gp("tls_key"))
         except AccessError as err:
             raise NodeExit(2, str(err)) from None
-        self.server = self._serve(gp("address"), gp("port"), cert, key)
+        refusal = listening_refusal(gp("address"), tls is not None, gp("insecure"))
+        if refusal:
+            raise NodeExit(2, refusal)
+        self.server = self._serve(gp("address"), gp("port"), tls, list(gp("allowed_origins")))
         self.tuning.report = lambda key, message: self.server.publish_status(
             message, StatusLevel.Error, key)
         self.tuning.clear = lambda key: self.server.remove_status([key])
@@ -106,23 +124,33 @@ class FoxgloveBridge(Node):
 
     # -- server ---------------------------------------------------------------------
 
-    def _serve(self, address: str, port: int, cert: bytes | None, key: bytes | None):
+    def _serve(self, address: str, port: int, tls, allowed: list[str]):
+        """The SDK's server on a free loopback port, and the gate on address:port."""
+        capabilities = [] if self.tuning.read_only else [Capability.Parameters]
         try:
             server = foxglove.start_server(
-                name="heli", host=address, port=port, capabilities=[Capability.Parameters],
-                server_listener=_Listener(self), context=self.foxglove_context,
-                tls_cert=cert, tls_key=key)
-        except Exception as err:  # the SDK raises its own error for a port in use
-            raise NodeExit(2, f"cannot listen on {address}:{port}: {err}") from None
-        scheme = "wss" if cert else "ws"
+                name="heli", host="127.0.0.1", port=0, capabilities=capabilities,
+                server_listener=_Listener(self), context=self.foxglove_context)
+        except Exception as err:  # the SDK raises its own error
+            raise NodeExit(2, f"cannot start the Foxglove server: {err}") from None
+        log = self.get_logger()
+        try:
+            self.gate = Gate(address, port, server.port, allowed, tls=tls, refused=lambda why:
+                             log.warn(f"refused a connection: {why}", throttle_duration_sec=5.0))
+        except OSError as err:
+            server.stop()
+            raise NodeExit(2, f"cannot listen on {address}:{port}: {err.strerror}") from None
+        scheme = "wss" if tls else "ws"
         host = f"[{address}]" if ":" in address else address   # an IPv6 address
-        self.url = f"{scheme}://{host}:{server.port}"
-        self.get_logger().info(f"Foxglove WebSocket server on {self.url} (in the Foxglove "
-                               "app: Open connection, Foxglove WebSocket, this URL); "
-                               f"{self.priority}")
-        warning = exposure_warning(address, self.tuning.read_only, cert is not None)
+        self.url = f"{scheme}://{host}:{self.gate.port}"
+        log.info(f"Foxglove WebSocket server on {self.url} (in the Foxglove app: Open "
+                 "connection, Foxglove WebSocket, this URL); "
+                 + ("viewers only (read_only)" if self.tuning.read_only else
+                    f"clients may tune {', '.join(self.tuning.targets)}")
+                 + f"; {self.priority}")
+        warning = exposure_warning(address, self.tuning.read_only, tls is not None)
         if warning:
-            self.get_logger().warn(warning)
+            log.warn(warning)
         return server
 
     def _changed(self, params) -> None:
@@ -151,7 +179,17 @@ class FoxgloveBridge(Node):
             schema=foxglove.Schema(name=msgtype, encoding=channels.SCHEMA_ENCODING,
                                    data=schema.encode()))
 
+    def bypassed(self) -> bool:
+        """Cut any connection that reached the SDK's server around the gate; whether
+        there was one (a request then is not answered: it may be that one's)."""
+        cut = self.gate.cut_bypassers()
+        if cut:
+            self.get_logger().warn(f"cut {len(cut)} connection(s) that bypassed the gate "
+                                   f"to the SDK's port {self.server.port} ({', '.join(cut)})")
+        return bool(cut)
+
     def _discover(self) -> None:
+        self.bypassed()
         for topic, types in self.get_topic_names_and_types():
             if topic not in self.channels and channels.offered(topic) and len(types) == 1:
                 self._offer(topic, types[0])
@@ -199,7 +237,8 @@ class FoxgloveBridge(Node):
         return n
 
     def close(self) -> None:
-        """Stop the server (clients see it go) and the channels."""
+        """Stop the gate and the server (clients see it go) and the channels."""
+        self.gate.stop()
         self.server.stop()
         for channel in self.channels.values():
             if channel is not None:
@@ -219,15 +258,20 @@ class _Listener(ServerListener):
         self.bridge = bridge
 
     def on_subscribe(self, client, channel) -> None:
+        self.bridge.bypassed()   # a client cut unsubscribes as it goes
         self.bridge.watch(channel.topic, +1)
 
     def on_unsubscribe(self, client, channel) -> None:
         self.bridge.watch(channel.topic, -1)
 
     def on_get_parameters(self, client, param_names, request_id=None):
+        if self.bridge.bypassed():
+            return []
         return self.bridge.tuning.get(list(param_names))
 
     def on_set_parameters(self, client, parameters, request_id=None):
+        if self.bridge.bypassed():
+            return []
         return self.bridge.tuning.set(list(parameters))
 
 

@@ -1,6 +1,7 @@
-"""`heli foxglove [--port N] [--address A] [--read-only] [--tls-cert F --tls-key F]
-[--decimate NAME=N] [--sim-time]`: the Foxglove bridge (`heli run heli_foxglove
-bridge`) with convenient flags, run in this process as its executable runs it.
+"""`heli foxglove [--port N] [--address A] [--allow-tuning] [--tls-cert F --tls-key F |
+--insecure] [--decimate NAME=N] [--sim-time]`: the Foxglove bridge (`heli run
+heli_foxglove bridge`) with convenient flags, run in this process as its executable
+runs it. Viewers only unless --allow-tuning.
 
 Then, in the Foxglove app (on this machine or, with --address, another one): Open
 connection, Foxglove WebSocket, ws://localhost:8765; and the layout `heli foxglove
@@ -23,9 +24,13 @@ def add_arguments(parser) -> None:
                         help="TCP port (default 8765; 0: any free port, logged)")
     parser.add_argument("--address", default="127.0.0.1",
                         help="address to listen on (default 127.0.0.1: this machine only; "
-                             "another lets anyone on that network watch and retune the rig)")
-    parser.add_argument("--read-only", action="store_true",
-                        help="refuse every parameter change (a viewer-only bridge)")
+                             "another lets anyone on that network watch the rig, and needs "
+                             "--tls-cert and --tls-key or --insecure)")
+    parser.add_argument("--allow-tuning", action="store_true",
+                        help="let clients retune the controller and estimator (default: "
+                             "viewers only, no parameters capability)")
+    parser.add_argument("--insecure", action="store_true",
+                        help="serve an address other than localhost without TLS")
     parser.add_argument("--tls-cert", metavar="PEM", default="",
                         help="serve wss:// with this certificate (and --tls-key)")
     parser.add_argument("--tls-key", metavar="PEM", default="",
@@ -62,8 +67,9 @@ def decimation(items: list[str]) -> dict[str, int]:
 
 def argv(args) -> list[str]:
     params: dict = {"port": args.port, "address": args.address}
-    if args.read_only:
-        params["read_only"] = True
+    params["read_only"] = not args.allow_tuning
+    if args.insecure:
+        params["insecure"] = True
     if args.tls_cert or args.tls_key:
         params["tls_cert"], params["tls_key"] = args.tls_cert, args.tls_key
     if args.sim_time:
