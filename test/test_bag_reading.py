@@ -96,7 +96,8 @@ def test_a_cut_bag_reads_up_to_its_last_complete_chunk_without_a_byte_written(
     whole, _ = bagio.read_bag(bags["intact"])
     got, notes = bagio.read_bag(cut)
     assert snapshot(cut) == before
-    assert notes == ["bag.mcap: no footer (writer killed); read up to its last complete "
+    name = next(cut.glob("*.mcap")).name
+    assert notes == [f"{name}: no footer (writer killed); read up to its last complete "
                      "chunk, file untouched"]
     seqs = [m.seq for m in got["/heli/measurement"].messages]
     every = [m.seq for m in whole["/heli/measurement"].messages]
@@ -162,19 +163,21 @@ def test_heli_bag_repair_makes_a_cut_bag_whole_where_it_is(bags, tmp_path, capsy
 
     bag = tmp_path / "bag"
     shutil.copytree(bags["cut"], bag)
+    with pytest.raises(ReaderError):     # plain rosbags cannot read it as it is
+        with Reader(bag) as r:
+            list(r.messages())
     (bag / "metadata.yaml").unlink()     # and a power loss took the metadata
     read_before, _ = bagio.read_bag(bag)
     mcap = next(bag.glob("*.mcap"))
-    with pytest.raises(ReaderError):     # plain rosbags cannot open it as it is
-        with Reader(bag) as r:
-            list(r.messages())
     assert main(["bag", "repair", str(bag)]) == 0
     printed = capsys.readouterr().out
-    assert "bag.mcap: no footer (writer killed); cut after the last complete chunk" in printed
-    assert "metadata.yaml missing; rebuilt from bag.mcap" in printed
+    assert f"{mcap.name}: no footer (writer killed); cut after the last complete chunk" \
+        in printed
+    assert f"metadata.yaml missing; rebuilt from {mcap.name}" in printed
     assert bagio.mcap_cut_at(mcap) is None and not bagio.damage(bag)
     with Reader(bag) as r:               # whole: plain rosbags reads it, in place
-        seqs = [bagio.bag_typestore(r.connections).deserialize_cdr(raw, c.msgtype).seq
+        store = bagio.bag_typestore(r.connections)
+        seqs = [store.deserialize_cdr(raw, c.msgtype).seq
                 for c, _, raw in r.messages() if c.topic == "/heli/measurement"]
     assert seqs == [m.seq for m in read_before["/heli/measurement"].messages]
     assert bagio.read_bag(bag)[1] == []
