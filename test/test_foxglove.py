@@ -354,6 +354,18 @@ def test_the_bridge_serves_viewers_only_and_refuses_a_web_page_that_is_not_the_f
     assert status == 101 and "parameters" in info["capabilities"]
 
 
+def test_a_bridge_beyond_localhost_without_tls_is_refused_naming_both_ways_out(processes):
+    from heli_bringup.processes import start_node
+
+    proc = start_node("heli_foxglove", "bridge", params={"port": 0, "address": "0.0.0.0"})
+    processes.append(proc)
+    assert proc.popen.wait(timeout=60) == 2, proc.output()
+    out = proc.output()
+    assert "address='0.0.0.0' is not localhost" in out
+    assert "heli foxglove --tls-cert PEM --tls-key PEM" in out and "--insecure" in out
+    assert "Foxglove WebSocket server on" not in out
+
+
 @pytest.fixture
 def gated():
     """The SDK's server on a free loopback port behind a Gate, in this process."""
