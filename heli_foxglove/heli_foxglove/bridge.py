@@ -117,7 +117,8 @@ class FoxgloveBridge(Node):
             message, StatusLevel.Error, key)
         self.tuning.clear = lambda key: self.server.remove_status([key])
         from rcl_interfaces.msg import ParameterEvent
-        self.create_subscription(ParameterEvent, io.PARAMETER_EVENTS, self._on_event, 100)
+        if not self.tuning.read_only:   # viewers get no parameters at all
+            self.create_subscription(ParameterEvent, io.PARAMETER_EVENTS, self._on_event, 100)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery = self.create_timer(1.0, self._discover, clock=wall)
         self._taker = self.create_timer(gp("take_period"), self._take_all, clock=wall)
