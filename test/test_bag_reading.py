@@ -216,3 +216,57 @@ def test_the_recorder_fsyncs_the_bag_directory_s_parent_when_it_creates_the_bag(
     assert bag in synced and runs in synced and str(tmp_path) in synced
     assert synced.index(runs) > synced.index(bag)   # once the bag's entry is in it
     rec.close()
+
+
+def test_a_sqlite_bag_left_mid_transaction_reads_its_committed_messages_untouched(tmp_path):
+    """A kill mid-commit leaves a hot journal and pages of the open transaction in the
+    file: the reader rolls back a copy; the bag's files stay as they are until repair."""
+    import subprocess
+    import sys
+
+    ts = bagio.project_typestore()
+    M, H, T = (ts.types[t] for t in ("heli_msgs/msg/Measurement", "std_msgs/msg/Header",
+                                     "builtin_interfaces/msg/Time"))
+    bag = tmp_path / "bag"
+    w = bagio.BagWriter(bag, "sqlite3")
+    w.open()
+    c = w.add_connection("/heli/measurement", "heli_msgs/msg/Measurement", typestore=ts)
+    for k in range(100):
+        w.write(c, k * 2_000_000, ts.serialize_cdr(M(H(T(0, k), ""), k, *[0.0] * 8, 1),
+                                                   "heli_msgs/msg/Measurement"))
+    w.close()
+    db3 = next(bag.glob("*.db3"))
+    # A writer killed with its transaction open and spilled to the file.
+    subprocess.run([sys.executable, "-c", f"""
+import os, sqlite3
+conn = sqlite3.connect({str(db3)!r})
+conn.execute("PRAGMA cache_size=1")
+conn.execute("BEGIN")
+row = conn.execute("SELECT topic_id, timestamp, data FROM messages LIMIT 1").fetchone()
+for k in range(5000):
+    conn.execute("INSERT INTO messages (topic_id, timestamp, data) VALUES (?, ?, ?)",
+                 (row[0], 10**12 + k, row[2]))
+os._exit(0)
+"""], check=True, timeout=60)
+    journal = db3.with_name(db3.name + "-journal")
+    assert journal.stat().st_size > 0, "the test's writer left no hot journal"
+    import sqlite3
+
+    raw = sqlite3.connect(f"file:{db3}?immutable=1", uri=True)   # as rosbags opens it
+    try:
+        seen = raw.execute("SELECT COUNT(*) FROM messages").fetchone()[0]
+    except sqlite3.DatabaseError:
+        seen = None     # malformed: as bad
+    raw.close()
+    assert seen != 100, "the open transaction never reached the file: nothing to show"
+    before = snapshot(bag)
+    series, notes = bagio.read_bag(bag)
+    assert [m.seq for m in series["/heli/measurement"].messages] == list(range(100))
+    assert notes == [f"{db3.name}: a transaction the writer left open; read without it, "
+                     "file untouched"]
+    assert snapshot(bag) == before
+    assert bagio.repair(bag) == [f"{db3.name}: a transaction the writer left open; "
+                                 "rolled back"]
+    assert not journal.exists() or journal.stat().st_size == 0
+    assert [m.seq for m in bagio.read_bag(bag)[0]["/heli/measurement"].messages] == \
+        list(range(100))
