@@ -19,5 +19,15 @@ setup(
     maintainer_email="heli@example.org",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [],
+        "heli.verbs": [
+            "design = heli_analysis.verbs:design",
+            "analyze = heli_analysis.verbs:analyze",
+            "estimate-noise = heli_analysis.verbs:estimate_noise",
+            "export = heli_analysis.verbs:export",
+            "identify = heli_analysis.verbs:identify",
+            "report = heli_analysis.verbs:report",
+        ],
+    },
 )

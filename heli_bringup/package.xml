@@ -16,10 +16,7 @@
   <exec_depend>heli_joystick</exec_depend>
   <exec_depend>heli_analysis</exec_depend>
   <exec_depend>heli_record</exec_depend>
-  <exec_depend>heli_scope</exec_depend>
   <exec_depend>heli_foxglove</exec_depend>
-  <exec_depend>heli_offline</exec_depend>
-  <exec_depend>heli_grade</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>

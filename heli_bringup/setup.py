@@ -23,8 +23,17 @@ setup(
     maintainer_email="heli@example.org",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "heli = heli_bringup.cli:entry",
-        "composed = heli_bringup.executables:composed",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "heli = heli_bringup.cli:entry",
+            "composed = heli_bringup.executables:composed",
+        ],
+        "heli.verbs": [
+            "run = heli_bringup.verbs:run",
+            "up = heli_bringup.verbs:up",
+            "param = heli_bringup.verbs:param",
+            "demo = heli_bringup.verbs:demo",
+            "doctor = heli_bringup.verbs:doctor",
+        ],
+    },
 )

@@ -20,7 +20,12 @@ setup(
     maintainer_email="heli@example.org",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "bridge = heli_foxglove.executables:bridge",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "bridge = heli_foxglove.executables:bridge",
+        ],
+        "heli.verbs": [
+            "foxglove = heli_foxglove.verbs:foxglove",
+        ],
+    },
 )

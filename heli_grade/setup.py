@@ -21,5 +21,10 @@ setup(
     maintainer_email="heli@example.org",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": []},
+    entry_points={
+        "console_scripts": [],
+        "heli.verbs": [
+            "check = heli_grade.verbs:check",
+        ],
+    },
 )

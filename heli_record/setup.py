@@ -18,7 +18,12 @@ setup(
     maintainer_email="heli@example.org",
     description=open("package.xml").read().split("<description>")[1].split("</description>")[0],
     license="Apache-2.0",
-    entry_points={"console_scripts": [
-        "record = heli_record.executables:record",
-    ]},
+    entry_points={
+        "console_scripts": [
+            "record = heli_record.executables:record",
+        ],
+        "heli.verbs": [
+            "record = heli_record.verbs:record",
+        ],
+    },
 )

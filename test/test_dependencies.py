@@ -51,7 +51,8 @@ NOT_IMPORTED = {
                       "its .msg files are the channels' schemas"},
     "heli_offline": {"python3-pyarrow": "pandas writes sweep.parquet through it"},
     "heli_bringup": {p: "starts its executables (scenarios name them)" for p in
-                     ("heli_plant", "heli_control", "heli_estimator", "heli_record")},
+                     ("heli_plant", "heli_control", "heli_estimator", "heli_record")}
+                    | {"heli_foxglove": "starts its bridge (heli up --foxglove)"},
     "heli_bench": {"heli_hardware": "starts its bridge on the emulated board"},
 }
 #: A string naming a module of a heli package (`importlib`, `heli_common.entry.run`).

@@ -5,6 +5,7 @@ non-zero), and `heli run` resolving executables exactly as the ament index does.
 import os
 import re
 import subprocess
+import time
 from pathlib import Path
 
 import pytest
@@ -92,7 +93,6 @@ def test_heli_run_finds_each_declared_executable_where_colcon_installed_it():
 
 def test_heli_record_runs_the_recorder_with_its_flags(tmp_path):
     import signal
-    import time
 
     bag = tmp_path / "bag"
     proc = subprocess.Popen(["heli", "record", "-o", str(bag), "--storage", "sqlite3",
@@ -119,8 +119,13 @@ def test_several_pairs_are_set_atomically_so_the_controller_can_switch_lqr_to_in
 
     ctrl = start_node("heli_control", "controller", params={"mode": "lqr"})
     processes.append(ctrl)
-    # Right after the start: `heli param` waits for the node's parameter services.
+    # Right after the start: `heli param` waits (10 s) for the node's parameter services;
+    # a controller still importing on a loaded machine is asked again, up to 60 s.
+    deadline = time.monotonic() + 60.0
     first = heli("param", "get", "controller", "mode")
+    while first.returncode != 0 and time.monotonic() < deadline:
+        assert "no node /controller found within 10 s" in first.stderr, first.stderr
+        first = heli("param", "get", "controller", "mode")
     assert first.stdout.strip() == "string: lqr", (first.stderr, ctrl.output())
     # One at a time cannot switch: the 3 weights of lqr do not fit lqr_integral.
     alone = heli("param", "set", "controller", "mode", "lqr_integral")

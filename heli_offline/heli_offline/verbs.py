@@ -1,0 +1,8 @@
+"""The `heli` verbs of heli_offline (entry points of the group heli.verbs, setup.py)."""
+
+from heli_common.verbs import Verb
+
+sim = Verb("heli_offline.sim",
+           "a lockstep scenario offline, in one Python loop: the node graph's bag, faster")
+sweep = Verb("heli_offline.sweep",
+             "fly many designs of a scenario offline: metrics table, CSV/Parquet, figures")
