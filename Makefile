@@ -9,7 +9,7 @@ VENV := $(CURDIR)/.venv
 export ROS_AUTOMATIC_DISCOVERY_RANGE ?= LOCALHOST
 PACKAGES := heli_msgs heli_common heli_plant heli_hardware heli_control heli_estimator heli_joystick \
   heli_bag heli_record heli_analysis heli_scope heli_foxglove heli_offline heli_grade heli_bringup \
-  heli_bench
+  heli_bench heli_doctor
 SOURCES := $(shell find $(PACKAGES) config -type f -not -path '*/__pycache__/*' 2>/dev/null)
 PYTEST_ARGS ?=
 # The Foxglove protocol's reference client for the bridge's tests and make bench, pinned

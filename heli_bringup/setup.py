@@ -33,7 +33,6 @@ setup(
             "up = heli_bringup.verbs:up",
             "param = heli_bringup.verbs:param",
             "demo = heli_bringup.verbs:demo",
-            "doctor = heli_bringup.verbs:doctor",
         ],
     },
 )

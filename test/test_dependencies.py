@@ -27,6 +27,7 @@ LAYERS = (
     ("heli_grade",),
     ("heli_bringup",),
     ("heli_bench",),
+    ("heli_doctor",),
 )
 LAYER = {pkg: i for i, layer in enumerate(LAYERS) for pkg in layer}
 

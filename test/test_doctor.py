@@ -6,7 +6,7 @@ import fcntl
 import os
 import subprocess
 
-from heli_bringup import doctor as d
+from heli_doctor import doctor as d
 
 
 def test_a_discovery_range_ros_refuses_or_a_bad_domain_fails_and_a_subnet_warns():

@@ -7,7 +7,7 @@ Figures, per run: achieved sample rate, loop latency from a measurement's stamp 
 the arrival at the simulator of the voltage that answers it (p50/p99/max), the share
 of samples whose voltage arrived before the next sample (deadline met), CPU % of one
 core per process. Each realtime figure stands beside the bare rclpy ring of the same
-shape measured in the same run (heli_bringup.ring): the difference in deadline points
+shape measured in the same run (heli_bench.ring): the difference in deadline points
 and the p50/p99 differences and ratios. `run() -> dict` (flat, named numbers) joins
 `make bench`.
 
@@ -320,7 +320,7 @@ def beside_ring(figures: dict, tag: str, ring: dict, ring_tag: str) -> dict:
 
 
 def run() -> dict:
-    from heli_bringup import ring
+    from heli_bench import ring
 
     out = {}
     rings = {}

@@ -7,6 +7,3 @@ up = Verb("heli_bringup.up",
           "start a scenario's nodes (lockstep or realtime), optionally recording")
 param = Verb("heli_bringup.param", "get, set or list a running node's parameters")
 demo = Verb("heli_bringup.demo", "the lab's headline experiments, recorded and analyzed")
-doctor = Verb("heli_bringup.doctor",
-              "check this machine for a lab run (discovery, shared memory, CPUs, real "
-              "time, a calibration loop, rig SDK, joystick, display)")

@@ -10,7 +10,7 @@ round trip from its publication of sample k to the arrival of the answer, and th
 share answered before sample k+1 is due: the simulator's own deadline figure. What
 the heli graph measures beyond this, the graph spends; what this loses, the machine.
 
-    python -m heli_bringup.ring source|estimate|control --rate 500 --seconds 8
+    python -m heli_bench.ring source|estimate|control --rate 500 --seconds 8
 """
 
 from __future__ import annotations
@@ -124,7 +124,7 @@ def measure(rate_hz: float = 500.0, seconds: float = 8.0,
     procs = []
     try:
         for role in ("estimate", "control", "source"):
-            argv = processes.python_module_argv("heli_bringup.ring", role, *args)
+            argv = processes.python_module_argv("heli_bench.ring", role, *args)
             procs.append(processes.start(f"ring_{role}", argv, cpus=cpus.get(role)))
         source = procs[-1]
         try:
@@ -144,7 +144,7 @@ def measure(rate_hz: float = 500.0, seconds: float = 8.0,
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m heli_bringup.ring",
+    parser = argparse.ArgumentParser(prog="python -m heli_bench.ring",
                                      description=__doc__.splitlines()[0])
     parser.add_argument("role", choices=("source", "estimate", "control"))
     parser.add_argument("--rate", type=float, default=500.0)

@@ -291,7 +291,7 @@ def _graph_node_names(seconds: float = 1.5) -> list[str]:
 
 
 def checks(args) -> list[Check]:
-    from heli_bringup import ring
+    from heli_bench import ring
 
     out = [check_discovery(), check_graph(_graph_node_names), check_transport(),
            check_shm(clean=args.clean_shm), check_cpus(), check_realtime()]
