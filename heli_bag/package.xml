@@ -8,6 +8,7 @@
   <license>Apache-2.0</license>
 
   <exec_depend>heli_msgs</exec_depend>
+  <exec_depend>heli_common</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-rosbags</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
