@@ -21,19 +21,32 @@ gets SIGTERM from the kernel and stops as on Ctrl-C (heli_common.entry).
 
 from __future__ import annotations
 
+import argparse
 import os
 import signal
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import TextIO
 
 from heli_bringup import processes
-from heli_bringup.scenario import NodeSpec, Scenario, ScenarioError, load_scenario
+from heli_bringup.rig import RigFile, default_rig_file, load_rig_file
+from heli_bringup.scenario import (
+    NodeSpec,
+    Scenario,
+    ScenarioError,
+    load_scenario,
+    run_overrides,
+)
 from heli_common.command_line import param_text
 
 SIM = "sim"
+#: The plant on the rig: the hardware bridge in the simulator's place (--plant).
+BRIDGE = NodeSpec("heli_hardware", "bridge", "bridge")
+SIMULATOR = ("heli_plant", "sim")
+#: --plant: the simulator, or the bridge on the rig's board or on the emulated one.
+PLANTS = ("sim", "q8_usb", "emulated")
 #: The scripted reference and the nodes that read its /heli/reference (besides the recorder).
 SCRIPTED_REFERENCE = ("heli_joystick", "reference")
 REFERENCE_READERS = {("heli_control", "controller")}
@@ -178,7 +191,18 @@ class Bringup:
                  storage: str = "mcap", overwrite: bool = False,
                  echo: TextIO | None = sys.stdout, extra_params: dict | None = None,
                  composed: bool = False, cpus: dict[str, set[int]] | None = None,
-                 foxglove: int | None = None, rt_priority: int | None = None):
+                 foxglove: int | None = None, rt_priority: int | None = None,
+                 plant: str = "sim", rig: RigFile | None = None):
+        if plant not in PLANTS:
+            raise UpError(f"--plant {plant!r} must be one of {list(PLANTS)}")
+        self.on_rig = plant != "sim"
+        if self.on_rig:
+            if mode == "lockstep":
+                raise UpError(f"--lockstep with --plant {plant}: the rig runs on the wall "
+                              "clock; it flies realtime (leave out --lockstep)")
+            mode = "realtime"
+            scenario = on_the_rig(scenario)
+        self.plant_name = BRIDGE.name if self.on_rig else SIM
         self.scenario = scenario
         self.mode = mode or scenario.mode
         if self.mode not in ("lockstep", "realtime"):
@@ -191,7 +215,17 @@ class Bringup:
         self.storage = storage
         self.overwrite = overwrite
         self.echo = echo
-        self.extra_params = extra_params or {}
+        self.extra_params = {n: dict(v) for n, v in (extra_params or {}).items()}
+        self.rig = rig
+        if self.on_rig:
+            # The rig file's wiring under the board the run asks for, under the user's -p.
+            wiring = dict(rig.hardware) if rig is not None else {}
+            if plant == "emulated":
+                wiring["board_type"] = "emulated"
+            self.extra_params[BRIDGE.name] = {**wiring, **self.extra_params.get(BRIDGE.name, {})}
+        if rig is not None:
+            for spec in scenario.nodes:
+                self.extra_params.setdefault(spec.name, {}).setdefault("rig_file", str(rig.path))
         self.composed = composed
         self.cpus = dict(cpus or {})
         self.foxglove = foxglove  # the bridge's port, or None: no bridge
@@ -214,7 +248,7 @@ class Bringup:
     def _params(self, spec: NodeSpec) -> dict:
         params = dict(self.extra_params.get(spec.name, {}))
         lockstep = self.mode == "lockstep"
-        if spec.name == SIM:
+        if (spec.package, spec.executable) == SIMULATOR:
             params.setdefault("mode", self.mode)
             if lockstep:
                 # The simulator holds at the last sample: the run ends exactly there.
@@ -382,7 +416,7 @@ class Bringup:
         if unknown:
             raise UpError(f"--composed: no composable class for node(s) {unknown}; "
                           f"composable: {sorted(NODES)}")
-        specs.sort(key=lambda s: s.name == SIM)
+        specs.sort(key=lambda s: s.name == self.plant_name)
         params = {s.name: self._params(s) for s in specs}
         if self.record is not None:
             specs.insert(0, RECORDER)
@@ -390,9 +424,9 @@ class Bringup:
                                      "overwrite": self.overwrite}
             if self.mode == "lockstep":
                 params[RECORDER.name]["use_sim_time"] = True
-        if SIM in params:
+        if self.plant_name in params:
             readers = sum(s.name in MEASUREMENT_READERS for s in specs) + 1
-            params[SIM].setdefault(_min_readers_parameter(self.mode), readers)
+            params[self.plant_name].setdefault(_min_readers_parameter(self.mode), readers)
         argv = [str(processes.executable_path("heli_bringup", "composed"))]
         argv += [s.name for s in specs]
         argv += ["--ros-args", "--params-file", str(self.scenario.path)]
@@ -405,13 +439,16 @@ class Bringup:
 
     def _run(self, watcher: _Watcher, t0: float) -> UpResult:
         specs = self.scenario.nodes
-        sim = next((s for s in specs if s.name == SIM), None)
+        sim = next((s for s in specs if s.name == self.plant_name), None)
         others = [s for s in specs if s is not sim]
         self.say(f"{self.scenario.path.name}: {self.mode}, "
                  f"{self.duration:g} s{' (sim time)' if self.mode == 'lockstep' else ''}, "
                  f"nodes {[s.name for s in specs]}"
                  + (f", recording to {self.record}" if self.record else "")
                  + (", all in one process" if self.composed else "")
+                 + (f", on the {self.extra_params[BRIDGE.name].get('board_type', 'q8_usb')} "
+                    "board" if self.on_rig else "")
+                 + (f", rig file {self.rig.path}" if self.rig is not None else "")
                  + (f", loop at SCHED_FIFO {self.rt_priority}" if self.rt_priority else ""))
         if self.composed:
             self._start_composed(watcher)
@@ -436,12 +473,12 @@ class Bringup:
             # heli_plant.clocking.StartGate), so nothing misses the run's start.
             key = _min_readers_parameter(self.mode)
             params.setdefault(key, max(1, watcher.measurement_readers()))
-            self.say(f"sim waits for {params[key]} readers of /heli/measurement")
+            self.say(f"{sim.name} waits for {params[key]} readers of /heli/measurement")
             self._start(sim, params)
         if self.foxglove is not None:
             self._start(FOXGLOVE, {"port": self.foxglove,
                                    "use_sim_time": self.mode == "lockstep"})
-        start = None if any(s.name == SIM for s in specs) else time.monotonic()
+        start = None if any(s.name == self.plant_name for s in specs) else time.monotonic()
         lockstep = self.mode == "lockstep" and start is None
         from heli_analysis.progress import Progress
 
@@ -482,7 +519,7 @@ class Bringup:
         the simulator alive; once the recorder holds samples 0..k, the simulator is
         stopped; the others resume (their answers to k go out) and, once the recorder
         holds the answers too, are stopped; the recorder last."""
-        sim = [p for p in self.procs if p.name == SIM]
+        sim = [p for p in self.procs if p.name == self.plant_name]
         rec = [p for p in self.procs if p.name == RECORDER.name]
         others = [p for p in self.procs if p not in sim and p not in rec]
         already = {p.name: p.poll() for p in self.procs if p.poll() is not None}
@@ -511,6 +548,20 @@ class Bringup:
             codes.update(processes.stop([p for p in group if p.name not in codes], grace=5.0))
         return {n: c for n, c in codes.items()
                 if n not in already and c not in (0, -signal.SIGINT, 130)}
+
+
+def on_the_rig(scenario: Scenario) -> Scenario:
+    """The scenario with the hardware bridge in its simulator's place; its other nodes,
+    references and teleop as they are."""
+    sims = [s for s in scenario.nodes if (s.package, s.executable) == SIMULATOR]
+    if len(sims) != 1:
+        raise UpError(f"--plant: {scenario.path.name} has {len(sims)} heli_plant/sim nodes; "
+                      "the bridge takes the place of exactly one")
+    if any(s.name == BRIDGE.name for s in scenario.nodes):
+        raise UpError(f"--plant: {scenario.path.name} already has a node named "
+                      f"{BRIDGE.name!r}")
+    nodes = [BRIDGE if s is sims[0] else s for s in scenario.nodes]
+    return replace(scenario, nodes=nodes)
 
 
 def _min_readers_parameter(mode: str) -> str:
@@ -553,11 +604,23 @@ def add_arguments(parser) -> None:
                         help="also start the Foxglove bridge (heli foxglove), last")
     parser.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                         help="its port (default 8765; 0: any free port, logged)")
-    parser.add_argument("--rt", action="store_true",
+    parser.add_argument("--plant", choices=PLANTS, default="sim",
+                        help="what flies: the simulator (default), or the hardware bridge in "
+                        "its place on the rig's board (q8_usb) or on the emulated one; the "
+                        "rig flies realtime")
+    parser.add_argument("--rig", metavar="FILE",
+                        help="with --plant: this rig's file, its constants and wiring "
+                        "(default: the example config/rig_q8usb.yaml)")
+    parser.add_argument("-p", dest="params", action="append", default=[],
+                        metavar="NODE.PARAM:=VALUE",
+                        help="set a node's parameter over the scenario file, typed as in a "
+                        "params file (repeatable), e.g. -p controller.Q:=[90,25,90,50,40]")
+    parser.add_argument("--rt", action=argparse.BooleanOptionalAction, default=None,
                         help="realtime: the loop's nodes (simulator or bridge, estimator, "
                         "controller) at SCHED_FIFO with locked memory, the others at nice "
                         f"{BESIDE_NICE}; where the machine refuses, one line says how to "
-                        "allow it and the run goes on with normal scheduling")
+                        "allow it and the run goes on with normal scheduling (default: on "
+                        "with --plant, off on the simulator)")
     parser.add_argument("--rt-priority", type=int, default=RT_PRIORITY, metavar="N",
                         help=f"their SCHED_FIFO priority with --rt, 1-99 (default {RT_PRIORITY})")
     parser.add_argument("--cpu", action="append", default=[], metavar="NODE=CPUS",
@@ -629,11 +692,20 @@ def run(args) -> int:
         scenario = load_scenario(args.scenario)
         check_executables(scenario)
         check_profiles(scenario)
+        on_rig = args.plant != "sim"
+        if args.rig is not None and not on_rig:
+            raise UpError("--rig names the rig the bridge flies: give it with --plant "
+                          "q8_usb or --plant emulated")
+        rig = load_rig_file(args.rig or default_rig_file()) if on_rig else None
+        names = on_the_rig(scenario).nodes if on_rig else scenario.nodes
+        overrides = run_overrides(replace(scenario, nodes=names), args.params,
+                                  also=(RECORDER.name, FOXGLOVE.name))
+        rt = on_rig if args.rt is None else args.rt
         up = Bringup(scenario, mode=args.mode, duration=args.duration, record=args.record,
-                     storage=args.storage, overwrite=args.overwrite,
+                     storage=args.storage, overwrite=args.overwrite, extra_params=overrides,
                      composed=args.composed, cpus=parse_cpus(args.cpu),
                      foxglove=args.foxglove_port if args.foxglove else None,
-                     rt_priority=args.rt_priority if args.rt else None)
+                     rt_priority=args.rt_priority if rt else None, plant=args.plant, rig=rig)
     except (ScenarioError, UpError) as err:
         print(f"heli up: {err}", file=sys.stderr)
         return 2

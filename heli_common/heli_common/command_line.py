@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import json
 from collections.abc import Sequence
 
 
@@ -21,11 +22,25 @@ def ros_args(params_files: Sequence[str] = (), params: dict | None = None,
 
 
 def param_text(value) -> str:
-    """A parameter value as `-p name:=VALUE` on the command line takes it."""
+    """A parameter value as `-p name:=VALUE` on the command line takes it (YAML): a
+    string YAML would read as another type ("0", "true") or split ("a, b") is quoted."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, (list, tuple)):
-        return "[" + ",".join(param_text(v) for v in value) + "]"
+        return "[" + ",".join(json.dumps(v) if isinstance(v, str) else param_text(v)
+                              for v in value) + "]"
     if isinstance(value, float):
         return repr(value)
+    if isinstance(value, str):
+        return value if _reads_back(value) else json.dumps(value)
     return str(value)
+
+
+def _reads_back(text: str) -> bool:
+    """Whether YAML reads text as this very string."""
+    import yaml
+
+    try:
+        return yaml.safe_load(text) == text
+    except yaml.YAMLError:
+        return False

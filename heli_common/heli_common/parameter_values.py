@@ -34,6 +34,31 @@ def parse_value(text: str) -> Any:
     return value
 
 
+def parse_override(text: str) -> tuple[str, str, Any]:
+    """(node, parameter, value) of `node.parameter:=value`, the value typed as a params
+    file types it (parse_value); a parameter's own dots stay its own
+    (`bridge.emulated.v_s0:=7.0`)."""
+    name, sep, value = text.partition(":=")
+    node, dot, param = name.partition(".")
+    if not sep or not dot or not node or not param or not _plain_name(node):
+        raise ParamError(f"-p {text!r} must be NODE.PARAMETER:=VALUE, e.g. "
+                         "controller.Q:=[90,25,90,50,40] or reference.lead:=2.0")
+    return node, param, parse_value(value)
+
+
+def parse_overrides(items) -> dict[str, dict[str, Any]]:
+    """{node: {parameter: value}} of `node.parameter:=value` items; a later item wins."""
+    out: dict[str, dict[str, Any]] = {}
+    for text in items:
+        node, param, value = parse_override(text)
+        out.setdefault(node, {})[param] = value
+    return out
+
+
+def _plain_name(node: str) -> bool:
+    return node.replace("_", "a").isalnum() and not node[0].isdigit()
+
+
 def to_parameter_value(value: Any, declared_type: int | None = None):
     """rcl_interfaces/ParameterValue of a Python value; ints become doubles where the
     node declared a double (array)."""

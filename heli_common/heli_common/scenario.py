@@ -23,7 +23,7 @@ from typing import Any
 from heli_common.params_file import ParamsFileError, node_params, read_params_file
 
 __all__ = ["ScenarioError", "node_params", "read_params_file", "NodeSpec", "Scenario",
-           "find_scenario", "load_scenario", "config_dirs"]
+           "find_scenario", "load_scenario", "config_dirs", "run_overrides"]
 
 SCENARIO_SECTION = "heli_scenario"
 
@@ -113,3 +113,21 @@ def load_scenario(name_or_path: str) -> Scenario:
         raise ScenarioError(
             f"{path}: {SCENARIO_SECTION}.duration={duration!r} must be a number > 0 (s)")
     return Scenario(path, nodes, mode, float(duration), str(s.get("description", "")), params)
+
+
+def run_overrides(scenario: Scenario, items, also=()) -> dict[str, dict[str, Any]]:
+    """{node: {parameter: value}} of a run's `-p node.parameter:=value` items over the
+    scenario file, each node one the run starts (the scenario's, or `also`); the values
+    typed as a params file types them, and checked by the node when it declares them."""
+    from heli_common.parameter_values import ParamError, parse_overrides
+
+    try:
+        overrides = parse_overrides(items)
+    except ParamError as err:
+        raise ScenarioError(str(err)) from None
+    known = [n.name for n in scenario.nodes] + list(also)
+    unknown = sorted(set(overrides) - set(known))
+    if unknown:
+        raise ScenarioError(f"-p for node(s) {unknown}: {scenario.path.name} runs the "
+                            f"nodes {known}")
+    return overrides

@@ -19,6 +19,7 @@ from __future__ import annotations
 import threading
 import time
 
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -30,6 +31,7 @@ from heli_hardware.board import BoardConfig, BoardStopped, HilBoard, SdkMissing,
 from heli_hardware.hardware import HardwareRig, open_board
 from heli_hardware.parameters import BOARD_WATCHDOG, declare_bridge_parameters
 from heli_msgs.msg import Measurement, Voltages
+from heli_plant.clocking import GraphCounts, StartGate
 from heli_plant.encoder import Encoders
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
@@ -90,14 +92,8 @@ class Bridge(Node):
             except RuntimeError as err:
                 raise NodeExit(1, str(err)) from None
         self.board = board
-        try:
-            board.start()
-        except Exception as err:
-            problems = board.shutdown()
-            raise NodeExit(1, f"{self.config.board_type} board {self.config.identifier!r} did "
-                              f"not start: {error_text(err)}"
-                           + (f"; while closing: {'; '.join(problems)}" if problems else "")
-                           + "; motors at 0 V, board closed") from None
+        min_readers = int(gp("realtime_min_subscribers"))
+        self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
 
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
@@ -108,6 +104,52 @@ class Bridge(Node):
                                     clock_ns=lambda: self.get_clock().now().nanoseconds)
         self.failure: BaseException | None = None
         self._halt = threading.Event()
+        self._thread: threading.Thread | None = None
+        self._waiting_since = time.monotonic()
+        self._gate_watch = None
+        if not self._start_when_ready(at_init=True):
+            self.get_logger().info(
+                f"{self.config.board_type} board {self.config.identifier!r} open, motors at "
+                f"0 V; its sample task starts once {min_readers} readers of "
+                f"{io.MEASUREMENT} and a publisher of {io.VOLTAGES} have matched")
+            self._gate_watch = self.create_timer(
+                0.01, self._start_when_ready, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    # -- the start rule (the simulator's: heli_plant.clocking.StartGate) ----------------
+
+    def _start_when_ready(self, at_init: bool = False) -> bool:
+        """Start the board's sample task once the graph is ready; True once it runs."""
+        if self._thread is not None:
+            return True
+        graph = GraphCounts(self.measurement_pub.get_subscription_count(),
+                            self.voltage_sub.get_publisher_count(), 0, 0)
+        if not self.gate.ready(graph):
+            waited = time.monotonic() - self._waiting_since
+            if self.gate.timed_out(waited):
+                self._gate_watch.cancel()
+                nodes = tuple(sorted({i.node_name for i in
+                                      self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
+                self._stop.fail(1, self.gate.why("realtime", graph, nodes, io.MEASUREMENT,
+                                                 io.VOLTAGES, io.STATE_TRUE)
+                                + "; the board's task never started, motors at 0 V")
+            return False
+        if self._gate_watch is not None:
+            self._gate_watch.cancel()
+            self.destroy_timer(self._gate_watch)
+            self._gate_watch = None
+        board = self.board
+        try:
+            board.start()
+        except Exception as err:
+            problems = board.shutdown()
+            text = (f"{self.config.board_type} board {self.config.identifier!r} did "
+                    f"not start: {error_text(err)}"
+                    + (f"; while closing: {'; '.join(problems)}" if problems else "")
+                    + "; motors at 0 V, board closed")
+            if at_init:
+                raise NodeExit(1, text) from None
+            self._stop.fail(1, text)
+            return False
         self._thread = threading.Thread(target=self._run, name="bridge-io", daemon=True)
         self._thread.start()
         timing = (f"hardware-timed ({self.config.clock})" if board.hardware_timed
@@ -116,7 +158,10 @@ class Bridge(Node):
             f"{self.config.board_type} board {self.config.identifier!r}: {timing} at "
             f"{self.config.rate_hz:g} Hz, encoders {list(self.config.encoder_channels)} "
             f"(pitch, elevation, travel), motors on analog {list(self.config.analog_channels)}, "
-            f"run {run_text(self.run_id)}; 0 V until voltages arrive")
+            f"run {run_text(self.run_id)}"
+            + (f", graph ready after {time.monotonic() - self._waiting_since:.2f} s"
+               if not at_init else "") + "; 0 V until voltages arrive")
+        return True
 
     # -- parameters -------------------------------------------------------------------
 

@@ -58,6 +58,13 @@ def declare_bridge_parameters(node, rig: Rig) -> None:
         "Digital outputs that go tristate when the board watchdog expires (the "
         "Q8-series resets its analog outputs to 0 V only together with these)",
         read_only=True))
+    node.declare_parameter("realtime_min_subscribers", 0, d(
+        "Matched readers of /heli/measurement (and a publisher of /heli/voltages) "
+        "needed before the board's sample task starts; 0: start at once", 0, 100,
+        integer=True, read_only=True))
+    node.declare_parameter("start_timeout", 20.0, d(
+        "Wall-clock seconds to wait for that graph before giving up with an error "
+        "naming what did not match", 0.01, 3600.0, read_only=True))
     node.declare_parameter("emulated.initial_state", [0.0] * 6, d(
         "emulated board: initial [p, p_dot, e, e_dot, travel, travel_rate]; all zero: "
         "at rest on the lower elevation stop", read_only=True))

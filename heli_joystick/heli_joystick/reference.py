@@ -6,9 +6,13 @@ It publishes ahead of the clock: at clock time `now` every sample with stamp up 
 `now + lead` is out, stamped with the time from which it holds (the controller uses,
 for measurement k, the newest reference stamped <= t_k: docs/conventions.md). Samples
 lie on the grid origin + j / rate_hz and on every segment boundary, so a step edge is
-exact. Each sample goes out exactly once, in stamp order, from the origin on (sim time
-0): the stream is heli_joystick.profile.ReferenceStream, a function of the profile and
-the clock. Nothing goes out before `min_subscribers` readers have matched, so none of
+exact. Each sample goes out exactly once, in stamp order, from the origin on: the
+stream is heli_joystick.profile.ReferenceStream, a function of the profile and the clock.
+The origin, t = 0 of the profile, is the run's: the stamp of the plant's first sample
+(measurement seq 0, where the analysis puts t = 0 too), on the simulator and on the rig.
+On sim time that is the clock's 0 (bit for bit the same stream); on the wall clock the
+node reads the measurement until the first sample comes, and publishes nothing before.
+Nothing goes out before `min_subscribers` readers have matched, so none of
 them misses the first samples (`heli up` counts them in lockstep).
 """
 
@@ -34,9 +38,9 @@ from heli_joystick.profile import (
     fields_of,
     parse_profile,
 )
-from heli_msgs.msg import Reference
+from heli_msgs.msg import Measurement, Reference
 
-ORIGINS = ("auto", "clock", "start")
+ORIGINS = ("auto", "clock", "start", "plant")
 #: How often (wall clock) the node looks at its clock and publishes, s.
 TICK = 0.01
 
@@ -73,38 +77,66 @@ class ScriptedReference(Node):
             "that none misses the first samples (heli up counts them in lockstep)",
             0, 100, integer=True, read_only=True))
         self.declare_parameter("origin", "auto", d(
-            "t = 0 of the profile: clock (the clock's 0, sim time), start (when the node "
-            "started), auto (clock on sim time, else start)",
-            read_only=True, constraints="auto | clock | start"))
+            "t = 0 of the profile: plant (the stamp of the plant's first sample, "
+            "measurement seq 0), clock (the clock's 0, sim time), start (when the node "
+            "started), auto (clock on sim time, else plant)",
+            read_only=True, constraints="auto | clock | start | plant"))
         gp = lambda name: self.get_parameter(name).value  # noqa: E731
         origin = gp("origin")
         if origin not in ORIGINS:
             raise NodeExit(2, f"origin={origin!r} must be one of {list(ORIGINS)}")
         sim_time = bool(gp("use_sim_time"))
         if origin == "auto":
-            origin = "clock" if sim_time else "start"
+            origin = "clock" if sim_time else "plant"
+        self.origin = origin
         now_ns = self.get_clock().now().nanoseconds
-        self.origin_ns = 0 if origin == "clock" else now_ns
         self.period_ns = max(1, int(round(NS / float(gp("rate_hz")))))
         self.lead_ns = int(round(float(gp("lead")) * NS))
         self.min_subscribers = int(gp("min_subscribers"))
-        # From the origin on; but the system clock's 0 lies decades back: from now there.
-        first = now_ns if origin == "clock" and not sim_time else None
-        self.stream = ReferenceStream(self.profile, self.period_ns, self.lead_ns,
-                                      self.origin_ns, first)
+        self.stream: ReferenceStream | None = None
+        self._first_sample = None
+        if origin == "plant":
+            self.origin_ns: int | None = None
+            self._first_sample = self.create_subscription(
+                Measurement, io.MEASUREMENT, self._on_first_sample, io.CONTROL_QOS)
+        else:
+            self.origin_ns = 0 if origin == "clock" else now_ns
+            # From the origin on; but the system clock's 0 lies decades back: from now.
+            self._begin(now_ns if origin == "clock" and not sim_time else None)
         self.run_id = declare_run_id(self, "reference")
 
         self.publisher = self.create_publisher(Reference, io.REFERENCE, io.publish_qos(sim_time))
-        self._reset()
+        self._listened = False
+        self._last_now: int | None = None
+        self.published = 0
         self._timer = self.create_timer(TICK, self._tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         end = self.profile.end_ns
         self.get_logger().info(
             f"profile of {len(self.profile.segments)} segment(s) on {fields_of(self.profile)}, "
             f"{'sim time' if sim_time else 'the system clock'} from "
-            f"{'its 0' if origin == 'clock' else 'the start of this node'}, ends "
+            + {"clock": "its 0", "start": "the start of this node",
+               "plant": "the plant's first sample"}[origin] + ", ends "
             + ("never" if end is None else f"at t={end / NS:g} s")
             + f"; {1e9 / self.period_ns:g} samples/s, {self.lead_ns / NS:g} s ahead")
+
+    def _begin(self, first_ns: int | None = None) -> None:
+        self.stream = ReferenceStream(self.profile, self.period_ns, self.lead_ns,
+                                      self.origin_ns, first_ns)
+
+    def _on_first_sample(self, msg: Measurement) -> None:
+        if self.stream is not None:
+            return
+        stamp_ns = io.stamp_to_nanoseconds(msg.header.stamp)
+        self.origin_ns = stamp_ns
+        self._begin()
+        text = (f"t = 0 at the plant's first sample (seq {msg.seq}, stamp "
+                f"{stamp_ns / NS:.6f} s)")
+        if msg.seq == 0:
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warn(f"{text}: samples 0 to {msg.seq - 1} went out before "
+                                   "this node read the measurement; the profile starts late")
 
     def _reset(self) -> None:
         self.stream.reset()
@@ -113,6 +145,11 @@ class ScriptedReference(Node):
         self.published = 0
 
     def _tick(self) -> None:
+        if self.stream is None:
+            return  # waiting for the plant's first sample: t = 0
+        if self._first_sample is not None:  # its work is done: no 500 Hz callback
+            self.destroy_subscription(self._first_sample)
+            self._first_sample = None
         now = self.get_clock().now().nanoseconds
         if self._last_now is not None and now < self._last_now:
             self.get_logger().info(

@@ -1,5 +1,6 @@
-"""`heli sim <scenario> [--duration S] [--record DIR]`: a lockstep scenario flown offline,
-its nodes' plain objects in one Python loop (heli_offline.engine), no middleware. With
+"""`heli sim <scenario> [--duration S] [--record DIR] [-p NODE.PARAM:=VALUE ...]`: a
+lockstep scenario flown offline, its nodes' plain objects in one Python loop
+(heli_offline.engine), no middleware; -p sets a node's parameter over the scenario file. With
 --record it writes the bag `heli up <scenario> --lockstep --record DIR` writes, message
 for message, for `heli analyze` and the other tools. Prints the run's step metrics.
 
@@ -13,7 +14,7 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from heli_common.scenario import ScenarioError, load_scenario
+from heli_common.scenario import ScenarioError, load_scenario, run_overrides
 from heli_offline.graph import NotOffline, OfflineError
 
 
@@ -24,6 +25,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--record", metavar="DIR", help="write the run's bag into DIR")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing bag")
+    parser.add_argument("-p", dest="params", action="append", default=[],
+                        metavar="NODE.PARAM:=VALUE",
+                        help="set a node's parameter over the scenario file, typed as in a "
+                        "params file (repeatable), e.g. -p controller.Q:=[90,25,90,50,40]")
     parser.add_argument("--json", action="store_true",
                         help="print the run's metrics as one JSON object")
 
@@ -37,7 +42,7 @@ def run(args) -> int:
 
     try:
         scenario = load_scenario(args.scenario)
-        g = graph.build(scenario, args.duration)
+        g = graph.build(scenario, args.duration, run_overrides(scenario, args.params))
     except (ScenarioError, NotOffline) as err:
         print(f"heli sim: {err}", file=sys.stderr)
         return 2
