@@ -698,17 +698,13 @@ def test_the_real_controller_flies_the_emulated_rig_through_the_bridge(
     assert len(answered.intersection(since)) > 0.8 * len(since)
 
 
-def test_the_rig_file_is_a_realtime_scenario_whose_bridge_section_the_node_takes(
-        context, executor, bridges):
+def test_the_rig_files_wiring_is_the_bridges_parameters(context, executor, bridges):
     from pathlib import Path
 
-    from heli_bringup.scenario import load_scenario, node_params
+    from heli_bringup.rig import load_rig_file
 
     path = Path(__file__).resolve().parents[1] / "config" / "rig_q8usb.yaml"
-    scenario = load_scenario(str(path))
-    assert scenario.mode == "realtime"
-    assert [n.name for n in scenario.nodes][:2] == ["bridge", "controller"]
-    params = node_params(scenario.params, "bridge")
+    params = dict(load_rig_file(path).hardware)
     assert params["board_type"] == "q8_usb" and params["board_identifier"] == "0"
     assert params["counts_per_rev"] == [4096, 4096, 8192]
     assert params["elevation_offset"] == -0.54 and params["rate_hz"] == 500.0

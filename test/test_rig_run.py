@@ -1,0 +1,263 @@
+"""A lab part on the rig: `heli up <scenario> --plant emulated|q8_usb --rig FILE` puts the
+hardware bridge in the simulator's place with the rig file's wiring, the bridge starts
+its sample task by the simulator's start rule, `-p node.param:=value` overrides a
+scenario as ROS users type it, and a scripted profile's t = 0 is the plant's first
+sample. In-process rules first, then real processes on the emulated board."""
+
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+import rclpy
+import yaml
+from rclpy.parameter import Parameter
+
+from heli_bringup.rig import load_rig_file
+from heli_bringup.up import BRIDGE, Bringup, UpError
+from heli_common import interfaces as io
+from heli_common.command_line import param_text
+from heli_common.parameter_values import ParamError, parse_override, parse_overrides
+from heli_common.runtime import StopFlag
+from heli_common.scenario import ScenarioError, load_scenario, run_overrides
+from heli_msgs.msg import Measurement, Reference, Voltages
+from heli_plant.bridge import Bridge
+
+from graph import Collector, spin_until
+
+CONFIG = Path(__file__).resolve().parents[1] / "config"
+RIG_FILE = CONFIG / "rig_q8usb.yaml"
+
+
+# -- -p node.param:=value -----------------------------------------------------------------
+
+def test_an_override_names_node_and_parameter_and_is_typed_as_a_params_file_types_it():
+    assert parse_override("controller.Q:=[90, 25, 90, 50, 40]") == (
+        "controller", "Q", [90, 25, 90, 50, 40])
+    assert parse_override("bridge.emulated.v_s0:=7.0") == ("bridge", "emulated.v_s0", 7.0)
+    assert parse_override("bridge.board_identifier:='1'") == ("bridge", "board_identifier", "1")
+    assert parse_override("estimator.time_varying:=true")[2] is True
+    assert parse_overrides(["reference.lead:=1.0", "reference.lead:=2.0"]) == {
+        "reference": {"lead": 2.0}}
+
+
+@pytest.mark.parametrize("text", ["controller.Q=[1]", "Q:=[1]", ".Q:=1", "controller.:=1",
+                                  "con-troller.Q:=1"])
+def test_an_override_that_is_not_node_dot_parameter_is_refused_with_the_form(text):
+    with pytest.raises(ParamError, match="NODE.PARAMETER:=VALUE"):
+        parse_override(text)
+
+
+def test_an_override_of_a_node_the_run_does_not_start_is_refused_naming_those_it_does():
+    scenario = load_scenario("part3_lqr_integral")
+    with pytest.raises(ScenarioError, match=r"controler.*runs the nodes \['sim', "
+                                            r"'controller', 'reference', 'record'\]"):
+        run_overrides(scenario, ["controler.Q:=[1,1,1,1,1]"], also=("record",))
+    assert run_overrides(scenario, ["controller.anti_windup_time:=1.5"]) == {
+        "controller": {"anti_windup_time": 1.5}}
+
+
+@pytest.mark.parametrize("value", ["0", "true", "a, b", "[x]", "", "plain", 7, 2.5, True,
+                                   ["elevation_rate step 7.0 9.0 0.5", "0", "a, b"], [1, 2]])
+def test_a_value_on_the_command_line_reads_back_as_the_same_value_and_type(value):
+    assert yaml.safe_load(param_text(value)) == value
+
+
+# -- the rig file and the bridge in the simulator's place ---------------------------------
+
+def test_the_example_rig_file_is_a_rig_overlay_with_the_bridges_wiring():
+    rig = load_rig_file(RIG_FILE)
+    assert rig.path.is_absolute()
+    assert rig.hardware["board_type"] == "q8_usb" and rig.hardware["board_identifier"] == "0"
+    assert rig.hardware["encoder_signs"] == [1, 1, 1] and rig.hardware["board_watchdog"] == 0.1
+    assert rig.hardware["counts_per_rev"] == [4096, 4096, 8192]
+
+
+def test_a_rig_file_without_wiring_or_with_a_bad_constant_is_refused_by_name(tmp_path):
+    bare = tmp_path / "bare.yaml"
+    bare.write_text(f"base: {CONFIG / 'helicopter.yaml'}\nrig: {{v_s0: 7.2}}\n")
+    with pytest.raises(ScenarioError, match="needs a mapping 'hardware:'"):
+        load_rig_file(bare)
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(f"base: {CONFIG / 'helicopter.yaml'}\nrig: {{v_s00: 7.2}}\n"
+                   "hardware: {board_identifier: '0'}\n")
+    with pytest.raises(ScenarioError, match="v_s00"):
+        load_rig_file(bad)
+
+
+def _on_rig(tmp_path, plant="emulated", **kw):
+    rig_file = tmp_path / "rig3.yaml"
+    rig_file.write_text(f"base: {CONFIG / 'helicopter.yaml'}\nrig: {{v_s0: 7.2}}\n"
+                        "hardware:\n  board_identifier: '2'\n  encoder_signs: [1, -1, 1]\n"
+                        "  emulated: {v_s0: 7.0}\n")
+    return Bringup(load_scenario("part3_lqr_integral"), plant=plant,
+                   rig=load_rig_file(rig_file), echo=None, **kw), rig_file
+
+
+def test_on_the_rig_the_bridge_takes_the_simulators_place_with_the_rig_files_wiring(tmp_path):
+    up, rig_file = _on_rig(tmp_path, extra_params={"bridge": {"board_watchdog": 1.0}})
+    assert [s.name for s in up.scenario.nodes] == ["bridge", "controller", "reference"]
+    assert up.scenario.nodes[0] == BRIDGE and up.mode == "realtime"
+    bridge = up.extra_params["bridge"]
+    assert bridge["board_type"] == "emulated" and bridge["board_identifier"] == "2"
+    assert bridge["encoder_signs"] == [1, -1, 1] and bridge["emulated.v_s0"] == 7.0
+    assert bridge["board_watchdog"] == 1.0  # the run's -p over the rig file
+    # every node designs on this rig's constants
+    for name in ("bridge", "controller", "reference"):
+        assert up.extra_params[name]["rig_file"] == str(rig_file.resolve())
+    assert "mode" not in up._params(BRIDGE) and "stop_at" not in up._params(BRIDGE)
+    on_q8, _ = _on_rig(tmp_path, plant="q8_usb")
+    assert on_q8.extra_params["bridge"]["board_type"] == "q8_usb"
+
+
+def test_the_rig_is_refused_in_lockstep_by_name(tmp_path):
+    with pytest.raises(UpError, match="--lockstep with --plant emulated: the rig runs on "
+                                      "the wall clock"):
+        _on_rig(tmp_path, mode="lockstep")
+
+
+# -- the bridge's start rule (in-process) -------------------------------------------------
+
+@pytest.fixture
+def context():
+    ctx = rclpy.context.Context()
+    rclpy.init(context=ctx)
+    yield ctx
+    rclpy.try_shutdown(context=ctx)
+
+
+@pytest.fixture
+def executor(context):
+    ex = rclpy.executors.SingleThreadedExecutor(context=context)
+    yield ex
+    ex.shutdown(timeout_sec=1.0)
+
+
+def _bridge(context, stop=None, **params):
+    params.setdefault("board_watchdog", 1.0)
+    overrides = [Parameter("board_type", value="emulated")]
+    overrides += [Parameter(k, value=v) for k, v in params.items()]
+    return Bridge(context=context, stop=stop, parameter_overrides=overrides)
+
+
+def test_the_bridge_starts_its_sample_task_only_once_the_graph_has_matched(context, executor):
+    bridge = _bridge(context, realtime_min_subscribers=1)
+    try:
+        executor.add_node(bridge)
+        node = rclpy.create_node("tester", context=context)
+        executor.add_node(node)
+        end = time.monotonic() + 0.3
+        spin_until(executor, lambda: time.monotonic() > end, timeout=2)
+        assert bridge._thread is None and bridge.hardware.seq == 0  # nobody reads: no task
+        ms = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+        end = time.monotonic() + 0.5
+        spin_until(executor, lambda: time.monotonic() > end, timeout=2)
+        assert ms.messages == [] and bridge._thread is None  # a reader, but nobody answers
+        node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
+        assert spin_until(executor, lambda: len(ms.messages) > 50, timeout=10)
+        assert ms.messages[0].seq == 0  # the first reader gets the first sample
+    finally:
+        bridge.close()
+        bridge.destroy_node()
+
+
+def test_a_bridge_whose_graph_never_matches_fails_naming_what_is_short(context, executor):
+    stop = StopFlag()
+    bridge = _bridge(context, stop=stop, realtime_min_subscribers=2, start_timeout=0.2)
+    try:
+        executor.add_node(bridge)
+        assert spin_until(executor, lambda: stop.exit is not None, timeout=5)
+        status, text = stop.exit.status, stop.exit.message
+        assert status == 1
+        assert "0 of 2 readers on /heli/measurement matched" in text, text
+        assert "task never started, motors at 0 V" in text
+        assert bridge.board.card.last_analog == [0.0, 0.0] and bridge.hardware.seq == 0
+    finally:
+        bridge.close()
+        bridge.destroy_node()
+
+
+# -- the profile's t = 0 is the plant's first sample (in-process) ------------------------
+
+def test_a_wall_clock_profile_counts_from_the_plants_first_sample(context, executor):
+    from heli_joystick.reference import ScriptedReference
+
+    ref = ScriptedReference(context=context, parameter_overrides=[
+        Parameter("profile", value=["elevation_rate step 0.5 inf 0.3"]),
+        Parameter("lead", value=0.2)])
+    node = rclpy.create_node("plant", context=context)
+    try:
+        executor.add_node(ref)
+        executor.add_node(node)
+        refs = Collector(node, Reference, io.REFERENCE, io.CONTROL_QOS)
+        pub = node.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, timeout=5)
+        end = time.monotonic() + 0.5
+        spin_until(executor, lambda: time.monotonic() > end, timeout=2)
+        assert refs.messages == []  # before the plant's first sample: no t = 0 yet
+        t0 = node.get_clock().now().nanoseconds - 3_000_000_000  # a plant that began 3 s ago
+        m = Measurement(seq=0)
+        m.header.stamp = io.stamp_from_nanoseconds(t0)
+        pub.publish(m)
+        assert spin_until(executor, lambda: any(r.elevation_rate > 0 for r in refs.messages),
+                          timeout=5)
+        stamps = [io.stamp_to_nanoseconds(r.header.stamp) - t0 for r in refs.messages]
+        step = next(s for s, r in zip(stamps, refs.messages) if r.elevation_rate > 0)
+        assert step == 500_000_000  # the step edge at 0.5 s of the run, exactly
+        assert ref.origin_ns == t0
+    finally:
+        ref.destroy_node()
+        node.destroy_node()
+
+
+# -- real processes on the emulated board -------------------------------------------------
+
+def _heli_up(*args):
+    return subprocess.Popen(["heli", "up", *args], stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                            env=dict(os.environ))
+
+
+def _finish(proc, timeout):
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, _ = proc.communicate()
+        pytest.fail(f"heli up did not end within {timeout} s:\n{out}")
+    return proc.returncode, out
+
+
+def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_sample(
+        tmp_path):
+    """The lab's part on the rig: the bridge in the simulator's place, the scenario's
+    controller and references, recorded from seq 0 with every voltage's measurement in
+    the bag, and the profile's t = 0 at that first sample."""
+    from heli_bag.bagio import read_bag
+
+    from bagtools import unique_seqs
+
+    bag = tmp_path / "bag"
+    code, out = _finish(_heli_up(
+        "part3_lqr_integral", "--plant", "emulated", "--duration", "3", "--record", str(bag),
+        "-p", "bridge.board_watchdog:=1.0",
+        "-p", "reference.profile:=['elevation_rate step 1.0 inf 0.2']"), timeout=120)
+    assert code == 0, out
+    assert "on the emulated board" in out and "bridge waits for" in out, out
+    assert "graph ready after" in out and "t = 0 at the plant's first sample (seq 0" in out, out
+    series, _ = read_bag(bag)
+    ms = series["/heli/measurement"].messages
+    measured = set(unique_seqs(ms))
+    answered = set(unique_seqs(series["/heli/voltages"].messages))
+    assert min(measured) == 0 and len(measured) > 1000, sorted(measured)[:5]
+    assert len(measured) == max(measured) + 1  # every sample of the bridge's
+    assert not sorted(answered - measured)
+    t0 = min(io.stamp_to_nanoseconds(m.header.stamp) for m in ms)
+    refs = series["/heli/reference"].messages
+    step = min(io.stamp_to_nanoseconds(r.header.stamp) for r in refs if r.elevation_rate > 0)
+    assert step - t0 == 1_000_000_000  # the -p profile's step at 1 s of the run
+    # the rig climbed off its stop once the step came
+    late = [m.elevation for m in ms if io.stamp_to_nanoseconds(m.header.stamp) - t0 > 2.5e9]
+    assert max(late) > ms[0].elevation + 0.05
