@@ -197,7 +197,7 @@ def test_a_wall_clock_profile_counts_from_the_plants_first_sample(context, execu
         end = time.monotonic() + 0.5
         spin_until(executor, lambda: time.monotonic() > end, timeout=2)
         assert refs.messages == []  # before the plant's first sample: no t = 0 yet
-        t0 = node.get_clock().now().nanoseconds - 3_000_000_000  # a plant that began 3 s ago
+        t0 = node.get_clock().now().nanoseconds - 100_000_000  # sample 0, 0.1 s on its way
         m = Measurement(seq=0)
         m.header.stamp = io.stamp_from_nanoseconds(t0)
         pub.publish(m)
@@ -206,6 +206,7 @@ def test_a_wall_clock_profile_counts_from_the_plants_first_sample(context, execu
         stamps = [io.stamp_to_nanoseconds(r.header.stamp) - t0 for r in refs.messages]
         step = next(s for s, r in zip(stamps, refs.messages) if r.elevation_rate > 0)
         assert step == 500_000_000  # the step edge at 0.5 s of the run, exactly
+        assert all(s % 10_000_000 == 0 for s in stamps)  # on the 100 Hz grid from t = 0
         assert ref.origin_ns == t0
     finally:
         ref.destroy_node()

@@ -10,7 +10,8 @@ from heli_common.scenario import (  # noqa: F401
     load_scenario,
     node_params,
     read_params_file,
+    run_overrides,
 )
 
 __all__ = ["ScenarioError", "node_params", "read_params_file", "NodeSpec", "Scenario",
-           "find_scenario", "load_scenario", "config_dirs"]
+           "find_scenario", "load_scenario", "config_dirs", "run_overrides"]

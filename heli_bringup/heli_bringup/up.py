@@ -222,6 +222,8 @@ class Bringup:
             wiring = dict(rig.hardware) if rig is not None else {}
             if plant == "emulated":
                 wiring["board_type"] = "emulated"
+            else:  # the rig file may name another board of Quanser's
+                wiring.setdefault("board_type", plant)
             self.extra_params[BRIDGE.name] = {**wiring, **self.extra_params.get(BRIDGE.name, {})}
         if rig is not None:
             for spec in scenario.nodes:
