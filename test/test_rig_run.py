@@ -262,3 +262,18 @@ def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_
     # the rig climbed off its stop once the step came
     late = [m.elevation for m in ms if io.stamp_to_nanoseconds(m.header.stamp) - t0 > 2.5e9]
     assert max(late) > ms[0].elevation + 0.05
+
+
+def test_heli_sim_takes_the_same_overrides_typed_and_refused_as_the_node_would(capsys):
+    from heli_bringup.cli import main
+
+    assert main(["sim", "part3_lqr", "--duration", "0.5", "-p", "sim.v_s0:=7"]) == 1
+    assert "sim.v_s0=7: must be a double" in capsys.readouterr().err
+    assert main(["sim", "part3_lqr", "--duration", "0.5", "-p", "simm.v_s0:=7.0"]) == 2
+    assert "runs the nodes ['sim', 'controller', 'reference']" in capsys.readouterr().err
+    assert main(["sim", "part3_lqr", "--duration", "0.5", "-p", "sim.v_s0:=7.4"]) == 0
+    from heli_offline import graph
+
+    scenario = load_scenario("part3_lqr")
+    g = graph.build(scenario, 0.5, run_overrides(scenario, ["sim.v_s0:=7.4"]))
+    assert g.plant.rig.rig.params.v_s0 == 7.4  # the true rig's hover voltage, as asked
