@@ -277,3 +277,57 @@ def test_heli_sim_takes_the_same_overrides_typed_and_refused_as_the_node_would(c
     scenario = load_scenario("part3_lqr")
     g = graph.build(scenario, 0.5, run_overrides(scenario, ["sim.v_s0:=7.4"]))
     assert g.plant.rig.rig.params.v_s0 == 7.4  # the true rig's hover voltage, as asked
+
+
+# -- take-off and landing -----------------------------------------------------------------
+
+def test_a_landing_ramps_the_elevation_to_the_stop_level_and_still():
+    from heli_bringup.landing import LAND_RATE, LANDED_MARGIN, Landing
+
+    landing = Landing(e_start=-0.1, stop=-0.54, t_start=10.0)
+    assert landing.ramp_s == pytest.approx(0.44 / LAND_RATE)
+    r = landing.reference(11.0)
+    assert (r.pitch, r.travel_rate, r.elevation_rate) == (0.0, 0.0, -LAND_RATE)
+    assert r.elevation == pytest.approx(-0.1 - LAND_RATE)
+    end = landing.reference(10.0 + landing.ramp_s + 1.0)
+    assert end.elevation == -0.54 and end.elevation_rate == 0.0  # on the stop: no more descent
+    assert not landing.landed(-0.4) and landing.landed(-0.54 + LANDED_MARGIN / 2)
+    assert not landing.overdue(10.0 + landing.ramp_s) and landing.overdue(100.0)
+    on_stop = Landing(e_start=-0.54, stop=-0.54, t_start=0.0)
+    assert on_stop.ramp_s == 0.0 and on_stop.landed(-0.54)
+    with pytest.raises(ValueError, match="rate=0"):
+        Landing(0.0, -0.54, 0.0, rate=0)
+
+
+def test_on_the_rig_a_run_ends_by_landing_on_the_stop_then_0_V(tmp_path):
+    """The emulated rig climbs on the script, the duration ends it: the references ramp
+    the elevation down to where it took off, then the bridge goes first (0 V, board
+    closed); the board's record ends on the stop at 0 V."""
+    import json
+
+    from heli_bag.bagio import read_bag
+
+    bag, record = tmp_path / "bag", tmp_path / "board.json"
+    code, out = _finish(_heli_up(
+        "part3_lqr_integral", "--plant", "emulated", "--duration", "3", "--record", str(bag),
+        "-p", "bridge.board_watchdog:=1.0", "-p", f"bridge.emulated.record:={record}",
+        "-p", "reference.profile:=['elevation_rate step 0.0 2.0 0.25']"), timeout=120)
+    assert code == 0, out
+    assert "landing (duration 3 s reached)" in out, out
+    assert "landed after" in out and "motors to 0 V" in out, out
+    series, _ = read_bag(bag)
+    ms = series["/heli/measurement"].messages
+    stop = ms[0].elevation
+    top = max(m.elevation for m in ms)
+    assert top > stop + 0.2  # it flew
+    refs = series["/heli/reference"].messages
+    landing = [r for r in refs if r.elevation_rate < 0]
+    assert landing and all(r.pitch == 0.0 and r.travel_rate == 0.0 for r in landing)
+    t_land = io.stamp_to_nanoseconds(landing[0].header.stamp)
+    after = [m for m in ms if io.stamp_to_nanoseconds(m.header.stamp) >= t_land]
+    # the descent is a ramp, not a drop: no faster than the rig falls at 0 V
+    assert min(m.elevation_rate for m in after) > -0.6
+    assert after[-1].elevation < stop + 0.05
+    board = json.loads(record.read_text())
+    assert board["last_analog"] == [0.0, 0.0] and board["events"][-1] == "close"
+    assert board["state"][2] < stop + 0.05  # the emulated rig rests on its stop

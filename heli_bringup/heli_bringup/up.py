@@ -50,6 +50,13 @@ PLANTS = ("sim", "q8_usb", "emulated")
 #: The scripted reference and the nodes that read its /heli/reference (besides the recorder).
 SCRIPTED_REFERENCE = ("heli_joystick", "reference")
 REFERENCE_READERS = {("heli_control", "controller")}
+#: The nodes that give the controller its references or the motors their voltages by
+#: hand, stopped when the rig lands (the landing's references take over).
+FEEDERS = {SCRIPTED_REFERENCE, ("heli_joystick", "teleop"), ("heli_joystick", "keyboard")}
+#: s between two landing references; the scripted reference's lead on the rig, so the
+#: landing takes over from the script within it.
+LANDING_PERIOD = 0.02
+RIG_REFERENCE_LEAD = 0.1
 RECORDER = NodeSpec("heli_record", "record", "record")
 FOXGLOVE = NodeSpec("heli_foxglove", "bridge", "foxglove")
 #: The nodes of the loop (package, executable): with --rt, SCHED_FIFO and locked memory;
@@ -83,7 +90,7 @@ class UpResult:
 class _Watcher:
     """rclpy node of this process: the graph (who is up) and the sim time."""
 
-    def __init__(self) -> None:
+    def __init__(self, references: bool = False) -> None:
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -99,6 +106,8 @@ class _Watcher:
                                       start_parameter_services=False)
         self.sim_time = 0.0
         self.seq = -1
+        self.elevation: float | None = None
+        self.first_elevation: float | None = None  # of the first sample seen: the stop
         # The simulator's measurement, newest only (depth 1: this node spins slower
         # than the simulator publishes). Its stamp is sim time in lockstep; and the
         # simulator counts this reader among those it waits for, so no sample passes
@@ -111,10 +120,30 @@ class _Watcher:
         self.executor.add_node(self.node)
         self.io = io
         self._matched_client = None
+        # On the rig: the landing's references (made at the start, so that the
+        # controller has matched it by the end).
+        self.reference_pub = None
+        if references:
+            from heli_msgs.msg import Reference
+
+            self.reference_pub = self.node.create_publisher(Reference, io.REFERENCE,
+                                                            io.PUBLISH_QOS)
 
     def _on_measurement(self, msg) -> None:
         self.seq = msg.seq
         self.sim_time = msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
+        self.elevation = msg.elevation
+        if self.first_elevation is None:
+            self.first_elevation = msg.elevation
+
+    def publish_reference(self, r) -> None:
+        """A landing reference (heli_bringup.landing.LandingReference), stamped now."""
+        from heli_msgs.msg import Reference
+
+        msg = Reference(pitch=r.pitch, elevation_rate=r.elevation_rate,
+                        travel_rate=r.travel_rate, elevation=r.elevation)
+        msg.header.stamp = self.node.get_clock().now().to_msg()
+        self.reference_pub.publish(msg)
 
     def spin(self, timeout: float) -> None:
         self.executor.spin_once(timeout_sec=timeout)
@@ -239,6 +268,7 @@ class Bringup:
             raise UpError(f"--cpu for {unknown}: this run starts the processes {started}")
         self.procs: list[processes.NodeProcess] = []
         self._interrupted: int | None = None
+        self._interrupts = 0  # on the rig the first lands it, the second cuts the motors
 
     def say(self, text: str) -> None:
         if self.echo is not None:
@@ -257,6 +287,8 @@ class Bringup:
                 params.setdefault("stop_at", self.duration)
         elif lockstep:
             params.setdefault("use_sim_time", True)
+        if self.on_rig and (spec.package, spec.executable) == SCRIPTED_REFERENCE:
+            params.setdefault("lead", RIG_REFERENCE_LEAD)
         if lockstep and self._scripted():
             # The references are settled before each answer (docs/time.md): the script
             # waits for all its readers, the controllers for the script.
@@ -384,9 +416,10 @@ class Bringup:
 
         def interrupt(signum, _frame):
             self._interrupted = signum
+            self._interrupts += 1
         for s in old:
             signal.signal(s, interrupt)
-        watcher = _Watcher()
+        watcher = _Watcher(references=self.on_rig)
         t0 = time.monotonic()
         result = UpResult(0, "", bag=self.record)
         try:
@@ -504,11 +537,53 @@ class Bringup:
                     elapsed = 0.0 if start is None else time.monotonic() - start
                 bar.to(round(min(elapsed, self.duration), 2))
                 if elapsed >= self.duration:
-                    return UpResult(0, f"duration {self.duration:g} s reached", {},
-                                    watcher.sim_time, time.monotonic() - t0, self.record)
-        name = signal.Signals(self._interrupted).name
-        return UpResult(0, f"stopped by {name}", {}, watcher.sim_time, time.monotonic() - t0,
-                        self.record)
+                    reason = f"duration {self.duration:g} s reached"
+                    if self.on_rig:
+                        reason += "; " + self._land(watcher, reason)
+                    return UpResult(0, reason, {}, watcher.sim_time, time.monotonic() - t0,
+                                    self.record)
+        reason = f"stopped by {signal.Signals(self._interrupted).name}"
+        if self.on_rig:
+            reason += "; " + self._land(watcher, reason)
+        return UpResult(0, reason, {}, watcher.sim_time, time.monotonic() - t0, self.record)
+
+    def _land(self, watcher: _Watcher, why: str) -> str:
+        """On the rig: stop what feeds the controller references, ramp the elevation down
+        to the stop the run took off from (heli_bringup.landing), then leave the motors
+        to the stop order (the bridge first: 0 V). A second Ctrl-C, a descent overdue, or
+        no controller to fly it: the motors are cut at once. Says how it ended."""
+        from heli_bringup.landing import LAND_RATE, Landing
+
+        interrupts = self._interrupts
+        if interrupts > 1:
+            return "motors cut (second signal)"
+        controllers = [s for s in self.scenario.nodes if (s.package, s.executable)
+                       in REFERENCE_READERS]
+        if not controllers or watcher.elevation is None:
+            return "no controller flying it: motors cut"
+        feeders = [p for p in self.procs if p.name in {
+            s.name for s in self.scenario.nodes if (s.package, s.executable) in FEEDERS}]
+        processes.stop(feeders, grace=5.0)
+        start = time.monotonic()
+        landing = Landing(watcher.elevation, watcher.first_elevation, start)
+        self.say(f"landing ({why}): elevation {watcher.elevation:.3f} rad, down at "
+                 f"{LAND_RATE:g} rad/s to the stop at {landing.stop:.3f} rad; "
+                 "Ctrl-C again cuts the motors now")
+        plant = [p for p in self.procs if p.name == self.plant_name]
+        while True:
+            now = time.monotonic()
+            if self._interrupts > interrupts:
+                return "landing cut short by a second signal: motors cut"
+            if any(p.poll() is not None for p in plant):
+                return "the bridge ended during the landing"
+            if landing.landed(watcher.elevation) and now - start >= landing.ramp_s:
+                return (f"landed after {now - start:.1f} s at elevation "
+                        f"{watcher.elevation:.3f} rad: motors to 0 V")
+            if landing.overdue(now):
+                return (f"not on the stop {now - start:.1f} s into the landing (elevation "
+                        f"{watcher.elevation:.3f} rad): motors cut")
+            watcher.publish_reference(landing.reference(now))
+            watcher.spin(LANDING_PERIOD)
 
     def _stop_all(self, watcher: _Watcher) -> dict[str, int]:
         """Stop everything, simulator first, recorder last; the exit codes of those that
