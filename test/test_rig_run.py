@@ -23,7 +23,7 @@ from heli_common.parameter_values import ParamError, parse_override, parse_overr
 from heli_common.runtime import StopFlag
 from heli_common.scenario import ScenarioError, load_scenario, run_overrides
 from heli_msgs.msg import Measurement, Reference, Voltages
-from heli_plant.bridge import Bridge
+from heli_hardware.bridge import Bridge
 
 from graph import Collector, spin_until
 
@@ -151,7 +151,8 @@ def test_the_bridge_starts_its_sample_task_only_once_the_graph_has_matched(conte
         end = time.monotonic() + 0.3
         spin_until(executor, lambda: time.monotonic() > end, timeout=2)
         assert bridge._thread is None and bridge.hardware.seq == 0  # nobody reads: no task
-        ms = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+        # deep enough that a loaded machine loses none of the first samples
+        ms = Collector(node, Measurement, io.MEASUREMENT, io.REFERENCE_QOS)
         end = time.monotonic() + 0.5
         spin_until(executor, lambda: time.monotonic() > end, timeout=2)
         assert ms.messages == [] and bridge._thread is None  # a reader, but nobody answers
@@ -297,6 +298,37 @@ def test_a_landing_ramps_the_elevation_to_the_stop_level_and_still():
     assert on_stop.ramp_s == 0.0 and on_stop.landed(-0.54)
     with pytest.raises(ValueError, match="rate=0"):
         Landing(0.0, -0.54, 0.0, rate=0)
+
+
+def test_take_off_needs_the_rig_at_rest_and_without_zeroing_on_its_stop_and_level():
+    from heli_plant.encoder import Encoders
+    from heli_hardware.hardware import rest_problem
+    from heli_plant.model import load_rig
+
+    enc = Encoders.of_rig(load_rig())
+    stop = enc.elevation.zero
+    assert rest_problem((0, 0, 0), (1, -2, 3), enc, reset_encoders=True) is None  # jitter
+    moving = rest_problem((0, 0, 0), (0, 0, 400), enc, reset_encoders=True)
+    assert moving.startswith("travel moved +0.307 rad in 0.2 s") and "not at rest" in moving
+    up = enc.counts((0.0, stop + 0.3, 0.0))
+    assert rest_problem(up, up, enc, reset_encoders=True) is None  # zeroed here: the stop
+    off = rest_problem(up, up, enc, reset_encoders=False)
+    assert "rad from the stop (-0.540 rad)" in off and "+0.30" in off and "lower stop" in off
+    tilted = enc.counts((0.3, stop, 0.0))
+    assert "pitch +0.30" in rest_problem(tilted, tilted, enc, False)
+    assert rest_problem(enc.counts((0.0, stop, 1.0)), enc.counts((0.0, stop, 1.0)), enc,
+                        False) is None
+
+
+def test_a_bridge_does_not_take_off_with_the_rig_falling_and_says_so(context):
+    from heli_common.runtime import NodeExit
+
+    with pytest.raises(NodeExit) as err:
+        _bridge(context, **{"emulated.initial_state": [0.0, 0.0, -0.2, 0.0, 0.0, 0.0]})
+    assert err.value.status == 1
+    text = err.value.message
+    assert "did not take off: elevation moved -" in text and "not at rest" in text, text
+    assert "at rest on its lower elevation stop" in text and "motors at 0 V, board closed" in text
 
 
 def test_on_the_rig_a_run_ends_by_landing_on_the_stop_then_0_V(tmp_path):

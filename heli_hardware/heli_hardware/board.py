@@ -191,6 +191,11 @@ class HilBoard:
         else:
             self._next = time.monotonic()
 
+    def peek_counts(self) -> tuple[int, int, int]:
+        """The encoder counts now, by an immediate read (before the task starts)."""
+        self.card.read_encoder(self._enc, 3, self._counts)
+        return (self._counts[0], self._counts[1], self._counts[2])
+
     # -- per sample ---------------------------------------------------------------------
 
     def read_counts(self) -> tuple[int, int, int]:

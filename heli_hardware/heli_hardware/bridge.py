@@ -28,13 +28,17 @@ from heli_common.parameters import ParameterError, accepted, positive, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_hardware.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
-from heli_hardware.hardware import HardwareRig, open_board
+from heli_hardware.hardware import REST_LOOK, HardwareRig, open_board, rest_problem
 from heli_hardware.parameters import BOARD_WATCHDOG, declare_bridge_parameters
 from heli_msgs.msg import Measurement, Voltages
 from heli_plant.clocking import GraphCounts, StartGate
 from heli_plant.encoder import Encoders
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
+
+
+class _NotAtRest(RuntimeError):
+    """The rig is not at rest on its lower stop: no take-off."""
 
 
 class Bridge(Node):
@@ -92,6 +96,7 @@ class Bridge(Node):
             except RuntimeError as err:
                 raise NodeExit(1, str(err)) from None
         self.board = board
+        self.rest_check = bool(gp("rest_check"))
         min_readers = int(gp("realtime_min_subscribers"))
         self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
 
@@ -139,11 +144,16 @@ class Bridge(Node):
             self._gate_watch = None
         board = self.board
         try:
+            problem = self._rest_problem() if self.rest_check else None
+            if problem is not None:
+                raise _NotAtRest(f"{problem}; start with the rig at rest on its lower "
+                                 "elevation stop, head level")
             board.start()
         except Exception as err:
             problems = board.shutdown()
-            text = (f"{self.config.board_type} board {self.config.identifier!r} did "
-                    f"not start: {error_text(err)}"
+            what = "did not take off" if isinstance(err, _NotAtRest) else "did not start"
+            text = (f"{self.config.board_type} board {self.config.identifier!r} {what}: "
+                    f"{error_text(err)}"
                     + (f"; while closing: {'; '.join(problems)}" if problems else "")
                     + "; motors at 0 V, board closed")
             if at_init:
@@ -162,6 +172,13 @@ class Bridge(Node):
             + (f", graph ready after {time.monotonic() - self._waiting_since:.2f} s"
                if not at_init else "") + "; 0 V until voltages arrive")
         return True
+
+    def _rest_problem(self) -> str | None:
+        """hardware.rest_problem of two encoder reads REST_LOOK s apart, motors at 0 V."""
+        first = self.board.peek_counts()
+        time.sleep(REST_LOOK)
+        return rest_problem(first, self.board.peek_counts(), self.encoders,
+                            self.config.reset_encoders)
 
     # -- parameters -------------------------------------------------------------------
 

@@ -15,7 +15,7 @@ from dataclasses import dataclass
 from heli_hardware.board import SOFTWARE_CLOCK, BoardConfig, HilBoard, error_text
 from heli_hardware.emulated import EMULATED, open_emulated_board
 from heli_plant.encoder import Encoders
-from heli_plant.model import Rig
+from heli_plant.model import ANGLE_NAMES, Rig
 from heli_plant.rate_filter import FilteredDerivative
 from heli_plant.safety import EncoderFault, MotorGuard
 
@@ -86,6 +86,39 @@ class HardwareRig:
         self._applied = board.last_written
         self.seq = k + 1
         return sample
+
+
+#: s between the two looks at the encoders before take-off; rad an angle may move
+#: meanwhile and still be at rest (a few counts of jitter).
+REST_LOOK = 0.2
+REST_TOLERANCE = 0.01
+#: rad: without reset_encoders, how far the elevation may be from the stop, and the
+#: pitch from level, at take-off.
+STOP_TOLERANCE = 0.05
+LEVEL_TOLERANCE = 0.1
+
+
+def rest_problem(first: Sequence[int], second: Sequence[int], encoders: Encoders,
+                 reset_encoders: bool) -> str | None:
+    """What keeps the rig from taking off, from two encoder reads REST_LOOK s apart: an
+    angle that moved (not at rest); without reset_encoders also an elevation off the
+    stop (the encoders' zero) or a pitch off level. None: at rest on its stop."""
+    a, b = encoders.angles(first), encoders.angles(second)
+    moved = [f"{name} moved {y - x:+.3f} rad in {REST_LOOK:g} s"
+             for name, x, y in zip(ANGLE_NAMES, a, b) if abs(y - x) > REST_TOLERANCE]
+    if moved:
+        return ", ".join(moved) + ": the rig is not at rest"
+    if reset_encoders:
+        return None  # zeroed here: the stop by definition
+    pitch, elevation, _ = b
+    stop = encoders.elevation.zero
+    wrong = []
+    if abs(elevation - stop) > STOP_TOLERANCE:
+        wrong.append(f"elevation {elevation:.3f} rad is {elevation - stop:+.3f} rad from "
+                     f"the stop ({stop:.3f} rad)")
+    if abs(pitch) > LEVEL_TOLERANCE:
+        wrong.append(f"pitch {pitch:+.3f} rad is not level (within {LEVEL_TOLERANCE:g})")
+    return ", ".join(wrong) + ": the rig is not on its lower stop" if wrong else None
 
 
 def open_board(config: BoardConfig, rig: Rig, encoders: Encoders, *,

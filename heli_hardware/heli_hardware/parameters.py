@@ -65,6 +65,10 @@ def declare_bridge_parameters(node, rig: Rig) -> None:
     node.declare_parameter("start_timeout", 20.0, d(
         "Wall-clock seconds to wait for that graph before giving up with an error "
         "naming what did not match", 0.01, 3600.0, read_only=True))
+    node.declare_parameter("rest_check", True, d(
+        "Take off only with the rig at rest (and, without reset_encoders, on its lower "
+        "stop, head level): the encoders are read twice before the sample task starts",
+        read_only=True))
     node.declare_parameter("emulated.initial_state", [0.0] * 6, d(
         "emulated board: initial [p, p_dot, e, e_dot, travel, travel_rate]; all zero: "
         "at rest on the lower elevation stop", read_only=True))
