@@ -363,3 +363,41 @@ def test_on_the_rig_a_run_ends_by_landing_on_the_stop_then_0_V(tmp_path):
     board = json.loads(record.read_text())
     assert board["last_analog"] == [0.0, 0.0] and board["events"][-1] == "close"
     assert board["state"][2] < stop + 0.05  # the emulated rig rests on its stop
+
+
+def test_the_first_ctrl_c_lands_the_rig_and_a_second_cuts_the_motors_at_once(
+        context, executor, tmp_path):
+    import json
+    import threading
+
+    record = tmp_path / "board.json"
+    proc = _heli_up("part3_lqr_integral", "--plant", "emulated", "--duration", "60",
+                    "-p", "bridge.board_watchdog:=1.0", "-p", f"bridge.emulated.record:={record}",
+                    "-p", "reference.profile:=['elevation_rate step 0.0 inf 0.25']")
+    lines: list[str] = []
+    reader = threading.Thread(target=lambda: lines.extend(proc.stdout), daemon=True)
+    reader.start()
+    try:
+        node = rclpy.create_node("watch", context=context)
+        executor.add_node(node)
+        ms = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+        # flying: well above the stop it took off from
+        assert spin_until(executor, lambda: len(ms.messages) > 1 and ms.last.elevation
+                          > ms.messages[0].elevation + 0.25, timeout=90), "".join(lines)
+        proc.send_signal(signal.SIGINT)
+        assert spin_until(executor, lambda: any("landing (stopped by SIGINT)" in ln
+                                                for ln in lines), timeout=30), "".join(lines)
+        high = ms.last.elevation
+        proc.send_signal(signal.SIGINT)
+        code, _ = _finish(proc, timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    reader.join(timeout=5)
+    out = "".join(lines)
+    assert code == 0, out
+    assert "landing cut short by a second signal: motors cut" in out, out
+    board = json.loads(record.read_text())
+    assert board["last_analog"] == [0.0, 0.0] and board["events"][-1] == "close"
+    assert high > ms.messages[0].elevation + 0.2  # cut in the air, not landed first
