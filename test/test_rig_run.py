@@ -401,3 +401,26 @@ def test_the_first_ctrl_c_lands_the_rig_and_a_second_cuts_the_motors_at_once(
     board = json.loads(record.read_text())
     assert board["last_analog"] == [0.0, 0.0] and board["events"][-1] == "close"
     assert high > ms.messages[0].elevation + 0.2  # cut in the air, not landed first
+
+
+def test_another_runs_plant_is_not_this_runs_t0(context, executor):
+    from heli_joystick.reference import ScriptedReference
+
+    ref = ScriptedReference(context=context, parameter_overrides=[
+        Parameter("profile", value=["pitch step 0.0 inf 0.1"]), Parameter("run_id", value=7)])
+    node = rclpy.create_node("plant", context=context)
+    try:
+        executor.add_node(ref)
+        executor.add_node(node)
+        pub = node.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
+        assert spin_until(executor, lambda: pub.get_subscription_count() > 0, timeout=5)
+        now = node.get_clock().now().nanoseconds
+        for run_id, stamp in ((8, now - 5_000_000_000), (7, now)):
+            m = Measurement(seq=0, run_id=run_id)
+            m.header.stamp = io.stamp_from_nanoseconds(stamp)
+            pub.publish(m)
+        assert spin_until(executor, lambda: ref.origin_ns is not None, timeout=5)
+        assert ref.origin_ns == now  # its own run's sample 0, not the other graph's
+    finally:
+        ref.destroy_node()
+        node.destroy_node()

@@ -125,8 +125,8 @@ class ScriptedReference(Node):
                                       self.origin_ns, first_ns)
 
     def _on_first_sample(self, msg: Measurement) -> None:
-        if self.stream is not None:
-            return
+        if self.stream is not None or (self.run_id and msg.run_id != self.run_id):
+            return  # another graph's plant on this ROS domain is not this run's t = 0
         stamp_ns = io.stamp_to_nanoseconds(msg.header.stamp)
         self.origin_ns = stamp_ns
         self._begin()
