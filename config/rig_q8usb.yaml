@@ -8,7 +8,7 @@
 base: helicopter.yaml           # the model's numbers; a relative path is from this file
 rig: {}                         # e.g. {v_s0: 7.2}
 
-# The bridge's parameters (`heli run heli_plant bridge` lists them): the board and how the
+# The bridge's parameters (`heli run heli_hardware bridge` lists them): the board and how the
 # rig is wired to it.
 hardware:
   board_type: q8_usb

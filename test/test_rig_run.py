@@ -22,8 +22,8 @@ from heli_common.command_line import param_text
 from heli_common.parameter_values import ParamError, parse_override, parse_overrides
 from heli_common.runtime import StopFlag
 from heli_common.scenario import ScenarioError, load_scenario, run_overrides
-from heli_msgs.msg import Measurement, Reference, Voltages
 from heli_hardware.bridge import Bridge
+from heli_msgs.msg import Measurement, Reference, Voltages
 
 from graph import Collector, spin_until
 
@@ -301,8 +301,8 @@ def test_a_landing_ramps_the_elevation_to_the_stop_level_and_still():
 
 
 def test_take_off_needs_the_rig_at_rest_and_without_zeroing_on_its_stop_and_level():
-    from heli_plant.encoder import Encoders
     from heli_hardware.hardware import rest_problem
+    from heli_plant.encoder import Encoders
     from heli_plant.model import load_rig
 
     enc = Encoders.of_rig(load_rig())

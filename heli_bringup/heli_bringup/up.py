@@ -224,14 +224,20 @@ class Bringup:
                  plant: str = "sim", rig: RigFile | None = None):
         if plant not in PLANTS:
             raise UpError(f"--plant {plant!r} must be one of {list(PLANTS)}")
-        self.on_rig = plant != "sim"
-        if self.on_rig:
+        if plant != "sim":
             if mode == "lockstep":
                 raise UpError(f"--lockstep with --plant {plant}: the rig runs on the wall "
                               "clock; it flies realtime (leave out --lockstep)")
             mode = "realtime"
             scenario = on_the_rig(scenario)
-        self.plant_name = BRIDGE.name if self.on_rig else SIM
+        # The plant: the bridge where there is one (--plant, or a scenario naming it).
+        bridges = [s.name for s in scenario.nodes
+                   if (s.package, s.executable) == (BRIDGE.package, BRIDGE.executable)]
+        self.on_rig = bool(bridges)
+        self.plant_name = bridges[0] if bridges else SIM
+        if self.on_rig and (mode or scenario.mode) == "lockstep":
+            raise UpError(f"{scenario.path.name}: the bridge runs on the wall clock; a "
+                          "scenario with it flies realtime (mode: realtime, or --realtime)")
         self.scenario = scenario
         self.mode = mode or scenario.mode
         if self.mode not in ("lockstep", "realtime"):
@@ -246,7 +252,7 @@ class Bringup:
         self.echo = echo
         self.extra_params = {n: dict(v) for n, v in (extra_params or {}).items()}
         self.rig = rig
-        if self.on_rig:
+        if plant != "sim":
             # The rig file's wiring under the board the run asks for, under the user's -p.
             wiring = dict(rig.hardware) if rig is not None else {}
             if plant == "emulated":
@@ -481,8 +487,7 @@ class Bringup:
                  f"nodes {[s.name for s in specs]}"
                  + (f", recording to {self.record}" if self.record else "")
                  + (", all in one process" if self.composed else "")
-                 + (f", on the {self.extra_params[BRIDGE.name].get('board_type', 'q8_usb')} "
-                    "board" if self.on_rig else "")
+                 + (f", on the {self._board_type()} board" if self.on_rig else "")
                  + (f", rig file {self.rig.path}" if self.rig is not None else "")
                  + (f", loop at SCHED_FIFO {self.rt_priority}" if self.rt_priority else ""))
         if self.composed:
@@ -546,6 +551,14 @@ class Bringup:
         if self.on_rig:
             reason += "; " + self._land(watcher, reason)
         return UpResult(0, reason, {}, watcher.sim_time, time.monotonic() - t0, self.record)
+
+    def _board_type(self) -> str:
+        """The bridge's board_type: the run's, else the scenario's, else its default."""
+        from heli_bringup.scenario import node_params
+
+        run = self.extra_params.get(self.plant_name, {})
+        return str(run.get("board_type") or node_params(self.scenario.params, self.plant_name)
+                   .get("board_type", "q8_usb"))
 
     def _land(self, watcher: _Watcher, why: str) -> str:
         """On the rig: stop what feeds the controller references, ramp the elevation down
