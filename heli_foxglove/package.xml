@@ -15,6 +15,7 @@
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>python3-foxglove-sdk</exec_depend>
+  <exec_depend>python3-psutil</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -41,7 +41,8 @@ PYTHON_KEYS = {"numpy": "python3-numpy", "control": "python3-control",
                "pyqtgraph": "python3-pyqtgraph", "PySide6": "python3-pyside6",
                "pygame": "python3-pygame", "foxglove": "python3-foxglove-sdk",
                "pandas": "python3-pandas", "pyarrow": "python3-pyarrow", "tqdm": "python3-tqdm",
-               "dask": "python3-dask", "threadpoolctl": "python3-threadpoolctl"}
+               "dask": "python3-dask", "threadpoolctl": "python3-threadpoolctl",
+               "psutil": "python3-psutil"}
 #: Modules that no package.xml can name, and why.
 NOT_DECLARED = {"quanser": "Quanser's HIL SDK: installed by hand on a rig PC (docs/real-rig.md), "
                 "imported only when a real board is opened"}
