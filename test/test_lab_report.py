@@ -266,15 +266,15 @@ def test_a_hover_identifies_the_hover_voltage_and_refuses_the_gains_by_name(tmp_
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert re.search(r"^V_s0\s+7\.\d+\s+\[", out, re.M), out
-    for name, manoeuvre in (("K1", "pitch steps"), ("K2", "elevation-rate steps"),
-                            ("K3", "a pitch held off zero")):
+    for name, manoeuvre in (("K1", "a pitch step"), ("K2", "an elevation-rate step"),
+                            ("K3", "travel motion")):
         assert re.search(rf"^{name}: not excited by this run .*it needs {manoeuvre}", out,
                          re.M), out
     overlay = load_rig(tmp_path / "overlay.yaml")
     assert overlay.params.v_s0 == pytest.approx(7.1, rel=0.02)
     assert overlay.params.J_p is None and overlay.params.J_e is None  # the point masses
     refused = one_line(heli("identify", bag, "--params", "K1", "-o", tmp_path / "k1.yaml"))
-    assert "K1: not excited by this run" in refused and "pitch steps" in refused
+    assert "K1: not excited by this run" in refused and "a pitch step" in refused
     assert not (tmp_path / "k1.yaml").exists()
 
 

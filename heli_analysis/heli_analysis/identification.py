@@ -1,22 +1,26 @@
-"""Rig constants from a recorded run: the nonlinear model fitted to the measured angles
-by output error over the voltages the rig was given (docs/lab-report.md).
+"""Rig constants from a recorded run: the lab's model regressed on the measured angles
+over the voltages the rig was given, each channel on its own (docs/lab-report.md).
 
-The model is the rig's (docs/model.md) written in the constants that it identifies,
-V_s0 and the moments of inertia J_p, J_e, J_lambda (the lab's K1, K2, K3 follow):
+In the constants it identifies, V_s0 and the lab's K1, K2, K3, the model (docs/model.md)
+is, channel by channel,
     p'' = K1 V_d,   e'' = K2 (V_s cos p - V_s0 cos e),   l'' = (K3 / V_s0) V_s cos e sin p
-    K1 = K_f l_p / J_p,  K2 = K_f l_h / J_e,  K3 = L2 / J_lambda,  K_f = -L2 / (l_h V_s0)
-with L2 = g (m_c l_c - 2 m_p l_h) from the rig file. The run is cut into windows of
-`window` s that stay off the stops; in each, the model is integrated (RK4 at the sample
-time, each sample's applied voltages held over the sample before it, as the simulator
-and the rig hold them) from an initial state that is fitted too, and compared with the
-measured angles, each channel divided by its noise level. scipy's least_squares finds
-the constants; their 95 % intervals come from the covariance at the optimum, s^2 (J^T J)^-1
-made honest for residuals that are not white (quantization, and what the model leaves
-out): see _covariance.
+and, integrated twice over a window from its own initial angle and rate, each angle is
+linear in its constants: p(t) = p0 + v0 t + K1 [[V_d]](t), and so on, the double
+integrals [[.]] taken of the applied voltages (held over each sample, as the rig holds
+them) and the measured angles. So each channel is a linear least-squares problem
+(numpy.linalg.lstsq) over the whole run, cut into windows off the stops, the windows'
+initial angles and rates projected out. Its Fisher information is the regressor's
+X^T X / sigma^2: a constant is returned only when that information, and then the
+fit's own residual, bound it within `max_rel_halfwidth` (95 %), and only at a value a
+rig can have; otherwise it is refused by name with the manoeuvre that would excite it.
+The intervals are the larger of s^2 (X^T X)^-1, scaled for a residual that is not
+white (quantization of a slow angle repeats), and the sandwich with the windows as
+clusters, at Student's t of the windows' degrees of freedom.
 
-A constant the run does not excite (its predicted or fitted relative half-width above
-`max_rel_halfwidth`) is not fitted; it keeps the rig file's value and is named, with the
-manoeuvre that would excite it.
+The rig file holds inertias: K1 = K_f l_p / J_p, K2 = K_f l_h / J_e, K3 = L2 / J_lambda,
+K_f = -L2 / (l_h V_s0), L2 = g (m_c l_c - 2 m_p l_h). The overlay writes the inertias
+that give the fitted K's at the overlay's V_s0; an inertia is reported only when every
+constant it is made of was fitted.
 """
 
 from __future__ import annotations
@@ -30,30 +34,35 @@ import numpy as np
 from heli_plant.encoder import Encoders
 from heli_plant.model import Rig
 
-#: What is fitted: the rig file's names.
-FITTED = ("v_s0", "J_p", "J_e", "J_lambda")
-#: What is reported, with the fitted constant behind each.
-REPORTED = {"V_s0": "v_s0", "K1": "J_p", "K2": "J_e", "K3": "J_lambda"}
+#: What is fitted, in the order reported.
+FITTED = ("V_s0", "K1", "K2", "K3")
+#: The rig-file key each fitted constant sets in the overlay.
+RIG_KEY = {"V_s0": "v_s0", "K1": "J_p", "K2": "J_e", "K3": "J_lambda"}
 #: Names accepted by --params, folded to lower case, and the fitted constant they name.
-ALIASES = {"v_s0": "v_s0", "k_f": "v_s0", "k1": "J_p", "j_p": "J_p", "k2": "J_e",
-           "j_e": "J_e", "k3": "J_lambda", "j_lambda": "J_lambda"}
+ALIASES = {"v_s0": "V_s0", "k_f": "V_s0", "k1": "K1", "j_p": "K1", "k2": "K2",
+           "j_e": "K2", "k3": "K3", "j_lambda": "K3"}
+#: Each derived constant and the fitted ones it is made of.
+DERIVED = {"K_f": ("V_s0",), "J_p": ("V_s0", "K1"), "J_e": ("V_s0", "K2"),
+           "J_lambda": ("K3",)}
 UNITS = {"V_s0": "V", "K_f": "N/V", "K1": "rad/(V s^2)", "K2": "rad/(V s^2)",
          "K3": "1/s^2", "J_p": "kg m^2", "J_e": "kg m^2", "J_lambda": "kg m^2"}
 #: What each fitted constant needs from a run, for the refusal.
 MANOEUVRES = {
-    "v_s0": "a stretch of hover off the stops, the elevation held by a controller with "
-            "integral action (part3_lqr_integral holds it from 9 s on)",
-    "J_p": "pitch steps, V_d moving the pitch by a few degrees (part2_pd, or the pitch "
-           "step of part3_lqr_integral)",
-    "J_e": "elevation-rate steps, V_s moving away from the hover voltage "
-           "(part3_lqr_integral's 0.5 rad/s step at 7-9 s)",
-    "J_lambda": "a pitch held off zero for a second or more with the travel free "
-                "(part2_travel_rate, or part3_lqr_integral's pitch step)",
+    "V_s0": "a stretch of flight off the stops, the elevation held by a controller "
+            "(part3_lqr_integral holds it from 9 s on)",
+    "K1": "a pitch step, V_d moving the pitch by a few degrees (part2_pd's 0.1 rad "
+          "steps, or part3_lqr_integral's 0.2 rad step at 16-19 s)",
+    "K2": "an elevation-rate step, V_s moving away from the hover voltage off the stops "
+          "(part3_lqr_integral's 0.5 rad/s step at 7-9 s)",
+    "K3": "travel motion: a pitch held off zero for a second or more with the elevation "
+          "off its stops (part2_travel_rate, or part3_lqr_integral's pitch step)",
 }
-#: Which channel shows each fitted constant (for the refusal's numbers).
-SHOWN_BY = {"v_s0": "elevation", "J_p": "pitch", "J_e": "elevation", "J_lambda": "travel"}
+#: Which channel shows each fitted constant.
+SHOWN_BY = {"V_s0": "elevation", "K1": "pitch", "K2": "elevation", "K3": "travel"}
 CHANNELS = ("pitch", "elevation", "travel")
-Z95 = 1.959963984540054
+#: A fitted constant further than this factor from the rig file's is no rig's: the model
+#: or the rig file does not describe the run (rigs differ by percents, not by twice).
+PLAUSIBLE_FACTOR = 2.0
 
 
 class IdentificationError(ValueError):
@@ -102,275 +111,235 @@ class Estimate:
 
 @dataclass(frozen=True)
 class Identification:
-    """What a run gave: estimates (reported constants and the fitted ones), the
-    constants refused with why, the fit's residuals and extent."""
+    """What a run gave: the estimates of the constants it identifies (fitted and derived),
+    those refused with why, the fit's residuals and extent."""
 
-    estimates: dict[str, Estimate]
-    fitted: dict[str, float]            # rig-file keys identified -> value (the overlay)
-    refused: dict[str, str]             # reported name -> why, and what would excite it
-    residual_rms: dict[str, float]      # rad per channel
-    noise: dict[str, float]             # rad per channel: the weights used
+    estimates: dict[str, Estimate]      # only what the run identifies
+    fitted: dict[str, float]            # rig-file keys -> value (the overlay)
+    refused: dict[str, str]             # fitted name -> why, and what would excite it
+    residual_rms: dict[str, float]      # rad per channel fitted
+    noise: dict[str, float]             # rad per channel: the level the excitation is judged at
     windows: int
-    window: float
+    window: float                       # s, the windows' mean length
     samples: int
     duration: float                     # s of data used
-    iterations: int
     autocorrelation: float              # the residual's largest variance factor (>= 1)
     rig: Rig                            # the rig file's rig with the identified values
 
     def identified(self, name: str) -> bool:
-        """Whether a reported constant (V_s0, K_f, K1-K3, J_*) comes from the fit."""
-        return (REPORTED.get(name) or ("v_s0" if name == "K_f" else name)) in self.fitted
+        """Whether a constant (V_s0, K_f, K1-K3, J_*) comes from the fit."""
+        return name in self.estimates
 
     def as_dict(self) -> dict:
         return {"estimates": {k: e.as_dict() for k, e in self.estimates.items()},
                 "rig_overlay": dict(self.fitted), "refused": dict(self.refused),
                 "residual_rms_rad": dict(self.residual_rms), "noise_rad": dict(self.noise),
                 "windows": self.windows, "window_s": self.window, "samples": self.samples,
-                "duration_s": self.duration, "iterations": self.iterations,
-                "autocorrelation_factor": self.autocorrelation}
-
-
-# -- the model --------------------------------------------------------------------------
-
-def gains(rig: Rig, v_s0, J_p, J_e, J_lambda):
-    """(K1, K2, K3) of the rig's geometry with these constants (arrays broadcast)."""
-    p = rig.params
-    K_f = -rig.L2 / (p.l_h * v_s0)
-    return K_f * p.l_p / J_p, K_f * p.l_h / J_e, rig.L2 / J_lambda
-
-
-def _accelerations(p, e, k2_vs, k2_vs0, k3_vs):
-    """(e'', l'') = (K2 V_s cos p - K2 V_s0 cos e, (K3 / V_s0) V_s cos e sin p)."""
-    ce = np.cos(e)
-    return k2_vs * np.cos(p) - k2_vs0 * ce, k3_vs * ce * np.sin(p)
-
-
-def simulate(rig: Rig, theta: np.ndarray, x0: np.ndarray, v_s: np.ndarray, v_d: np.ndarray,
-             dt: float) -> np.ndarray:
-    """Angles (B, n + 1, 3) of B runs of the nonlinear model, RK4 at dt, from x0 (B, 6),
-    with theta (B, 4) = (v_s0, J_p, J_e, J_lambda) and the voltages (B, n) held over
-    each step: rig.derivatives() in these constants, vectorized over the runs."""
-    v_s0 = theta[:, 0]
-    K1, K2, K3 = gains(rig, v_s0, theta[:, 1], theta[:, 2], theta[:, 3])
-    K3v = K3 / v_s0
-    K2v = K2 * v_s0
-    p, pd, e, ed, lam, ld = (x0[:, i].copy() for i in range(6))
-    n = v_s.shape[1]
-    out = np.empty((x0.shape[0], n + 1, 3))
-    out[:, 0, 0], out[:, 0, 1], out[:, 0, 2] = p, e, lam
-    h, h2, h6 = dt, 0.5 * dt, dt / 6.0
-    for k in range(n):
-        vs, a_p = v_s[:, k], K1 * v_d[:, k]
-        kvs, kv3 = K2 * vs, K3v * vs
-        # k1..k4 of RK4; pitch's acceleration is constant over the step.
-        ae1, al1 = _accelerations(p, e, kvs, K2v, kv3)
-        p2, e2 = p + h2 * pd, e + h2 * ed
-        pd2, ed2, ld2 = pd + h2 * a_p, ed + h2 * ae1, ld + h2 * al1
-        ae2, al2 = _accelerations(p2, e2, kvs, K2v, kv3)
-        p3, e3 = p + h2 * pd2, e + h2 * ed2
-        ed3, ld3 = ed + h2 * ae2, ld + h2 * al2
-        ae3, al3 = _accelerations(p3, e3, kvs, K2v, kv3)
-        p4, e4 = p + h * pd2, e + h * ed3
-        pd4, ed4, ld4 = pd + h * a_p, ed + h * ae3, ld + h * al3
-        ae4, al4 = _accelerations(p4, e4, kvs, K2v, kv3)
-        p = p + h6 * (pd + 4 * pd2 + pd4)
-        e = e + h6 * (ed + 2 * ed2 + 2 * ed3 + ed4)
-        lam = lam + h6 * (ld + 2 * ld2 + 2 * ld3 + ld4)
-        pd = pd + h * a_p
-        ed = ed + h6 * (ae1 + 2 * ae2 + 2 * ae3 + ae4)
-        ld = ld + h6 * (al1 + 2 * al2 + 2 * al3 + al4)
-        out[:, k + 1, 0], out[:, k + 1, 1], out[:, k + 1, 2] = p, e, lam
-    return out
+                "duration_s": self.duration, "autocorrelation_factor": self.autocorrelation}
 
 
 # -- the data ---------------------------------------------------------------------------
 
-def windows(data: Data, rig: Rig, window: float, margin_deg: float = 1.0) -> list[int]:
-    """Start indices of the windows of n = round(window / dt) steps that have no gap
-    in seq and keep pitch and elevation more than margin_deg from their stops."""
+def windows(data: Data, rig: Rig, window: float, margin_deg: float = 1.0
+            ) -> list[tuple[int, int]]:
+    """(start, steps) of the windows covering every stretch of the run that has no gap
+    in seq and keeps pitch and elevation more than margin_deg from their stops: each
+    stretch of at least round(window / dt) steps cut into as many equal windows of at
+    least that length as it holds, so that no sample off the stops is left out."""
     dt = rig.params.sample_time
     n = max(2, int(round(window / dt)))
     margin = math.radians(margin_deg)
     (p_lo, p_hi), (e_lo, e_hi) = rig.params.pitch_limits, rig.params.elevation_limits
     p, e = data.angles[:, 0], data.angles[:, 1]
     ok = (p > p_lo + margin) & (p < p_hi - margin) & (e > e_lo + margin) & (e < e_hi - margin)
-    step_ok = np.diff(data.seq) == 1
-    starts = []
-    k = 0
-    N = data.t.size
-    while k + n < N:
-        span = slice(k, k + n + 1)
-        if ok[span].all() and step_ok[k:k + n].all():
-            starts.append(k)
-            k += n
-        else:
-            bad = np.flatnonzero(~ok[span])
-            gap = np.flatnonzero(~step_ok[k:k + n])
-            k += 1 + int(max(bad.max() if bad.size else 0, gap.max() if gap.size else 0))
-    return starts
+    ok &= np.isfinite(data.angles).all(axis=1) & np.isfinite(data.v_s) & np.isfinite(data.v_d)
+    # Sample k and k + 1 joined: both usable and consecutive in seq.
+    joined = ok[:-1] & ok[1:] & (np.diff(data.seq) == 1)
+    edges = np.diff(np.concatenate([[0], joined.astype(np.int8), [0]]))
+    out = []
+    for first, end in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)):
+        steps = int(end - first)
+        count = steps // n
+        if not count:
+            continue
+        bounds = np.linspace(first, end, count + 1).round().astype(int)
+        out += [(int(a), int(b - a)) for a, b in zip(bounds[:-1], bounds[1:])]
+    return out
 
 
-def _initial_states(data: Data, starts: Sequence[int], dt: float) -> np.ndarray:
-    """A first guess of each window's state: the angles, and rates from a line
-    through the first 10 samples."""
-    x0 = np.zeros((len(starts), 6))
-    m = 10
-    tt = np.arange(m) * dt
-    for w, k in enumerate(starts):
-        for c in range(3):
-            y = data.angles[k:k + m, c]
-            slope, icept = np.polyfit(tt, y, 1)
-            x0[w, 2 * c], x0[w, 2 * c + 1] = icept, slope
-    return x0
+def double_integral(a_start: np.ndarray, a_end: np.ndarray, dt: float) -> np.ndarray:
+    """[[a]] at the n + 1 samples of a window from rest at 0: the position of an
+    acceleration linear over each of its n steps, from a_start[k] to a_end[k] (a
+    voltage held over the step, an angle's function between its samples)."""
+    dv = 0.5 * dt * (a_start + a_end)
+    v = np.concatenate([[0.0], np.cumsum(dv)])
+    dx = v[:-1] * dt + dt * dt * (a_start / 3.0 + a_end / 6.0)
+    return np.concatenate([[0.0], np.cumsum(dx)])
 
-
-# -- the fit ----------------------------------------------------------------------------
 
 @dataclass
-class _Problem:
-    rig: Rig
-    data: Data
-    starts: list[int]
-    n: int
-    dt: float
-    prior: np.ndarray            # (4,) v_s0, J_p, J_e, J_lambda of the rig file
-    free: list[int]              # indices into FITTED
-    sigma: np.ndarray            # (3,) noise level per channel, rad
-    on_evaluation: Callable[[], None] | None = None
+class _Channel:
+    """One channel's regression over the windows: the measured angle y and the
+    regressors X (columns), both with each window's initial angle and rate projected
+    out, and the window each row belongs to."""
 
-    def __post_init__(self) -> None:
-        idx = np.asarray(self.starts)[:, None] + np.arange(self.n + 1)[None, :]
-        self.y = self.data.angles[idx]                       # (W, n + 1, 3)
-        self.v_s = self.data.v_s[idx[:, 1:]]                 # (W, n): over step k -> k+1
-        self.v_d = self.data.v_d[idx[:, 1:]]
-        self.W = len(self.starts)
+    name: str
+    y: np.ndarray
+    X: np.ndarray
+    cluster: np.ndarray
+    sigma: float                 # the quantization's q / sqrt(12), or the noise given
 
-    @property
-    def size(self) -> int:
-        return len(self.free) + 6 * self.W
-
-    def unpack(self, z: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        theta = self.prior.copy()
-        theta[self.free] = self.prior[self.free] * z[:len(self.free)]
-        return theta, z[len(self.free):].reshape(self.W, 6)
-
-    def _simulate(self, thetas: np.ndarray, x0s: np.ndarray, repeat: int) -> np.ndarray:
-        v_s = np.tile(self.v_s, (repeat, 1))
-        v_d = np.tile(self.v_d, (repeat, 1))
-        return simulate(self.rig, thetas, x0s, v_s, v_d, self.dt)
-
-    def residuals(self, z: np.ndarray) -> np.ndarray:
-        theta, x0 = self.unpack(z)
-        sim = self._simulate(np.tile(theta, (self.W, 1)), x0, 1)
-        return ((self.y - sim) / self.sigma).ravel()
-
-    def jacobian(self, z: np.ndarray):
-        """Central differences, all columns in one batched simulation: a global
-        constant moves every window, an initial-state entry moves only its own."""
-        from scipy import sparse
-
-        if self.on_evaluation is not None:
-            self.on_evaluation()
-        theta, x0 = self.unpack(z)
-        nf, W = len(self.free), self.W
-        steps = [1e-6] * nf + [1e-7] * 6
-        thetas, x0s = [], []
-        for j in range(nf + 6):
-            for sign in (1.0, -1.0):
-                th = np.tile(theta, (W, 1))
-                x = x0.copy()
-                if j < nf:
-                    g = self.free[j]
-                    th[:, g] = self.prior[g] * (z[j] + sign * steps[j])
-                else:
-                    x[:, j - nf] += sign * steps[j]
-                thetas.append(th)
-                x0s.append(x)
-        sim = self._simulate(np.vstack(thetas), np.vstack(x0s), 2 * (nf + 6))
-        sim = sim.reshape(nf + 6, 2, W, self.n + 1, 3)
-        d = -(sim[:, 0] - sim[:, 1]) / (2 * np.asarray(steps))[:, None, None, None]
-        d = d / self.sigma                                   # (nf + 6, W, n + 1, 3)
-        rows_per_window = (self.n + 1) * 3
-        blocks = []
-        if nf:
-            blocks.append(sparse.csr_matrix(d[:nf].reshape(nf, -1).T))
-        # Initial states: window w's rows, its own six columns.
-        local = d[nf:].transpose(1, 2, 3, 0).reshape(W, rows_per_window, 6)
-        blocks.append(sparse.block_diag(list(local), format="csr"))
-        return sparse.hstack(blocks, format="csr")
+    def solve(self, columns: Sequence[int]) -> np.ndarray:
+        theta, *_ = np.linalg.lstsq(self.X[:, columns], self.y, rcond=None)
+        return theta
 
 
-def _autocorrelation_factor(r: np.ndarray, max_lag: int) -> float:
-    """1 + 2 sum of the residuals' autocorrelation up to max_lag, over windows (W, n)
-    (the variance of a mean of correlated samples over that of white ones), >= 1."""
-    r = r - r.mean(axis=1, keepdims=True)
+class _Windows:
+    """The run's windows and the regressors of each channel over them: pitch [[V_d]];
+    elevation [[V_s cos p]], [[cos e]]; travel [[V_s cos e sin p]], each window's
+    initial angle and rate projected out (an orthonormal basis of 1, t per window)."""
+
+    def __init__(self, data: Data, spans: Sequence[tuple[int, int]], dt: float,
+                 sigma: np.ndarray):
+        self.data, self.spans, self.dt, self.sigma = data, list(spans), dt, sigma
+        self.bases = []
+        for _, n in self.spans:
+            tt = np.arange(n + 1) * dt
+            self.bases.append(np.linalg.qr(np.column_stack([np.ones(n + 1), tt]))[0])
+        self.cluster = np.concatenate([np.full(n + 1, w) for w, (_, n) in
+                                       enumerate(self.spans)])
+
+    def _channel(self, name: str, columns) -> _Channel:
+        """columns(w, k, n): the window's regressors, (n + 1, m)."""
+        c = CHANNELS.index(name)
+        parts = []
+        for w, (k, n) in enumerate(self.spans):
+            M = np.column_stack([self.data.angles[k:k + n + 1, c], columns(w, k, n)])
+            Q = self.bases[w]
+            parts.append(M - Q @ (Q.T @ M))
+        M = np.vstack(parts)
+        return _Channel(name, M[:, 0], M[:, 1:], self.cluster, float(self.sigma[c]))
+
+    def pitch(self) -> _Channel:
+        def columns(w, k, n):
+            v_d = self.data.v_d[k + 1:k + n + 1]          # held over step k -> k + 1
+            return double_integral(v_d, v_d, self.dt)[:, None]
+        return self._channel("pitch", columns)
+
+    def pitch_path(self, K1: float) -> list[np.ndarray]:
+        """Each window's pitch as the pitch model fitted with K1 tells it: the measured
+        angle averaged through p'' = K1 V_d, finer than one count (a held pitch reads
+        one count for seconds: up to q / 2 off, which [[sin p]] would carry whole)."""
+        out = []
+        for w, (k, n) in enumerate(self.spans):
+            v_d = self.data.v_d[k + 1:k + n + 1]
+            R = K1 * double_integral(v_d, v_d, self.dt)
+            Q = self.bases[w]
+            rest = self.data.angles[k:k + n + 1, 0] - R
+            out.append(Q @ (Q.T @ rest) + R)
+        return out
+
+    def columns(self, name: str, pitch: list[np.ndarray], w: int, dp: float = 0.0,
+                de: float = 0.0) -> np.ndarray:
+        """Window w's regressors of the elevation or the travel, (n + 1, m), with the
+        pitch path and the elevation moved by dp, de (rad)."""
+        k, n = self.spans[w]
+        v_s = self.data.v_s[k + 1:k + n + 1]               # held over step k -> k + 1
+        p, e = pitch[w] + dp, self.data.angles[k:k + n + 1, 1] + de
+        if name == "elevation":
+            cp, ce = np.cos(p), np.cos(e)
+            return np.column_stack([double_integral(v_s * cp[:-1], v_s * cp[1:], self.dt),
+                                    double_integral(ce[:-1], ce[1:], self.dt)])
+        a = np.cos(e) * np.sin(p)
+        return double_integral(v_s * a[:-1], v_s * a[1:], self.dt)[:, None]
+
+    def channel(self, name: str, pitch: list[np.ndarray]) -> _Channel:
+        return self._channel(name, lambda w, k, n: self.columns(name, pitch, w))
+
+    def held_shifts(self, name: str, pitch: list[np.ndarray], coef: np.ndarray,
+                    quanta: np.ndarray) -> list[np.ndarray]:
+        """The change of the channel's prediction (rows of all windows) when one window's
+        pitch or elevation is off by its quantum's q / sqrt(12) throughout: a held angle
+        reads one count for seconds, so its error does not average out within a window
+        (it does over windows). coef: the prediction's weights of the columns."""
+        out = []
+        rows = np.cumsum([0] + [n + 1 for _, n in self.spans])
+        for w in range(len(self.spans)):
+            base = self.columns(name, pitch, w)
+            Q = self.bases[w]
+            for axis, q in ((0, quanta[0]), (1, quanta[1])):
+                moved = self.columns(name, pitch, w, dp=q if axis == 0 else 0.0,
+                                     de=q if axis == 1 else 0.0)
+                d = moved - base
+                d = (d - Q @ (Q.T @ d)) @ coef
+                full = np.zeros(rows[-1])
+                full[rows[w]:rows[w + 1]] = d
+                out.append(full)
+        return out
+
+
+# -- the statistics ---------------------------------------------------------------------
+
+def _autocorrelation_factor(r: np.ndarray, cluster: np.ndarray, max_lag: int) -> float:
+    """1 + 2 sum of the residual's autocorrelation within windows up to max_lag, until
+    it first falls to zero or below: the variance of a mean of correlated samples over
+    that of as many white ones, >= 1."""
     var = float(np.mean(r * r))
     if var == 0.0:
         return 1.0
+    same = cluster[1:] == cluster[:-1]
     total = 0.0
     for lag in range(1, max_lag + 1):
-        rho = float(np.mean(r[:, lag:] * r[:, :-lag])) / var
+        if lag > 1:
+            same = same[1:] & (cluster[lag:] == cluster[:-lag])
+        if not same.any():
+            break
+        rho = float(np.mean((r[lag:] * r[:-lag])[same])) / var
         if rho <= 0.0:
             break
         total += rho
     return max(1.0, 1.0 + 2.0 * total)
 
 
-def _covariance(problem: _Problem, z: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, float]:
-    """Covariance of the free constants (relative to the rig file's), the larger of two
-    estimates for each: s^2 (J^T D J)^-1, D dividing each channel's rows by its residual's
-    autocorrelation factor (a correlated residual carries less than as many white
-    samples); and the sandwich A^-1 B A^-1 with the windows as clusters (B from each
-    window's score J_w^T r_w), whatever the correlation within a window. Returns it and
-    the largest autocorrelation factor."""
-    J = problem.jacobian(z).tocsr()
-    per_channel = r.reshape(problem.W, problem.n + 1, 3)
-    factors = np.array([_autocorrelation_factor(per_channel[:, :, c], max_lag=problem.n // 2)
-                        for c in range(3)])
-    weights = np.tile(1.0 / factors, r.size // 3)
-    JtDJ = (J.T @ J.multiply(weights[:, None]).tocsr()).toarray()
-    dof = max(1, r.size - problem.size)
-    white = np.linalg.pinv(JtDJ) * (float(r @ r) / dof)
-    A_inv = np.linalg.pinv((J.T @ J).toarray())
-    rows = (problem.n + 1) * 3
-    scores = np.vstack([J[w * rows:(w + 1) * rows].T @ r[w * rows:(w + 1) * rows]
-                        for w in range(problem.W)])
-    B = scores.T @ scores * problem.W / max(1, problem.W - 1)
-    cluster = A_inv @ B @ A_inv
-    nf = len(problem.free)
-    white, cluster = white[:nf, :nf], cluster[:nf, :nf]
-    scale = np.sqrt(np.maximum(1.0, np.diag(cluster) / np.maximum(np.diag(white), 1e-300)))
-    return white * np.outer(scale, scale), float(factors.max())
+def _covariance(J: np.ndarray, r: np.ndarray, cluster: np.ndarray, windows: int,
+                max_lag: int) -> tuple[np.ndarray, float]:
+    """Covariance of the constants of a linear(ized) fit with Jacobian J, residual r: on
+    the diagonal the larger of the white estimate s^2 (J^T J)^-1 times the residual's
+    autocorrelation factor and the cluster sandwich A^-1 B A^-1 (B from each window's
+    score J_w^T r_w), whatever the correlation within a window. Returns it and the
+    factor."""
+    A = J.T @ J
+    A_inv = np.linalg.inv(A)
+    dof = max(1, r.size - J.shape[1] - 2 * windows)
+    factor = _autocorrelation_factor(r, cluster, max_lag)
+    white = A_inv * (float(r @ r) / dof) * factor
+    scores = np.zeros((windows, J.shape[1]))
+    np.add.at(scores, cluster, J * r[:, None])
+    sandwich = A_inv @ (scores.T @ scores) @ A_inv * windows / max(1, windows - 1)
+    scale = np.sqrt(np.maximum(1.0, np.diag(sandwich) / np.diag(white)))
+    return white * np.outer(scale, scale), factor
 
 
-def predicted_halfwidths(problem: _Problem, z: np.ndarray) -> np.ndarray:
-    """Relative 95 % half-width each free constant would get if the residual were the
-    noise alone (the Cramer-Rao bound at z)."""
-    J = problem.jacobian(z)
-    cov = np.linalg.pinv((J.T @ J).toarray())
-    nf = len(problem.free)
-    return Z95 * np.sqrt(np.clip(np.diag(cov)[:nf], 0.0, None))
+def _t95(windows: int) -> float:
+    """Two-sided 95 % quantile of Student's t with the windows' degrees of freedom (the
+    cluster estimate knows no more than its windows)."""
+    from scipy.stats import t
+
+    return float(t.ppf(0.975, max(1, windows - 1)))
 
 
-def fit(problem: _Problem, z0: np.ndarray, max_nfev: int = 50):
-    from scipy.optimize import least_squares
-
-    return least_squares(problem.residuals, z0, jac=problem.jacobian, method="trf",
-                         x_scale="jac", tr_solver="lsmr", max_nfev=max_nfev,
-                         xtol=1e-10, ftol=1e-10, gtol=1e-10)
-
+# -- the fit ----------------------------------------------------------------------------
 
 def identify(data: Data, rig: Rig, wanted: Sequence[str] | None = None, *,
-             window: float = 2.0, max_rel_halfwidth: float = 0.02,
+             window: float = 2.0, max_rel_halfwidth: float = 0.01,
              noise: Sequence[float] | None = None,
              on_evaluation: Callable[[], None] | None = None) -> Identification:
-    """Fit the constants `wanted` (rig-file names of FITTED; None: every one the run
-    excites) to the run. With `wanted` given, a constant the run does not excite raises
-    IdentificationError naming it and the manoeuvre that would; with None, it is left
-    at the rig file's value and listed in `refused`. `noise` (rad per channel) weighs
-    the channels; default: the residual's own level after a first fit, at least the
-    quantization's q / sqrt(12)."""
+    """Fit the constants `wanted` (FITTED names or their ALIASES; None: every one the
+    run excites) to the run. With `wanted` given, a constant the run does not excite
+    raises IdentificationError naming it and the manoeuvre that would; with None, it
+    keeps the rig file's value and is listed in `refused`. `noise` (rad per channel)
+    is the measurement's noise level the excitation is judged at; default the encoders'
+    quantization q / sqrt(12) (what a noiseless rig shows)."""
     p = rig.params
     dt = p.sample_time
     asked = list(FITTED) if wanted is None else [ALIASES.get(w.lower(), w) for w in wanted]
@@ -379,133 +348,256 @@ def identify(data: Data, rig: Rig, wanted: Sequence[str] | None = None, *,
         raise IdentificationError(
             f"unknown constant(s) {unknown}; known: V_s0 (or K_f), K1 (J_p), K2 (J_e), "
             "K3 (J_lambda)")
+    if not (math.isfinite(max_rel_halfwidth) and max_rel_halfwidth > 0):
+        raise IdentificationError(f"max_rel_halfwidth={max_rel_halfwidth!r} must be > 0 "
+                                  "(e.g. 0.01 for +-1 % at 95 %)")
     if data.t.size > 1:
         steps = np.diff(data.t)
         if abs(float(np.median(steps)) - dt) > 1e-3 * dt:
             raise IdentificationError(
                 f"the run's sample time {float(np.median(steps)):.6g} s is not the rig "
                 f"file's sample_time {dt:g} s; pass the rig file the run was made with")
-    starts = windows(data, rig, window)
-    n = max(2, int(round(window / dt)))
-    if not starts:
+    spans = windows(data, rig, window)
+    if not spans:
         raise IdentificationError(
             f"no {window:g} s stretch of the run stays off the stops (pitch and elevation "
             "more than 1 deg inside them, no gap in seq): fly the rig off its stops, e.g. "
             "heli up part3_lqr_integral")
     floor = np.sqrt(Encoders.of_rig(rig).quantization_variance())
     sigma = floor if noise is None else np.maximum(np.asarray(noise, float), floor)
-    prior = np.array([p.v_s0, rig.J_p, rig.J_e, rig.J_lambda])
-    free = [FITTED.index(name) for name in FITTED if name in asked]
-    problem = _Problem(rig, data, starts, n, dt, prior, free, sigma, on_evaluation)
-    x0 = _initial_states(data, starts, dt)
-
-    # Initial states first, the constants held at the rig file's: a good start, and the
-    # point where the Cramer-Rao bound tells what the run excites.
-    start_problem = _Problem(rig, data, starts, n, dt, prior, [], sigma, on_evaluation)
-    z_x = fit(start_problem, x0.ravel(), max_nfev=20).x
-    refused: dict[str, str] = {}
-    for _ in range(len(FITTED)):
-        if not problem.free:
-            break
-        z = np.concatenate([np.ones(len(problem.free)), z_x])
-        widths = predicted_halfwidths(problem, z)
-        weak = [FITTED[g] for g, w in zip(problem.free, widths) if not w < max_rel_halfwidth]
-        if not weak:
-            break
-        worst = max(weak, key=lambda name: widths[problem.free.index(FITTED.index(name))])
-        w = widths[problem.free.index(FITTED.index(worst))]
-        refused[worst] = _refusal(worst, w, problem)
-        problem.free.remove(FITTED.index(worst))
-
-    iterations = 0
-    autocorrelation = 1.0
-    while True:
-        nf = len(problem.free)
-        z = np.concatenate([np.ones(nf), z_x])
-        result = fit(problem, z)
-        iterations += int(result.njev or 0)
-        r = result.fun
-        if noise is None:
-            # Weigh each channel by its own residual level (at least the quantization):
-            # refit once with those weights.
-            res = r.reshape(-1, 3) * problem.sigma
-            level = np.maximum(np.sqrt(np.mean(res**2, axis=0)), floor)
-            if np.any(np.abs(level / problem.sigma - 1) > 0.2):
-                problem.sigma = level
-                result = fit(problem, result.x)
-                iterations += int(result.njev or 0)
-                r = result.fun
-        if not nf:
-            break
-        cov, autocorrelation = _covariance(problem, result.x, r)
-        half = Z95 * np.sqrt(np.clip(np.diag(cov), 0.0, None))
-        weak = [(h, g) for h, g in zip(half, problem.free) if not h < max_rel_halfwidth]
-        if not weak:
-            break
-        h, g = max(weak)
-        refused[FITTED[g]] = _refusal(FITTED[g], h, problem, fitted=True)
-        problem.free.remove(g)
-        z_x = result.x[nf:]
-
+    fit = _Fit(rig, _Windows(data, spans, dt, sigma), max_rel_halfwidth,
+               max_lag=max(1, int(round(window / dt)) // 2))
+    for name in FITTED:
+        if name in asked:
+            fit.run(name)
+            if on_evaluation is not None:
+                on_evaluation()
     if wanted is not None:
-        missing = [name for name in asked if name in refused]
+        missing = [name for name in asked if name in fit.refused]
         if missing:
-            raise IdentificationError("; ".join(f"{_reported(m)}: {refused[m]}" for m in missing))
-    theta, _ = problem.unpack(result.x)
-    nf = len(problem.free)
-    cov_rel = cov if nf else np.zeros((0, 0))
-    estimates = _estimates(rig, prior, theta, problem.free, cov_rel)
-    fitted = {FITTED[g]: float(theta[g]) for g in problem.free}
-    res = result.fun.reshape(-1, 3) * problem.sigma
-    residual_rms = {c: float(np.sqrt(np.mean(res[:, i] ** 2))) for i, c in enumerate(CHANNELS)}
+            raise IdentificationError("; ".join(f"{m}: {fit.refused[m]}" for m in missing))
+    # What was asked, and V_s0 where K3 was (the travel's gain is K3 / V_s0).
+    keep = set(asked) | ({"V_s0"} if "K3" in asked else set())
+    estimates = fit.estimates(keep)
+    fitted = _overlay(rig, {k: e.value for k, e in estimates.items() if k in FITTED})
+    samples = sum(n + 1 for _, n in spans)
     return Identification(
         estimates=estimates, fitted=fitted,
-        refused={_reported(k): v for k, v in refused.items() if k in asked},
-        residual_rms=residual_rms, noise=dict(zip(CHANNELS, map(float, problem.sigma))),
-        windows=len(starts), window=n * dt, samples=len(starts) * (n + 1),
-        duration=len(starts) * n * dt, iterations=iterations,
-        autocorrelation=float(autocorrelation), rig=rig.with_params(**fitted))
+        refused={k: v for k, v in fit.refused.items() if k in asked},
+        residual_rms=fit.residual_rms, noise=dict(zip(CHANNELS, map(float, sigma))),
+        windows=len(spans), window=sum(n for _, n in spans) * dt / len(spans),
+        samples=samples, duration=sum(n for _, n in spans) * dt,
+        autocorrelation=max(fit.factors.values(), default=1.0),
+        rig=rig.with_params(**fitted))
 
 
-def _reported(fitted_name: str) -> str:
-    return next(k for k, v in REPORTED.items() if v == fitted_name)
+class _Fit:
+    """The channels' regressions, one fitted constant at a time, and what each refused."""
+
+    def __init__(self, rig: Rig, windows: _Windows, max_rel_halfwidth: float,
+                 max_lag: int):
+        self.rig = rig
+        self.windows = windows
+        self.channels: dict[str, _Channel] = {}
+        self.W = len(windows.spans)
+        self.limit = max_rel_halfwidth
+        self.max_lag = max_lag
+        self.prior = {"V_s0": rig.params.v_s0, "K1": rig.K1, "K2": rig.K2, "K3": rig.K3}
+        self.value: dict[str, float] = {}
+        self.cov: dict[tuple[str, ...], np.ndarray] = {}
+        self.refused: dict[str, str] = {}
+        self.residual_rms: dict[str, float] = {}
+        self.factors: dict[str, float] = {}
+        self.t95 = _t95(self.W)
+        self.quanta = np.sqrt(Encoders.of_rig(rig).quantization_variance())[:2]
+
+    def run(self, name: str) -> None:
+        """Fit the channel that shows `name`, and those it needs before it: the pitch
+        (its path enters the others), the elevation (V_s0 enters the travel)."""
+        if "pitch" not in self.channels:
+            self.channels["pitch"] = self.windows.pitch()
+            self._pitch()
+            self.path = self.windows.pitch_path(self.value.get("K1", self.prior["K1"]))
+        if name in ("V_s0", "K2", "K3") and "elevation" not in self.channels:
+            self.channels["elevation"] = self.windows.channel("elevation", self.path)
+            self._elevation()
+        if name == "K3" and "travel" not in self.channels:
+            self.channels["travel"] = self.windows.channel("travel", self.path)
+            self._travel()
+
+    # Each channel: the Jacobian of the angle in the constants at the prior (the
+    # Cramer-Rao bound at the noise level: is it excited at all?), then the fit and its
+    # honest covariance, then whether the value is a rig's.
+
+    def _pitch(self) -> None:
+        ch = self.channels["pitch"]
+        X = ch.X[:, [0]]
+        if self._weak(["K1"], X, ch):
+            return
+        (K1,) = ch.solve([0])
+        self._accept(["K1"], [K1], X, ch.y - X[:, 0] * K1, ch)
+
+    def _elevation(self) -> None:
+        # e = K2 [[V_s cos p]] - K2 V_s0 [[cos e]]: linear in (a, b) = (K2, -K2 V_s0);
+        # a constant the run does not excite is held at the rig file's, the other fitted.
+        ch = self.channels["elevation"]
+        G, H = ch.X[:, 0], ch.X[:, 1]
+        K2, V = self.prior["K2"], self.prior["V_s0"]
+        J = np.column_stack([G - V * H, -K2 * H])          # d e / d (K2, V_s0)
+        weak = self._weak(["K2", "V_s0"], J, ch)
+        if not weak:
+            a, b = ch.solve([0, 1])
+            K2, V = a, (-b / a if a else math.nan)
+            J = np.column_stack([G - V * H, -K2 * H])
+            self._accept(["K2", "V_s0"], [K2, V], J, ch.y - K2 * (G - V * H), ch,
+                         [K2, -K2 * V])
+        elif "K2" in weak:
+            self.refused.pop("V_s0", None)
+            if not self._weak(["V_s0"], J[:, [1]], ch):
+                (V,) = np.linalg.lstsq(-K2 * H[:, None], ch.y - K2 * G, rcond=None)[0]
+                self._accept(["V_s0"], [V], -K2 * H[:, None], ch.y - K2 * (G - V * H), ch,
+                             [K2, -K2 * V])
+        elif not self._weak(["K2"], J[:, [0]], ch):
+            (K2,) = np.linalg.lstsq(J[:, [0]], ch.y, rcond=None)[0]
+            self._accept(["K2"], [K2], J[:, [0]], ch.y - K2 * (G - V * H), ch,
+                         [K2, -K2 * V])
+
+    def _travel(self) -> None:
+        # l = (K3 / V_s0) [[V_s cos e sin p]]: K3 needs V_s0.
+        ch = self.channels["travel"]
+        if "V_s0" not in self.value:
+            self.refused["K3"] = ("not identified: it needs V_s0 from the same run, which "
+                                  f"this run does not give ({self.refused.get('V_s0')})")
+            return
+        X = ch.X[:, [0]] / self.value["V_s0"]
+        if self._weak(["K3"], X, ch):
+            return
+        (K3,) = np.linalg.lstsq(X, ch.y, rcond=None)[0]
+        self._accept(["K3"], [K3], X, ch.y - X[:, 0] * K3, ch, [K3 / self.value["V_s0"]])
+
+    def _weak(self, names, J, ch) -> list[str]:
+        """The constants whose Cramer-Rao bound at the sensor's noise, relative 95 %
+        half-width, is not within the limit (inf where the information is singular);
+        each is refused, saying so. J: d angle / d constants at the rig file's values."""
+        try:
+            var = np.diag(np.linalg.inv(J.T @ J)) * ch.sigma**2
+        except np.linalg.LinAlgError:
+            var = np.full(len(names), math.inf)
+        weak = []
+        for n, v in zip(names, var):
+            half = self.t95 * math.sqrt(v) / abs(self.prior[n]) if v > 0 else math.inf
+            if not half < self.limit:
+                weak.append(n)
+                self.refused[n] = self._why(
+                    n, f"at best +-{_pct(half)} at 95 % at the sensor's {ch.sigma:.2g} rad", ch)
+        return weak
+
+    def _accept(self, names, values, J, r, ch, coef=None) -> None:
+        """Keep the constants whose interval is within the limit at a rig's value, refuse
+        the others. The covariance adds, to the residual's, what the held angles in the
+        regressors (coef: the prediction's weights of the columns) can move them."""
+        cov, factor = _covariance(J, r, ch.cluster, self.W, self.max_lag)
+        if coef is not None:
+            A_inv_Jt = np.linalg.solve(J.T @ J, J.T)
+            for d in self.windows.held_shifts(ch.name, self.path, np.asarray(coef, float),
+                                              self.quanta):
+                g = A_inv_Jt @ d
+                cov = cov + np.outer(g, g)
+        self.factors[ch.name] = factor
+        self.residual_rms[ch.name] = float(np.sqrt(np.mean(r * r)))
+        ok = []
+        for i, (n, v) in enumerate(zip(names, values)):
+            std = math.sqrt(cov[i, i]) if cov[i, i] > 0 else 0.0
+            prior = self.prior[n]
+            ratio = v / prior if prior else math.nan
+            half = self.t95 * std / abs(v) if v else math.inf
+            if not (math.isfinite(v) and 1 / PLAUSIBLE_FACTOR <= ratio <= PLAUSIBLE_FACTOR):
+                self.refused[n] = self._why(n, f"the fit gives {v:.4g}, {ratio:.3g} times "
+                                            f"the rig file's {prior:.4g}: no rig's value, "
+                                            "the model does not explain this run", ch)
+            elif not (std > 0 and half < self.limit):
+                self.refused[n] = self._why(n, f"fitted +-{_pct(half)} at 95 %", ch)
+            else:
+                ok.append(i)
+        for i in ok:
+            self.value[names[i]] = float(values[i])
+        key = tuple(names[i] for i in ok)
+        if key:
+            self.cov[key] = cov[np.ix_(ok, ok)]
+
+    def _why(self, name: str, how: str, ch: _Channel) -> str:
+        rms = float(np.sqrt(np.mean(ch.y**2))) if ch.y.size else 0.0
+        return (f"not excited by this run ({how}; {self.W} windows off the stops, "
+                f"{ch.name} {math.degrees(rms):.2g} deg RMS off its windows' lines "
+                f"against the sensor's {math.degrees(ch.sigma):.2g} deg); it needs "
+                f"{MANOEUVRES[name]}")
+
+    def estimates(self, keep: set[str]) -> dict[str, Estimate]:
+        """The fitted constants in `keep` with their intervals, then the derived ones
+        whose parts are all among them, by the delta method (channels independent)."""
+        std: dict[str, float] = {}
+        cov_of: dict[str, tuple[tuple[str, ...], int]] = {}
+        for key, cov in self.cov.items():
+            for i, n in enumerate(key):
+                std[n] = math.sqrt(cov[i, i])
+                cov_of[n] = (key, i)
+
+        def covariance(a: str, b: str) -> float:
+            (ka, ia), (kb, ib) = cov_of[a], cov_of[b]
+            return float(self.cov[ka][ia, ib]) if ka == kb else 0.0
+
+        out = {}
+        value = {n: v for n, v in self.value.items() if n in keep}
+        for n in FITTED:
+            if n in value:
+                out[n] = self._estimate(n, value[n], std[n], self.prior[n])
+        rig, p = self.rig, self.rig.params
+
+        def derived(th):
+            K_f = -rig.L2 / (p.l_h * th["V_s0"]) if "V_s0" in th else math.nan
+            return {"K_f": K_f, "J_p": K_f * p.l_p / th.get("K1", math.nan),
+                    "J_e": K_f * p.l_h / th.get("K2", math.nan),
+                    "J_lambda": rig.L2 / th.get("K3", math.nan)}
+
+        base = derived(value)
+        prior = {"K_f": rig.K_f, "J_p": rig.J_p, "J_e": rig.J_e, "J_lambda": rig.J_lambda}
+        for n, parts in DERIVED.items():
+            if not all(q in value for q in parts):
+                continue
+            grad = {}
+            for q in parts:
+                moved = dict(value)
+                h = 1e-7 * abs(value[q])
+                moved[q] += h
+                grad[q] = (derived(moved)[n] - base[n]) / h
+            var = sum(grad[a] * grad[b] * covariance(a, b) for a in parts for b in parts)
+            out[n] = self._estimate(n, base[n], math.sqrt(max(var, 0.0)), prior[n])
+        return out
+
+    def _estimate(self, name, value, std, prior) -> Estimate:
+        half = self.t95 * std
+        return Estimate(name, float(value), float(std), float(value - half),
+                        float(value + half), float(prior))
 
 
-def _refusal(name: str, halfwidth: float, problem: _Problem, fitted: bool = False) -> str:
-    channel = SHOWN_BY[name]
-    c = CHANNELS.index(channel)
-    span = np.ptp(problem.y[:, :, c], axis=1)
-    how = "fitted" if fitted else "at best"
-    return (f"not excited by this run ({how} +-{100 * halfwidth:.2g} % at 95 %; "
-            f"{problem.W} windows off the stops, {channel} moving at most "
-            f"{math.degrees(float(span.max())):.2g} deg within one); it needs "
-            f"{MANOEUVRES[name]}")
+def _pct(x: float) -> str:
+    return "inf %" if not math.isfinite(x) else f"{100 * x:.2g} %"
 
 
-def _estimates(rig: Rig, prior: np.ndarray, theta: np.ndarray, free: list[int],
-               cov_rel: np.ndarray) -> dict[str, Estimate]:
-    """Every reported constant with its interval, from the relative covariance of the
-    free ones by the delta method (numerical gradients on the log scale)."""
-    def reported(th):
-        K1, K2, K3 = gains(rig, th[0], th[1], th[2], th[3])
-        K_f = -rig.L2 / (rig.params.l_h * th[0])
-        return {"V_s0": th[0], "K_f": K_f, "K1": K1, "K2": K2, "K3": K3,
-                "J_p": th[1], "J_e": th[2], "J_lambda": th[3]}
-
-    base = reported(theta)
-    before = reported(prior)
-    grads = {k: np.zeros(len(free)) for k in base}
-    for j, g in enumerate(free):
-        th = theta.copy()
-        h = 1e-6
-        th[g] = theta[g] + prior[g] * h
-        moved = reported(th)
-        for k in base:
-            grads[k][j] = (moved[k] - base[k]) / h
+def _overlay(rig: Rig, values: dict[str, float]) -> dict[str, float]:
+    """The rig-file keys that give the fitted constants: v_s0, and each inertia that
+    gives its fitted K at the overlay's V_s0 (so an unfitted K keeps the rig file's
+    inertia)."""
+    p = rig.params
+    v_s0 = values.get("V_s0", p.v_s0)
+    K_f = -rig.L2 / (p.l_h * v_s0)
     out = {}
-    for k, value in base.items():
-        var = float(grads[k] @ cov_rel @ grads[k]) if free else 0.0
-        std = math.sqrt(max(var, 0.0))
-        out[k] = Estimate(k, float(value), std, float(value) - Z95 * std,
-                          float(value) + Z95 * std, float(before[k]))
+    if "V_s0" in values:
+        out["v_s0"] = float(v_s0)
+    if "K1" in values:
+        out["J_p"] = float(K_f * p.l_p / values["K1"])
+    if "K2" in values:
+        out["J_e"] = float(K_f * p.l_h / values["K2"])
+    if "K3" in values:
+        out["J_lambda"] = float(rig.L2 / values["K3"])
     return out

@@ -1,7 +1,8 @@
 """`heli identify BAG [--params NAMES] [-o rig_overlay.yaml]`: the rig's constants
 fitted to a recorded run (heli_analysis.identification), each with its 95 % interval
 and the fit's residual, written as a rig overlay that `rig_file` takes (the nodes,
-and `heli design` through a params file).
+and `heli design` through a params file). A constant the run does not excite is
+refused by name, with the manoeuvre that would excite it, and left out of the overlay.
 
 Exit status: 0; 2 for a bag it cannot use (unreadable, no /heli/measurement, no
 stretch off the stops) or a constant named in --params that the run does not excite,
@@ -28,6 +29,11 @@ from heli_plant.model import Rig, RigConfigError, default_rig_file, load_rig
 SHOWN = ("V_s0", "K_f", "K1", "K2", "K3")
 
 
+def rig_value(rig: Rig, name: str) -> float:
+    """A constant of SHOWN (or an inertia) as the rig file gives it."""
+    return rig.params.v_s0 if name == "V_s0" else rig.constants()[name]
+
+
 def data_of(run: run_tables.RunTables) -> ident.Data:
     """The fit's data from the samples table; BagError if the bag has no measurement."""
     s = run.tables.get("samples")
@@ -44,12 +50,12 @@ def identify_bag(bag, rig: Rig, wanted=None, window: float = 2.0, enabled=None
     with Progress("heli identify: reading", unit="msg", enabled=enabled) as bar:
         run = run_tables.read_run(bag, progress=bar.to)
     data = data_of(run)
-    with Progress("heli identify: fitting", unit="jacobian", enabled=enabled) as bar:
+    with Progress("heli identify: fitting", unit="constant", enabled=enabled) as bar:
         result = ident.identify(data, rig, wanted, window=window, on_evaluation=bar.step)
     return run, result
 
 
-def overlay_text(result: ident.Identification, base: Path, bag: Path) -> str:
+def overlay_text(result: ident.Identification, base: Path, bag: Path, rig: Rig) -> str:
     """A rig overlay: `base:` the rig file fitted against, `rig:` the fitted keys, and
     the estimates with their intervals as comments."""
     lines = [f"# Rig overlay: the constants heli identify fitted to {bag}",
@@ -58,33 +64,36 @@ def overlay_text(result: ident.Identification, base: Path, bag: Path) -> str:
              "# rig_file in a params file's controller section for heli design.",
              f"#   {'constant':9s} {'value':>12s}  {'95 % interval':26s} {'rig file':>10s}"]
     for name in SHOWN:
-        e = result.estimates[name]
-        if result.identified(name):
-            interval = f"[{e.low:.6g}, {e.high:.6g}]"
+        prior = rig_value(rig, name)
+        e = result.estimates.get(name)
+        if e is not None:
+            lines.append(f"#   {name:9s} {e.value:12.6g}  {f'[{e.low:.6g}, {e.high:.6g}]':26s} "
+                         f"{prior:10.6g}")
         else:
-            interval = "not identified"
-        lines.append(f"#   {name:9s} {e.value:12.6g}  {interval:26s} {e.prior:10.6g}")
+            lines.append(f"#   {name:9s} {'':12s}  {'not identified':26s} {prior:10.6g}")
     rms = ", ".join(f"{k} {v:.3g}" for k, v in result.residual_rms.items())
     lines.append(f"# residual RMS (rad): {rms}; {result.windows} windows of "
-                 f"{result.window:g} s")
+                 f"{result.window:.3g} s")
     lines.append(f"base: {base.absolute()}")
     lines.append("rig:" if result.fitted else "rig: {}")
     lines += [f"  {k}: {v!r}" for k, v in result.fitted.items()]
     return "\n".join(lines) + "\n"
 
 
-def table(result: ident.Identification) -> str:
+def table(result: ident.Identification, rig: Rig) -> str:
     lines = [f"{'constant':9s} {'estimate':>11s}  {'95 % interval':25s} {'rig file':>10s}"
              f" {'change':>8s}  unit"]
     for name in SHOWN:
-        e = result.estimates[name]
-        fitted = result.identified(name)
-        interval = f"[{e.low:.6g}, {e.high:.6g}]" if fitted else "not identified"
-        change = f"{100 * (e.value / e.prior - 1):+.2f} %" if fitted else ""
-        lines.append(f"{name:9s} {e.value:11.6g}  {interval:25s} {e.prior:10.6g} "
-                     f"{change:>8s}  {e.unit}")
+        prior = rig_value(rig, name)
+        e = result.estimates.get(name)
+        if e is None:
+            lines.append(f"{name:9s} {'':11s}  {'not identified':25s} {prior:10.6g} "
+                         f"{'':8s}  {ident.UNITS[name]}")
+            continue
+        lines.append(f"{name:9s} {e.value:11.6g}  {f'[{e.low:.6g}, {e.high:.6g}]':25s} "
+                     f"{prior:10.6g} {f'{100 * (e.value / prior - 1):+.2f} %':>8s}  {e.unit}")
     rms = ", ".join(f"{k} {v:.3g}" for k, v in result.residual_rms.items())
-    lines.append(f"fit: {result.windows} windows of {result.window:g} s off the stops "
+    lines.append(f"fit: {result.windows} windows of {result.window:.3g} s off the stops "
                  f"({result.duration:g} s of {result.samples} samples), residual RMS (rad) "
                  f"{rms}")
     for name, why in result.refused.items():
@@ -126,10 +135,10 @@ def run(args) -> int:
         return 2
     out = Path(args.output)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(overlay_text(result, base, bag.bag))
+    out.write_text(overlay_text(result, base, bag.bag, rig))
     if args.json:
         print(json.dumps({**result.as_dict(), "overlay": str(out)}, indent=2))
     else:
-        print(table(result))
+        print(table(result, rig))
         print(f"rig overlay: {out.resolve()}")
     return 0

@@ -250,9 +250,9 @@ def rig_section(rig: Rig, rig_source: str, result: ident.Identification | None,
         value = rig.params.v_s0 if name == "V_s0" else known[name]
         row = [_e(name), _num(value, 6)]
         if result is not None:
-            e = result.estimates[name]
+            e = result.estimates.get(name)
             row += ([_num(e.value, 6), f"[{e.low:.6g}, {e.high:.6g}]",
-                     f"{100 * (e.value / e.prior - 1):+.2f} %"] if result.identified(name)
+                     f"{100 * (e.value / e.prior - 1):+.2f} %"] if e is not None
                     else ["not identified", "", ""])
         row.append(_e(ident.UNITS.get(name, "")))
         rows.append(row)
@@ -262,9 +262,9 @@ def rig_section(rig: Rig, rig_source: str, result: ident.Identification | None,
     out = [_table(header + ["unit"], rows)]
     if result is not None:
         rms = ", ".join(f"{k} {v:.3g}" for k, v in result.residual_rms.items())
-        out.append(f"<p>Output error fit of the nonlinear model over the recorded voltages: "
-                   f"{result.windows} windows of {result.window:g} s off the stops; residual "
-                   f"RMS (rad): {_e(rms)}.</p>")
+        out.append(f"<p>The lab's model regressed on the measured angles over the recorded "
+                   f"voltages: {result.windows} windows of {result.window:.3g} s off the "
+                   f"stops; residual RMS (rad): {_e(rms)}.</p>")
         out += [f'<p class="note">{_e(k)}: {_e(v)}</p>' for k, v in result.refused.items()]
     elif refusal:
         out.append(f'<p class="note">Not identified: {_e(refusal)}</p>')
@@ -368,7 +368,7 @@ def _identify(run: run_tables.RunTables, rig: Rig, enabled: bool | None
               ) -> tuple[ident.Identification | None, str | None]:
     """The constants the run identifies, or why none."""
     try:
-        with Progress("heli report: identifying", unit="jacobian", enabled=enabled) as bar:
+        with Progress("heli report: identifying", unit="constant", enabled=enabled) as bar:
             result = ident.identify(data_of(run), rig, None, on_evaluation=bar.step)
     except ident.IdentificationError as err:
         return None, str(err)
