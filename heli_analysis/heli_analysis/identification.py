@@ -417,7 +417,7 @@ class _Fit:
         if "pitch" not in self.channels:
             self.channels["pitch"] = self.windows.pitch()
             self._pitch()
-            self.path = self.windows.pitch_path(self.value.get("K1", self.prior["K1"]))
+            self.path = self.windows.pitch_path(self.path_K1)
         if name in ("V_s0", "K2", "K3") and "elevation" not in self.channels:
             self.channels["elevation"] = self.windows.channel("elevation", self.path)
             self._elevation()
@@ -432,9 +432,12 @@ class _Fit:
     def _pitch(self) -> None:
         ch = self.channels["pitch"]
         X = ch.X[:, [0]]
+        self.path_K1 = self.prior["K1"]
         if self._weak(["K1"], X, ch):
             return
         (K1,) = ch.solve([0])
+        # The pitch path is the data's, whatever the rig file says K1 is.
+        self.path_K1 = float(K1)
         self._accept(["K1"], [K1], X, ch.y - X[:, 0] * K1, ch)
 
     def _elevation(self) -> None:
@@ -512,9 +515,11 @@ class _Fit:
             ratio = v / prior if prior else math.nan
             half = self.t95 * std / abs(v) if v else math.inf
             if not (math.isfinite(v) and 1 / PLAUSIBLE_FACTOR <= ratio <= PLAUSIBLE_FACTOR):
-                self.refused[n] = self._why(n, f"the fit gives {v:.4g}, {ratio:.3g} times "
-                                            f"the rig file's {prior:.4g}: no rig's value, "
-                                            "the model does not explain this run", ch)
+                self.refused[n] = (
+                    f"not identified: the fit gives {v:.4g}, {ratio:.3g} times the rig "
+                    f"file's {prior:.4g}, no rig's value (rigs differ by percents): the "
+                    "rig file is not the one the run was flown with, or the lab's model "
+                    f"does not describe the {ch.name} of this run")
             elif not (std > 0 and half < self.limit):
                 self.refused[n] = self._why(n, f"fitted +-{_pct(half)} at 95 %", ch)
             else:
