@@ -184,3 +184,41 @@ def test_a_still_rig_refuses_what_has_no_information_and_gives_the_hover_voltage
     assert result.estimates["V_s0"].value == pytest.approx(6.9 / math.cos(e0), rel=1e-6)
     with pytest.raises(ident.IdentificationError, match="K2: not excited"):
         ident.identify(data, BASE, ["K2"])
+
+
+# -- the run against its model: heli analyze --compare-sim ------------------------------
+
+def compare_sim(bag: Path, out: Path, *args) -> dict:
+    proc = heli("analyze", bag, "-o", out, "--compare-sim", *args)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (out / "compare_sim.png").is_file()
+    return json.loads((out / "metrics.json").read_text())["compare_sim"]
+
+
+def test_the_model_flown_on_the_identified_overlay_tracks_the_run_the_rig_file_does_not(
+        runs, tmp_path):
+    """part3_lqr_integral of the heavier rig, flown offline from its initial state: on
+    the rig it was flown on, sample for sample; on the rig file, a tenth of a radian off
+    in elevation; on heli identify's overlay, back within a few encoder counts."""
+    bag = runs["part3_lqr_integral"][0]
+    scenario = ("--scenario", "part3_lqr_integral")
+    same = compare_sim(bag, tmp_path / "same", *scenario, "--rig-file", bag.parent / "rig.yaml")
+    assert same["initial_state_from"] == "true state"
+    assert all(v == 0.0 for v in same["rms"].values()), same["rms"]
+    on_file = compare_sim(bag, tmp_path / "file", *scenario)
+    assert on_file["rms"]["elevation"] > 0.05, on_file
+    proc = heli("identify", bag, "-o", tmp_path / "overlay.yaml")
+    assert proc.returncode == 0, proc.stderr
+    fitted = compare_sim(bag, tmp_path / "fitted", *scenario, "--rig-file",
+                         tmp_path / "overlay.yaml")
+    for name in ("pitch", "elevation", "travel"):
+        assert fitted["rms"][name] < 0.1 * on_file["rms"][name], (name, fitted, on_file)
+    assert fitted["rms"]["elevation"] < 0.005, fitted
+
+
+def test_compare_sim_without_a_scenario_says_how_to_name_one(runs, tmp_path):
+    bag = runs["part2_pd"][0]   # in a directory not named like any scenario
+    proc = heli("analyze", bag, "-o", tmp_path, "--compare-sim")
+    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert "--scenario" in lines[0] and "Traceback" not in proc.stderr

@@ -1,13 +1,16 @@
-"""`heli analyze <bag> [--compare BAG] -o DIR`: the lab's figures and step metrics of
-a recorded run, read with rosbags and the type definitions the bag carries (no ROS
-needed).
+"""`heli analyze <bag> [--compare BAG] [--compare-sim] -o DIR`: the lab's figures and
+step metrics of a recorded run, read with rosbags and the type definitions the bag
+carries (no ROS needed).
 
 Figures (PNG in DIR), each drawn when the bag has its topics:
 - references.png: each reference in use with the response it asks for;
 - compare.png (with --compare): both runs' responses on shared axes;
 - estimates.png: estimate vs truth vs measurement, per state;
 - voltages.png: motor voltages applied (after saturation) and commanded, limits marked;
-- poles.png: closed-loop poles of the controller and observer poles, from the status.
+- poles.png: closed-loop poles of the controller and observer poles, from the status;
+- compare_sim.png (with --compare-sim): the run's scenario flown offline from its
+  initial state, on the rig file or --rig-file (an identified overlay), beside the
+  run's measurement per state, with the RMS difference (heli_analysis.compare_sim).
 Metrics (printed, and metrics.json): per reference step rise time, overshoot,
 settling time (2 %), steady-state error (heli_analysis.metrics), measured on the true
 state where the bag has it (a simulator's run), else on the estimate, else on the
@@ -331,8 +334,11 @@ FIGURES = (
     ("poles.png", "pole map of controller and observer", fig_poles),
 )
 
-def analyze(bag, out_dir, compare=None, echo=print) -> dict:
-    """Figures into out_dir, metrics dict (also out_dir/metrics.json)."""
+def analyze(bag, out_dir, compare=None, echo=print, compare_sim=False, scenario=None,
+            rig_file=None) -> dict:
+    """Figures into out_dir, metrics dict (also out_dir/metrics.json). compare_sim: fly
+    the run's scenario (`scenario`, else the one named like the run) offline beside it,
+    on rig_file if given."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plt = _plt()
@@ -347,6 +353,9 @@ def analyze(bag, out_dir, compare=None, echo=print) -> dict:
     if other is not None:
         jobs.insert(1, ("compare.png", "two runs on shared axes",
                         lambda: fig_compare(run, other, out, plt)))
+    if compare_sim:
+        jobs.insert(1, ("compare_sim.png", "the run against its model",
+                        lambda: _compare_sim(run, report, out, plt, scenario, rig_file)))
     for name, what, job in jobs:
         try:
             path = job()
@@ -358,6 +367,21 @@ def analyze(bag, out_dir, compare=None, echo=print) -> dict:
         report["figures"].append(str(path))
     (out / "metrics.json").write_text(json.dumps(report, indent=2, default=_json_default))
     return report
+
+def _compare_sim(run: Run, report: dict, out: Path, plt, scenario, rig_file) -> Path:
+    from heli_analysis import compare_sim
+    from heli_analysis.report import find_scenario
+
+    _need(run, MEASUREMENT)
+    path = find_scenario(scenario, run.path.parent.name if run.path.name == "bag"
+                         else run.path.name)
+    if path is None:
+        raise compare_sim.CompareError(
+            f"{run.path}: no scenario named like the run; name it with --scenario")
+    c = compare_sim.compare(run.t, run.measured, run.truth, path, rig_file)
+    report["compare_sim"] = c.as_dict()
+    return compare_sim.figure(c, run.label, out, plt)
+
 
 def _json_default(v):
     if isinstance(v, (np.floating, np.integer)):
@@ -398,16 +422,36 @@ def qos_summary(offered: dict[str, list[dict]]) -> str:
 def add_arguments(parser) -> None:
     parser.add_argument("bag", help="bag directory (or .mcap / .db3 file)")
     parser.add_argument("--compare", metavar="BAG", help="a second run drawn on shared axes")
+    parser.add_argument("--compare-sim", action="store_true",
+                        help="fly the run's scenario offline from its initial state and "
+                        "draw model and measurement per state, with the RMS difference")
+    parser.add_argument("--scenario", metavar="NAME|FILE",
+                        help="with --compare-sim: the run's scenario (default: the one "
+                        "named like the run's directory)")
+    parser.add_argument("--rig-file", metavar="YAML",
+                        help="with --compare-sim: the model's rig file, e.g. heli "
+                        "identify's overlay (default: the scenario's)")
     parser.add_argument("-o", "--output", metavar="DIR", required=True,
                         help="directory for the figures and metrics.json")
 
 def run(args) -> int:
+    from heli_analysis.compare_sim import CompareError
+    from heli_analysis.report import ReportError
+    from heli_plant.model import RigConfigError
+
     try:
-        report = analyze(args.bag, args.output, args.compare)
-    except (bagio.BagError, FileNotFoundError) as err:
+        report = analyze(args.bag, args.output, args.compare, compare_sim=args.compare_sim,
+                         scenario=args.scenario, rig_file=args.rig_file)
+    except (bagio.BagError, FileNotFoundError, CompareError, ReportError,
+            RigConfigError) as err:
         print(f"heli analyze: {err}", file=sys.stderr)
         return 2
     print(table(report))
+    if "compare_sim" in report:
+        c = report["compare_sim"]
+        print(f"run against model ({Path(c['scenario']).stem} offline from the run's "
+              f"{c['initial_state_from']}, on {c['rig_file'] or 'the scenario rig file'}): "
+              "RMS difference " + ", ".join(f"{k} {number(v)}" for k, v in c["rms"].items()))
     print(f"figures in {Path(args.output).resolve()}: "
           + ", ".join(Path(f).name for f in report["figures"]))
     return 0

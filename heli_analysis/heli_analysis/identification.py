@@ -316,6 +316,8 @@ def _covariance(J: np.ndarray, r: np.ndarray, cluster: np.ndarray, windows: int,
     scores = np.zeros((windows, J.shape[1]))
     np.add.at(scores, cluster, J * r[:, None])
     sandwich = A_inv @ (scores.T @ scores) @ A_inv * windows / max(1, windows - 1)
+    if not np.all(np.diag(white) > 0):
+        return sandwich, factor
     scale = np.sqrt(np.maximum(1.0, np.diag(sandwich) / np.diag(white)))
     return white * np.outer(scale, scale), factor
 
@@ -499,7 +501,12 @@ class _Fit:
         """Keep the constants whose interval is within the limit at a rig's value, refuse
         the others. The covariance adds, to the residual's, what the held angles in the
         regressors (coef: the prediction's weights of the columns) can move them."""
-        cov, factor = _covariance(J, r, ch.cluster, self.W, self.max_lag)
+        try:
+            cov, factor = _covariance(J, r, ch.cluster, self.W, self.max_lag)
+        except np.linalg.LinAlgError:
+            for n in names:
+                self.refused[n] = self._why(n, "a singular fit", ch)
+            return
         if coef is not None:
             A_inv_Jt = np.linalg.solve(J.T @ J, J.T)
             for d in self.windows.held_shifts(ch.name, self.path, np.asarray(coef, float),
