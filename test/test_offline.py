@@ -64,15 +64,19 @@ def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tm
     assert compare_bags(tmp_path / "up", tmp_path / "sim", stamps=True) == []
 
 
-def test_the_offline_graph_reads_each_nodes_parameters_with_the_nodes_defaults(context):
+def test_each_node_declares_its_builders_defaults(context):
+    """The nodes and the offline graph build from one table per node kind: the defaults
+    the node declares are its builder's (an empty array declared unset)."""
+    from heli_control.build import DEFAULTS as CONTROLLER_DEFAULTS
     from heli_control.controller_node import Controller
+    from heli_estimator.build import DEFAULTS as ESTIMATOR_DEFAULTS
     from heli_estimator.estimator_node import Estimator
     from heli_estimator.parameters import plain
+    from heli_plant.build import DEFAULTS as SIM_DEFAULTS
     from heli_plant.simulator import Simulator
 
-    for cls, defaults in ((Simulator, graph.SIM_DEFAULTS),
-                          (Controller, graph.CONTROLLER_DEFAULTS),
-                          (Estimator, graph.ESTIMATOR_DEFAULTS)):
+    for cls, defaults in ((Simulator, SIM_DEFAULTS), (Controller, CONTROLLER_DEFAULTS),
+                          (Estimator, ESTIMATOR_DEFAULTS)):
         node = cls(context=context)
         try:
             declared = {k: plain(node.get_parameter(k).value) for k in defaults}

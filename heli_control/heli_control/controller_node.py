@@ -21,22 +21,21 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common import runs, sequence
 from heli_common.parameters import ParameterError, accepted, positive, refused
-from heli_common.plugins import PluginError
 from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for
 from heli_control import safety, schedule
-from heli_control.design import STATE_SOURCES, ControllerConfig
-from heli_control.interface import describe, load_law
-from heli_control.laws import Law, gains_for
+from heli_control.build import DEFAULTS, BuildError, build_controller
+from heli_control.design import ControllerConfig
+from heli_control.interface import describe
+from heli_control.laws import gains_for
 from heli_control.loop import RESET_FAILED, WAITING, ControlLoop, Reply
 from heli_control.parameters import (
     GAIN_PARAMETERS,
     GainTuner,
-    config_with,
     declare_controller_parameters,
     declare_gain_parameters,
 )
-from heli_control.safety import SAFE_OUTPUT, ReferenceAge, SafeLaw, StateBounds
+from heli_control.safety import SAFE_OUTPUT
 from heli_control.status import controller_status
 from heli_msgs.msg import ControllerStatus, Measurement, Reference, State, Voltages
 from heli_plant.rig_parameter import declare_rig
@@ -52,37 +51,24 @@ class Controller(Node):
         self._stop = stop or StopFlag()
         self.rig = declare_rig(self)
         declare_controller_parameters(self)
-        self.state_source = self.get_parameter("state_source").value
-        if self.state_source not in STATE_SOURCES:
-            raise NodeExit(2, f"state_source={self.state_source!r} must be one of "
-                              f"{list(STATE_SOURCES)}")
-        self.estimate_timeout_ns = int(round(
-            float(self.get_parameter("estimate_timeout").value) * 1e9))
-        self.law_spec = self.get_parameter("law").value
-        self.run = RunFollower(declare_run_id(self, "answers"))
-        self.tuner: GainTuner | None = None  # the built-in law's; a user's has no gains
-        if self.law_spec:  # the gain parameters belong to the built-in law: not declared
-            try:
-                self.law = load_law(self.law_spec, self.rig)
-            except PluginError as err:
-                raise NodeExit(2, f"law={self.law_spec!r}: {err}") from None
-        else:
+        if not self.get_parameter("law").value:  # a user's law has no gain parameters
             declare_gain_parameters(self, self.rig.params.v_s0)
-            try:
-                self.tuner = GainTuner(self.rig, config_with(
-                    ControllerConfig(v_s0=self.rig.params.v_s0),
-                    [self.get_parameter(n) for n in GAIN_PARAMETERS]))
-            except ParameterError as err:
-                raise NodeExit(2, f"refused configuration: {err}") from None
-            self.law = Law(gains_for(self.tuner.design))
-        guard = SafeLaw(self.law, self.rig.params.v_max, law_saturates=not self.law_spec,
-                        bounds=StateBounds.of_rig(
-                            self.rig, float(self.get_parameter("state_margin").value),
-                            float(self.get_parameter("max_rate").value)))
+        names = [n for n in (*DEFAULTS, *GAIN_PARAMETERS) if self.has_parameter(n)]
+        try:
+            parts = build_controller({n: self.get_parameter(n).value for n in names}, self.rig)
+        except BuildError as err:
+            raise NodeExit(2, str(err)) from None
+        self.state_source = parts.state_source
+        self.estimate_timeout_ns = parts.estimate_timeout_ns
+        self.law_spec = parts.law_spec
+        self.run = RunFollower(declare_run_id(self, "answers"))
+        self.law = parts.law
+        # The built-in law's gains under live changes; a user's law has none.
+        self.tuner = (GainTuner(self.rig, parts.config, parts.design)
+                      if parts.config is not None else None)
         self.loop = ControlLoop(
-            guard, self.run, ReferenceAge(int(round(
-                float(self.get_parameter("reference_timeout").value) * 1e9))),
-            wait_for_reference=bool(self.get_parameter("wait_for_reference").value),
+            parts.guard, self.run, parts.reference_age,
+            wait_for_reference=parts.wait_for_reference,
             watch_ns=self.estimate_timeout_ns if self._watching() else None,
             label=self.law_spec)
         self.add_on_set_parameters_callback(self._check_parameters)

@@ -9,6 +9,7 @@ from __future__ import annotations
 from rclpy.parameter import Parameter
 
 from heli_common.parameters import ParameterError, descriptor
+from heli_control.build import DEFAULTS
 from heli_control.design import (
     ANTI_WINDUP,
     LAB_Q,
@@ -17,7 +18,7 @@ from heli_control.design import (
     ControllerDesign,
     design_controller,
 )
-from heli_control.safety import ANGLE_MARGIN, HOLD_SAMPLES, MAX_RATE, REFERENCE_TIMEOUT
+from heli_control.safety import HOLD_SAMPLES
 
 #: Parameters that decide the gains (ControllerConfig fields), with their descriptions.
 GAIN_PARAMETERS = {
@@ -52,36 +53,36 @@ _RANGES = {"omega0": (0.0, 100.0), "zeta": (0.0, 10.0), "K_rp": (-10.0, 10.0),
 def declare_controller_parameters(node) -> None:
     """Declare the parameters every controller has, whatever its law."""
     d = descriptor
-    node.declare_parameter("state_source", "measurement", d(
+    node.declare_parameter("state_source", DEFAULTS["state_source"], d(
         "measurement: the rig's angles and filtered rates (Parts II-III); estimate: "
         "/heli/state_estimate matched to the measurement by seq (Part IV)",
         read_only=True, constraints="measurement | estimate"))
-    node.declare_parameter("estimate_timeout", 0.05, d(
+    node.declare_parameter("estimate_timeout", DEFAULTS["estimate_timeout"], d(
         "state_source=estimate: a measurement stamped more than this many seconds after "
         "the newest estimate means the estimates are stale: warned, and each such "
         "measurement answered with the safe output, 0 V on both motors (the rig sinks "
         "onto its lower stop) until estimates come again (>= 5 samples at 500 Hz)", 0.01, 10.0))
-    node.declare_parameter("wait_for_reference", False, d(
+    node.declare_parameter("wait_for_reference", DEFAULTS["wait_for_reference"], d(
         "lockstep with a scripted reference (which publishes ahead of the clock, in stamp "
         "order): answer a sample only once a reference stamped at or after it has come, "
         "so that the reference in force is settled (the simulator re-sends the sample "
         "meanwhile); heli up sets it in lockstep. Never in realtime", read_only=True))
-    node.declare_parameter("reference_timeout", REFERENCE_TIMEOUT, d(
+    node.declare_parameter("reference_timeout", DEFAULTS["reference_timeout"], d(
         "A reference in force stamped more than this many seconds before the sample falls "
         "back to the neutral reference (all 0: head level, no climb, no travel): a reference "
         "node or teleop that died does not fly on; 0: references hold until the next, "
         "however old", 0.0, 3600.0))
-    node.declare_parameter("state_margin", ANGLE_MARGIN, d(
+    node.declare_parameter("state_margin", DEFAULTS["state_margin"], d(
         "A sample whose pitch or elevation is this far (rad) beyond the stops is not one "
         "the rig can be in: refused, the law not stepped (the last good output held for "
         f"{HOLD_SAMPLES} samples, then 0 V, until good samples resume)", 0.0, 3.0,
         read_only=True))
-    node.declare_parameter("max_rate", MAX_RATE, d(
+    node.declare_parameter("max_rate", DEFAULTS["max_rate"], d(
         "A sample with a rate beyond this (rad/s) is not one the rig can be in: refused "
         "as beyond the stops", 0.1, 1000.0, read_only=True))
-    node.declare_parameter("executor", "events", d(
+    node.declare_parameter("executor", DEFAULTS["executor"], d(
         "events | single_threaded (read from the command line at start)", read_only=True))
-    node.declare_parameter("law", "", d(
+    node.declare_parameter("law", DEFAULTS["law"], d(
         "A control law of your own, package.module:Class (made as Class(rig)); empty: "
         "the built-in modes and their gain parameters (docs/your-own-controller.md)",
         read_only=True))
@@ -90,10 +91,10 @@ def declare_controller_parameters(node) -> None:
 def declare_gain_parameters(node, v_s0: float) -> None:
     """Declare the gain parameters on node; the defaults are the lab's tuning of the mode
     given (lqr when the mode given is not one), v_s0 the rig file's."""
-    node.declare_parameter("mode", "lqr", descriptor(GAIN_PARAMETERS["mode"],
+    node.declare_parameter("mode", DEFAULTS["mode"], descriptor(GAIN_PARAMETERS["mode"],
                                                      constraints=" | ".join(MODES)))
     mode = node.get_parameter("mode").value
-    defaults = ControllerConfig.from_mapping({"mode": mode if mode in MODES else "lqr",
+    defaults = ControllerConfig.from_mapping({"mode": mode if mode in MODES else DEFAULTS["mode"],
                                               "v_s0": v_s0})
     for name in GAIN_PARAMETERS:
         if name == "mode":
@@ -150,10 +151,10 @@ class GainTuner:
     same params) makes that design the one in force and returns it to swap in whole
     (None: the gains did not change). `config`, `design`: what is in force."""
 
-    def __init__(self, rig, config: ControllerConfig):
+    def __init__(self, rig, config: ControllerConfig, design: ControllerDesign | None = None):
         self.rig = rig
         self.config = config
-        self.design: ControllerDesign = design_controller(rig, config)
+        self.design: ControllerDesign = design or design_controller(rig, config)
         self._pending: tuple | None = None  # (params, config, design) checked, not taken
 
     def check(self, params: list[Parameter]) -> None:

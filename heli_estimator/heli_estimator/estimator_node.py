@@ -29,12 +29,11 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_common import runs, sequence
 from heli_common.parameters import accepted, refused
-from heli_common.plugins import PluginError
 from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
+from heli_estimator.build import DEFAULTS, BuildError, build_estimator
 from heli_estimator.design import ObserverDesignError
-from heli_estimator.estimation import Estimation, initial_estimate
-from heli_estimator.interface import SafeEstimator, angle_bounds, load_estimator
+from heli_estimator.estimation import Estimation
 from heli_estimator.loop import (
     FAILED,
     NO_GAIN,
@@ -46,7 +45,6 @@ from heli_estimator.loop import (
 )
 from heli_estimator.parameters import (
     DESIGN_PARAMETERS,
-    ObserverDesigner,
     declare_design_parameters,
     declare_estimator_parameters,
     plain,
@@ -65,30 +63,20 @@ class Estimator(Node):
         self._stop = stop or StopFlag()
         base = declare_rig(self)
         declare_estimator_parameters(self, base)
-        self.sample_time = float(self.get_parameter("sample_time").value)
-        self.rig = base.with_params(v_s0=float(self.get_parameter("v_s0").value),
-                                    sample_time=self.sample_time)
-        self.estimator_spec = self.get_parameter("estimator").value
-        self.run = RunFollower(declare_run_id(self, "answers"))
-        self.estimation: Estimation | None = None  # the built-in estimator
-        if self.estimator_spec:  # the design parameters belong to the built-in: not declared
-            try:
-                estimator = load_estimator(self.estimator_spec, self.rig)
-            except PluginError as err:
-                raise NodeExit(2, f"estimator={self.estimator_spec!r}: {err}") from None
-        else:
+        if not self.get_parameter("estimator").value:  # a user's has no design parameters
             declare_design_parameters(self)
-            self.designer = ObserverDesigner(self.rig, self.sample_time, {
-                name: self._value(name) for name in DESIGN_PARAMETERS + ("initial_estimate",)})
-            p = self.rig.params
-            try:
-                x0 = initial_estimate(self.designer.config["initial_estimate"])
-                self.estimation = estimator = Estimation(
-                    self.designer.build(), x0, p.pitch_limits, p.elevation_limits)
-            except ObserverDesignError as err:
-                raise NodeExit(2, str(err)) from None
-        self.guard = SafeEstimator(estimator, angle_bounds(
-            self.rig, float(self.get_parameter("state_margin").value)))
+        names = [n for n in ("v_s0", "sample_time", *DEFAULTS) if self.has_parameter(n)]
+        try:
+            parts = build_estimator({n: self._value(n) for n in names}, base)
+        except BuildError as err:
+            raise NodeExit(2, str(err)) from None
+        self.sample_time = parts.sample_time
+        self.rig = parts.rig
+        self.estimator_spec = parts.spec
+        self.run = RunFollower(declare_run_id(self, "answers"))
+        self.estimation: Estimation | None = parts.estimation  # the built-in estimator
+        self.designer = parts.designer
+        self.guard = parts.guard
         self.loop = EstimatorLoop(self.guard, self.run, self.estimation, self.estimator_spec)
         self._pending: tuple[list, dict, Any] | None = None
         self.add_on_set_parameters_callback(self._check_parameters)

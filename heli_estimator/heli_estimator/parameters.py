@@ -10,9 +10,8 @@ from typing import Any
 
 from heli_common import topics
 from heli_common.parameters import descriptor
+from heli_estimator.build import DEFAULTS
 from heli_estimator.design import (
-    DEFAULT_FR,
-    DEFAULT_SPREAD,
     ObserverDesignError,
     design_observer,
     pairs_to_poles,
@@ -20,17 +19,13 @@ from heli_estimator.design import (
     triples_to_overrides,
 )
 from heli_estimator.estimation import initial_estimate
-from heli_estimator.interface import ANGLE_MARGIN
 from heli_estimator.kalman import (
-    DEFAULT_INITIAL_COVARIANCE,
-    DEFAULT_INPUT_NOISE,
-    DEFAULT_PROCESS_NOISE,
     METHODS,
     KalmanDesignError,
     design_kalman,
 )
 from heli_estimator.observer import DiscreteObserver, discretize
-from heli_plant.model import ANGLE_NAMES, Rig, part4_model
+from heli_plant.model import Rig, part4_model
 
 #: Parameters that change the observer's design (validated by designing it).
 DESIGN_PARAMETERS = ("method", "measured", "fr", "spread", "poles", "pole_overrides",
@@ -55,13 +50,13 @@ def declare_estimator_parameters(node, base: Rig) -> None:
         "deviations V_s~ = V_s - V_s* it predicts with", 0.1, 20.0, read_only=True))
     node.declare_parameter("sample_time", base.params.sample_time, d(
         "Sample period the observer is discretized at (ZOH), s", 1e-5, 1.0, read_only=True))
-    node.declare_parameter("state_margin", ANGLE_MARGIN, d(
+    node.declare_parameter("state_margin", DEFAULTS["state_margin"], d(
         "A measurement whose pitch or elevation is this far (rad) beyond the stops is "
         "not one the rig can show: not estimated (a NaN estimate, the estimator not "
         "stepped)", 0.0, 3.0, read_only=True))
-    node.declare_parameter("executor", "events", d(
+    node.declare_parameter("executor", DEFAULTS["executor"], d(
         "events | single_threaded (read from the command line at start)", read_only=True))
-    node.declare_parameter("estimator", "", d(
+    node.declare_parameter("estimator", DEFAULTS["estimator"], d(
         "A state estimator of your own, package.module:Class (made as Class(rig)); "
         "empty: the built-in one, by method (docs/your-own-controller.md)", read_only=True))
 
@@ -69,51 +64,51 @@ def declare_estimator_parameters(node, base: Rig) -> None:
 def declare_design_parameters(node) -> None:
     """Declare the built-in estimator's parameters: DESIGN_PARAMETERS, initial_estimate."""
     d = descriptor
-    node.declare_parameter("method", "luenberger", d(
+    node.declare_parameter("method", DEFAULTS["method"], d(
         "luenberger (the lab's: poles placed on the arc, or given) | kalman (the gain "
         "from process_noise, input_noise and measurement_noise)"))
-    node.declare_parameter("measured", list(ANGLE_NAMES), d(
+    node.declare_parameter("measured", DEFAULTS["measured"], d(
         "Measured angles, a subset of pitch, elevation, travel; must make the model "
         "observable (e.g. [elevation, travel]; [pitch, elevation] is refused)"))
-    node.declare_parameter("fr", DEFAULT_FR, d(
+    node.declare_parameter("fr", DEFAULTS["fr"], d(
         "Arc rule: observer pole radius r = fr * max|controller closed-loop pole| "
         "(lab: 8)", 1e-3, 1000.0))
-    node.declare_parameter("spread", DEFAULT_SPREAD, d(
+    node.declare_parameter("spread", DEFAULTS["spread"], d(
         "Arc rule: the six poles -r exp(j phi), phi evenly over [-spread, spread], rad "
         "(lab: pi/8, i.e. steps of pi/20)", 0.0, math.pi / 2))
-    node.declare_parameter("poles", None, _any_array(d(
+    node.declare_parameter("poles", _unset("poles"), _any_array(d(
         "Explicit observer poles as [re, im] pairs (12 numbers); empty: the arc rule")))
-    node.declare_parameter("pole_overrides", None, _any_array(d(
+    node.declare_parameter("pole_overrides", _unset("pole_overrides"), _any_array(d(
         "Replace poles by index: [index, re, im] triples; the lab's two-sensor tuning "
         "is [0, -1.5, 0.25, 5, -1.5, -0.25]")))
-    node.declare_parameter("controller_poles", None, _any_array(d(
+    node.declare_parameter("controller_poles", _unset("controller_poles"), _any_array(d(
         "Controller closed-loop poles for the arc as [re, im] pairs; empty: follow "
         "/heli/controller/status")))
-    node.declare_parameter("process_noise", list(DEFAULT_PROCESS_NOISE), _any_array(d(
+    node.declare_parameter("process_noise", DEFAULTS["process_noise"], _any_array(d(
         "kalman: continuous-time intensity W of white state noise w in x_dot = A x + "
         "B (u + d) + w, per state [p, p_dot, e, e_dot, travel, travel_rate]: 6 entries "
         "(diagonal) or 36 (row-major); symmetric, >= 0; on a rate in (rad/s^2)^2 s")))
-    node.declare_parameter("input_noise", list(DEFAULT_INPUT_NOISE), _any_array(d(
+    node.declare_parameter("input_noise", DEFAULTS["input_noise"], _any_array(d(
         "kalman: continuous-time intensity S of white input-voltage noise d on "
         "[V_s, V_d], V^2 s: 2 entries (diagonal) or 4; symmetric, >= 0")))
-    node.declare_parameter("measurement_noise", None, _any_array(d(
+    node.declare_parameter("measurement_noise", _unset("measurement_noise"), _any_array(d(
         "kalman: covariance R of the measured angles' noise, rad^2: one entry per "
         "measured channel (diagonal) or m*m; symmetric, > 0; empty: the sensors' error "
         "variance q^2/12 + noise_std^2 of each measured angle, q = 2 pi/counts_per_rev "
         "(`heli estimate-noise <bag>` measures it)")))
-    node.declare_parameter("noise_std", [0.0, 0.0, 0.0], _any_array(d(
+    node.declare_parameter("noise_std", DEFAULTS["noise_std"], _any_array(d(
         "kalman: std of the white noise the sensors add on top of encoder quantization, "
         "pitch, elevation, travel, rad: the simulator's noise_std (a scenario sets both "
         "in its /** section); with measurement_noise empty, R = q^2/12 + noise_std^2")))
-    node.declare_parameter("time_varying", False, d(
+    node.declare_parameter("time_varying", DEFAULTS["time_varying"], d(
         "kalman: run the time-varying filter from initial_covariance at each start "
         "(and after a design change), switching to the steady-state gain once its gain "
         "has converged; false: the steady-state gain throughout"))
-    node.declare_parameter("initial_covariance", list(DEFAULT_INITIAL_COVARIANCE),
+    node.declare_parameter("initial_covariance", DEFAULTS["initial_covariance"],
                            _any_array(d(
         "kalman, time_varying: covariance P0 of initial_estimate, 6 entries (diagonal) "
         "or 36; symmetric, >= 0")))
-    node.declare_parameter("initial_estimate", [0.0] * 6, d(
+    node.declare_parameter("initial_estimate", DEFAULTS["initial_estimate"], d(
         "Estimate before the first sample, [p, p_dot, e, e_dot, travel, travel_rate] "
         "(rad, rad/s); setting it live restarts the estimate from it at the next sample"))
 
@@ -206,6 +201,11 @@ def plain(value) -> Any:
     if isinstance(value, (str, bool, int, float)):
         return value
     return list(value)
+
+
+def _unset(name: str):
+    """An empty default declared unset: ROS cannot type an empty list."""
+    return DEFAULTS[name] or None
 
 
 def _any_array(desc):

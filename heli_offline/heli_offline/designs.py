@@ -22,21 +22,17 @@ from dataclasses import dataclass
 from typing import Any
 
 from heli_common.scenario import Scenario, node_params
+from heli_control.build import DEFAULTS as CONTROLLER_DEFAULTS
 from heli_control.design import ControllerConfig
-from heli_offline.graph import (
-    CONTROLLER,
-    CONTROLLER_DEFAULTS,
-    ESTIMATOR,
-    ESTIMATOR_DEFAULTS,
-    SIM,
-    SIM_DEFAULTS,
-)
+from heli_estimator.build import DEFAULTS as ESTIMATOR_DEFAULTS
+from heli_offline.graph import CONTROLLER, ESTIMATOR, SIM
+from heli_plant.build import DEFAULTS as SIM_DEFAULTS
 
 #: The parameters a sweep may vary, per node kind.
 SWEEPABLE = {
     CONTROLLER: tuple(f for f in ControllerConfig.__dataclass_fields__) + ("estimate_timeout",),
-    ESTIMATOR: tuple(k for k in ESTIMATOR_DEFAULTS if k != "estimator") + ("v_s0",
-                                                                           "sample_time"),
+    ESTIMATOR: tuple(k for k in ESTIMATOR_DEFAULTS
+                     if k not in ("estimator", "executor", "noise_std")) + ("v_s0", "sample_time"),
     SIM: ("initial_state", "noise_std", "noise_seed", "v_s0", "substeps"),
 }
 INTEGERS = {"noise_seed", "substeps"}
@@ -69,7 +65,7 @@ def _defaults(scenario: Scenario, kind: tuple[str, str], node: str) -> dict[str,
             {k: v for k, v in section.items() if k in ControllerConfig.__dataclass_fields__})
         base = {f: getattr(config, f) for f in ControllerConfig.__dataclass_fields__}
         base = {k: list(v) if isinstance(v, tuple) else v for k, v in base.items()}
-        base.update(CONTROLLER_DEFAULTS)
+        base.update({k: v for k, v in CONTROLLER_DEFAULTS.items() if k not in base})
     elif kind == ESTIMATOR:
         base = dict(ESTIMATOR_DEFAULTS)
     else:

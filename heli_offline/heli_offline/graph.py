@@ -15,40 +15,22 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
-from heli_common.parameters import ParameterError
-from heli_common.plugins import PluginError
 from heli_common.scenario import NodeSpec, Scenario, node_params
-from heli_control.design import STATE_SOURCES, ControllerConfig, design_controller
-from heli_control.interface import LawReport, load_law
-from heli_control.laws import Law, gains_for
-from heli_control.safety import (
-    ANGLE_MARGIN,
-    MAX_RATE,
-    REFERENCE_TIMEOUT,
-    EstimateWatch,
-    ReferenceAge,
-    SafeLaw,
-    StateBounds,
-)
+from heli_control.build import BuildError as ControllerRefused
+from heli_control.build import build_controller
+from heli_control.design import ControllerConfig
+from heli_control.interface import LawReport
+from heli_control.safety import EstimateWatch, ReferenceAge, SafeLaw
 from heli_control.schedule import ReferenceSchedule
-from heli_estimator.design import DEFAULT_FR, DEFAULT_SPREAD, ObserverDesignError
-from heli_estimator.estimation import Estimation, initial_estimate
-from heli_estimator.interface import ANGLE_MARGIN as ESTIMATOR_MARGIN
-from heli_estimator.interface import (
-    EstimatorReport,
-    SafeEstimator,
-    angle_bounds,
-    load_estimator,
-)
-from heli_estimator.kalman import (
-    DEFAULT_INITIAL_COVARIANCE,
-    DEFAULT_INPUT_NOISE,
-    DEFAULT_PROCESS_NOISE,
-)
-from heli_estimator.parameters import DESIGN_PARAMETERS, ObserverDesigner, plain
+from heli_estimator.build import BuildError as EstimatorRefused
+from heli_estimator.build import build_estimator
+from heli_estimator.design import ObserverDesignError
+from heli_estimator.interface import EstimatorReport, SafeEstimator
 from heli_joystick.profile import ProfileError, ReferenceStream, sim_time_stream
+from heli_plant.build import BuildError as PlantRefused
+from heli_plant.build import build_plant
 from heli_plant.clocking import LockstepLoop
-from heli_plant.model import ANGLE_NAMES, Rig, RigConfigError, load_rig
+from heli_plant.model import Rig, RigConfigError, load_rig
 from heli_plant.plant import SimulatedRig
 
 SIM = ("heli_plant", "sim")
@@ -61,23 +43,8 @@ LIVE = {("heli_joystick", "joy"): "a gamepad, read live",
         ("heli_joystick", "keyboard"): "a person at the keyboard",
         ("heli_hardware", "bridge"): "the real rig (the Q8-USB board)"}
 
-#: The parameters of each node that an offline run reads, with the node's defaults
-#: (test_offline holds them equal to what the nodes declare).
-SIM_DEFAULTS = {"initial_state": [0.0] * 6, "noise_std": [0.0, 0.0, 0.0], "noise_seed": 0,
-                "quantize": True, "substeps": 1}
 #: The run id of an offline run's messages (heli_common.runs): one graph, nobody else's.
 OFFLINE_RUN_ID = 0
-CONTROLLER_DEFAULTS = {"state_source": "measurement", "estimate_timeout": 0.05, "law": "",
-                       "reference_timeout": REFERENCE_TIMEOUT, "state_margin": ANGLE_MARGIN,
-                       "max_rate": MAX_RATE}
-ESTIMATOR_DEFAULTS = {
-    "estimator": "", "state_margin": ESTIMATOR_MARGIN, "method": "luenberger",
-    "measured": list(ANGLE_NAMES), "fr": DEFAULT_FR,
-    "spread": DEFAULT_SPREAD, "poles": [], "pole_overrides": [], "controller_poles": [],
-    "process_noise": list(DEFAULT_PROCESS_NOISE), "input_noise": list(DEFAULT_INPUT_NOISE),
-    "measurement_noise": [], "time_varying": False,
-    "initial_covariance": list(DEFAULT_INITIAL_COVARIANCE), "initial_estimate": [0.0] * 6}
-
 
 class OfflineError(ValueError):
     """A node's refusal of its configuration in an offline run; the message names the
@@ -151,28 +118,14 @@ class Graph:
 
 
 class _Section:
-    """One node's parameters from the params file, read with the node's defaults and its
-    types (a double given as an integer is refused, as rclpy refuses it)."""
+    """One node's parameters from the params file."""
 
-    def __init__(self, node: str, values: Mapping[str, Any], defaults: Mapping[str, Any]):
+    def __init__(self, node: str, values: Mapping[str, Any]):
         self.node = node
         self.values = dict(values)
-        self.defaults = defaults
 
     def error(self, name: str, text: str) -> OfflineError:
         return OfflineError(f"{self.node}.{name}={self.values.get(name)!r}: {text}")
-
-    def get(self, name: str, default: Any = None) -> Any:
-        if name in self.values:
-            return self.values[name]
-        return self.defaults.get(name, default)
-
-    def double(self, name: str, default: float) -> float:
-        value = self.get(name, default)
-        if isinstance(value, bool) or not isinstance(value, float):
-            raise self.error(name, f"must be a double (e.g. {float(default)!r}), as the "
-                             "node declares it")
-        return value
 
 
 def _refuse_live(scenario: Scenario) -> None:
@@ -205,7 +158,7 @@ def _one(scenario: Scenario, kind: tuple[str, str]) -> NodeSpec | None:
 
 def _rig(section: _Section) -> Rig:
     try:
-        return _load_rig(section.get("rig_file") or None)
+        return _load_rig(section.values.get("rig_file") or None)
     except RigConfigError as err:
         raise OfflineError(f"{section.node}: {err}") from None
 
@@ -228,22 +181,22 @@ def build(scenario: Scenario, duration: float | None = None,
     for node, values in (changes or {}).items():
         params.setdefault(node, {}).update(values)
 
-    def section(spec: NodeSpec, defaults: Mapping[str, Any]) -> _Section:
-        return _Section(spec.name, node_params(params, spec.name), defaults)
+    def section(spec: NodeSpec) -> _Section:
+        return _Section(spec.name, node_params(params, spec.name))
 
     sim_spec = _one(scenario, SIM)
     if sim_spec is None:
         raise NotOffline(f"{scenario.path.name}: no heli_plant/sim node: nothing to fly")
-    plant = _plant(section(sim_spec, SIM_DEFAULTS), duration)
+    plant = _plant(section(sim_spec), duration)
     estimator = stream = None
     spec = _one(scenario, CONTROLLER)
     if spec is None:
         raise NotOffline(f"{scenario.path.name}: no heli_control/controller node: the "
                            "lockstep simulator would wait for voltages before sample 0")
-    controller = _controller(section(spec, CONTROLLER_DEFAULTS), plant.rig.dt)
+    controller = _controller(section(spec), plant.rig.dt)
     spec = _one(scenario, ESTIMATOR)
     if spec is not None:
-        estimator = _estimator(section(spec, ESTIMATOR_DEFAULTS), controller)
+        estimator = _estimator(section(spec), controller)
     if controller.state_source == "estimate" and estimator is None:
         raise NotOffline(f"{scenario.path.name}: controller.state_source=estimate needs an "
                            "estimator node; the lockstep loop would stall at sample 0")
@@ -258,82 +211,48 @@ def build(scenario: Scenario, duration: float | None = None,
 
 
 def _plant(s: _Section, duration: float) -> Plant:
-    """As heli_plant.simulator.Simulator makes its plant, in lockstep to stop_at."""
-    base = _rig(s)
-    rig = base.with_params(v_s0=s.double("v_s0", base.params.v_s0))
-    rate_hz = s.double("rate_hz", 1.0 / base.params.sample_time)
-    dt = 1.0 / rate_hz
+    """The simulator's plant (heli_plant.build), in lockstep to the run's duration."""
     try:
-        plant = SimulatedRig(rig, s.get("initial_state"), dt=dt, substeps=int(s.get("substeps")),
-                             quantize=bool(s.get("quantize")), noise_std=s.get("noise_std"),
-                             seed=int(s.get("noise_seed")))
-    except (TypeError, ValueError) as err:
+        parts = build_plant(s.values, _rig(s))
+    except PlantRefused as err:
         raise OfflineError(f"{s.node}: {err}") from None
-    return Plant(s.node, plant, int(round(duration / dt)))
+    return Plant(s.node, parts.plant, int(round(duration / parts.dt)))
 
 
 def _controller(s: _Section, dt: float) -> Controller:
-    """As heli_control.controller_node.Controller makes its law and rules."""
+    """The controller's law and rules (heli_control.build)."""
     rig = _rig(s)
-    state_source = s.get("state_source")
-    if state_source not in STATE_SOURCES:
-        raise s.error("state_source", f"must be one of {list(STATE_SOURCES)}")
-    timeout_ns = int(round(s.double("estimate_timeout", 0.05) * 1e9))
-    if state_source == "estimate" and timeout_ns < int(round(dt * 1e9)):
+    try:
+        parts = build_controller(s.values, rig)
+    except ControllerRefused as err:
+        raise OfflineError(f"{s.node}: {err}") from None
+    on_estimate = parts.state_source == "estimate"
+    if on_estimate and parts.estimate_timeout_ns < int(round(dt * 1e9)):
         raise s.error("estimate_timeout", f"is shorter than the sample time {dt:g} s: every "
                       "sample would be answered with 0 V as stale")
-    spec = s.get("law")
-    config = None
-    if spec:
-        try:
-            law = load_law(spec, rig)
-        except PluginError as err:
-            raise OfflineError(f"{s.node}: law={spec!r}: {err}") from None
-    else:
-        values = {"v_s0": rig.params.v_s0, **{k: v for k, v in s.values.items()
-                                              if k in ControllerConfig.__dataclass_fields__}}
-        try:
-            config = ControllerConfig.from_mapping(values)
-            law = Law(gains_for(design_controller(rig, config)))
-        except ParameterError as err:
-            raise OfflineError(f"{s.node}: refused configuration: {err}") from None
-    guard = SafeLaw(law, rig.params.v_max, law_saturates=not spec,
-                    bounds=StateBounds.of_rig(rig, s.double("state_margin", ANGLE_MARGIN),
-                                              s.double("max_rate", MAX_RATE)))
-    watch = EstimateWatch(timeout_ns) if state_source == "estimate" else None
-    age = ReferenceAge(int(round(s.double("reference_timeout", REFERENCE_TIMEOUT) * 1e9)))
-    return Controller(s.node, rig, guard, ReferenceSchedule(), age, state_source, watch,
-                      config)
+    watch = EstimateWatch(parts.estimate_timeout_ns) if on_estimate else None
+    return Controller(s.node, rig, parts.guard, ReferenceSchedule(), parts.reference_age,
+                      parts.state_source, watch, parts.config)
 
 
 def _estimator(s: _Section, controller: Controller | None) -> Estimator:
-    """As heli_estimator.estimator_node.Estimator makes its estimator, once it has heard
-    the controller's status (published at the controller's start, before sample 0)."""
-    base = _rig(s)
-    sample_time = s.double("sample_time", base.params.sample_time)
-    rig = base.with_params(v_s0=s.double("v_s0", base.params.v_s0), sample_time=sample_time)
-    bounds = angle_bounds(rig, s.double("state_margin", ESTIMATOR_MARGIN))
-    spec = s.get("estimator")
-    if spec:
-        try:
-            return Estimator(s.node, SafeEstimator(load_estimator(spec, rig), bounds))
-        except PluginError as err:
-            raise OfflineError(f"{s.node}: estimator={spec!r}: {err}") from None
-    config = {name: plain(s.get(name)) for name in DESIGN_PARAMETERS + ("initial_estimate",)}
-    designer = ObserverDesigner(rig, sample_time, config)
-    p = rig.params
+    """The estimator (heli_estimator.build), once it has heard the controller's status
+    (published at the controller's start, before sample 0)."""
     try:
-        x0 = initial_estimate(config["initial_estimate"])
-        estimation = Estimation(designer.build(), x0, p.pitch_limits, p.elevation_limits)
-        if designer.follows_controller():
-            poles = [complex(z) for z in controller.report.poles] if controller else []
-            designer.heard_poles = poles or None
-            if not poles:
-                raise OfflineError(
-                    f"{s.node}: the observer follows the controller's closed-loop poles, but "
-                    + ("the controller's status has none" if controller else "there is no "
-                       "controller") + "; set controller_poles or poles")
-            estimation.swap(designer.build())
-    except ObserverDesignError as err:
+        parts = build_estimator(s.values, _rig(s))
+    except EstimatorRefused as err:
         raise OfflineError(f"{s.node}: {err}") from None
-    return Estimator(s.node, SafeEstimator(estimation, bounds))
+    designer = parts.designer
+    if designer is not None and designer.follows_controller():
+        poles = [complex(z) for z in controller.report.poles] if controller else []
+        designer.heard_poles = poles or None
+        if not poles:
+            raise OfflineError(
+                f"{s.node}: the observer follows the controller's closed-loop poles, but "
+                + ("the controller's status has none" if controller else "there is no "
+                   "controller") + "; set controller_poles or poles")
+        try:
+            parts.estimation.swap(designer.build())
+        except ObserverDesignError as err:
+            raise OfflineError(f"{s.node}: {err}") from None
+    return Estimator(s.node, parts.guard)

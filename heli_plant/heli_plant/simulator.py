@@ -27,9 +27,9 @@ from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant import clocking
+from heli_plant.build import DEFAULTS, BuildError, build_plant
 from heli_plant.clocking import GraphCounts, LockstepLoop, RealtimeLoop, StartGate
 from heli_plant.parameters import declare_simulator_parameters
-from heli_plant.plant import SimulatedRig
 from heli_plant.rig_parameter import declare_rig
 
 MODES = ("realtime", "lockstep")
@@ -51,14 +51,11 @@ class Simulator(Node):
         if self.mode not in MODES:
             raise NodeExit(2, f"mode={self.mode!r} must be one of {list(MODES)}")
         rate_hz = float(gp("rate_hz"))
-        self.dt = 1.0 / rate_hz
-        rig = base.with_params(v_s0=float(gp("v_s0")))
         try:
-            self.plant = SimulatedRig(rig, gp("initial_state"), dt=self.dt,
-                                      substeps=gp("substeps"), quantize=gp("quantize"),
-                                      noise_std=gp("noise_std"), seed=gp("noise_seed"))
-        except ValueError as err:
+            parts = build_plant({n: gp(n) for n in ("v_s0", "rate_hz", *DEFAULTS)}, base)
+        except BuildError as err:
             raise NodeExit(2, str(err)) from None
+        self.dt, rig, self.plant = parts.dt, parts.rig, parts.plant
         self.command_timeout = float(gp("command_timeout"))
         self.lockstep_timeout = float(gp("lockstep_timeout"))
         self.lockstep_resend = float(gp("lockstep_resend"))
@@ -79,9 +76,7 @@ class Simulator(Node):
         self._started_at = time.monotonic()
         self._last_progress = self._last_send = self._started_at
         if self.mode == "lockstep":
-            stop_at = float(gp("stop_at"))
-            # The last sample's seq: the loop holds once it is out (0: no end).
-            last_seq = int(round(stop_at / self.dt)) if stop_at > 0 else None
+            last_seq = parts.last_seq  # the loop holds once it is out (None: no end)
             self.gate = StartGate(self.min_subscribers, True, self.lockstep_timeout)
             self.loop = LockstepLoop(self.plant, self._publish_step, self.run_id, last_seq)
             self.clock_pub = self.create_publisher(ClockMsg, io.CLOCK, pub_qos)
