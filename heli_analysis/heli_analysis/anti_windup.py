@@ -21,20 +21,16 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_analysis.design import estimator_for
+from heli_analysis.design import estimator_parts
 from heli_common.params_file import node_params, read_params_file
-from heli_control.design import (
-    ANTI_WINDUP_TIME,
-    ControllerConfig,
-    ControllerDesign,
-    design_controller,
-)
+from heli_control.build import build_controller
+from heli_control.design import ANTI_WINDUP_TIME, ControllerDesign
 from heli_control.laws import Gains, Law, affine_matrices, gains_for
-from heli_estimator.estimation import Estimation
 from heli_estimator.observer import zoh
 from heli_joystick.profile import parse_profile
+from heli_plant.build import build_plant
 from heli_plant.model import PART3_STATES, Rig, load_rig, part3_model
-from heli_plant.plant import SimulatedRig, saturate_motors
+from heli_plant.plant import saturate_motors
 
 #: The scenarios whose elevation-rate step saturates the motors (the others never do).
 SCENARIOS = ("part3_lqr_integral", "part4_observer", "part4_two_sensors_kalman")
@@ -153,24 +149,14 @@ def fly(scenario: str, controller: dict | None = None, law: LawFactory | None = 
     sim = node_params(params, "sim")
     section = dict(node_params(params, "controller"), **(controller or {}))
     rig = load_rig(sim.get("rig_file") or None)
-    config = ControllerConfig.from_mapping(
-        {k: v for k, v in section.items() if k in ControllerConfig.__dataclass_fields__})
-    design = design_controller(rig, config)
-    gains = gains_for(design)
-    running = law(gains, design) if law is not None else Law(gains)
+    parts = build_controller(section, rig)
+    design = parts.design
+    running = law(gains_for(design), design) if law is not None else parts.law
     estimation = None
-    if section.get("state_source") == "estimate":
-        estimator, believed = estimator_for(rig, params)
-        p = believed.params
-        estimation = Estimation(estimator, node_params(params, "estimator").get(
-            "initial_estimate", [0.0] * 6), p.pitch_limits, p.elevation_limits)
+    if parts.state_source == "estimate":
+        estimation = estimator_parts(rig, params).estimation
     profile = parse_profile(node_params(params, "reference")["profile"])
-    plant = SimulatedRig(rig.with_params(v_s0=float(sim.get("v_s0", rig.params.v_s0)),
-                                         **(plant_rig or {})),
-                         sim.get("initial_state", [0.0] * 6),
-                         quantize=sim.get("quantize", True),
-                         noise_std=sim.get("noise_std", [0.0, 0.0, 0.0]),
-                         seed=int(sim.get("noise_seed", 0)))
+    plant = build_plant(sim, rig.with_params(**(plant_rig or {}))).plant
     period_ns = int(round(plant.dt * 1e9))
     n = int(round((duration or params["heli_scenario"]["duration"]) / plant.dt)) + 1
     x, x_law = np.empty((n, 6)), np.empty((n, 6))

@@ -22,30 +22,12 @@ import math
 import sys
 from typing import Any
 
-import numpy as np
-
-from heli_common.parameters import ParameterError
 from heli_common.params_file import ParamsFileError, node_params, read_params_file
-from heli_common.plugins import PluginError
-from heli_control.design import ControllerConfig, design_controller
-from heli_control.interface import load_law
-from heli_estimator.design import (
-    DEFAULT_FR,
-    DEFAULT_SPREAD,
-    ObserverDesignError,
-    design_observer,
-    pairs_to_poles,
-    require_observable,
-    triples_to_overrides,
-)
-from heli_estimator.interface import load_estimator
-from heli_estimator.kalman import (
-    DEFAULT_INITIAL_COVARIANCE,
-    DEFAULT_INPUT_NOISE,
-    DEFAULT_PROCESS_NOISE,
-    design_kalman,
-)
-from heli_estimator.observer import discretize
+from heli_control.build import BuildError as ControllerRefused
+from heli_control.build import build_controller
+from heli_estimator.build import BuildError as EstimatorRefused
+from heli_estimator.build import EstimatorParts, build_estimator
+from heli_estimator.design import ObserverDesignError, require_observable
 from heli_plant.encoder import Encoders
 from heli_plant.model import ANGLE_NAMES, STATE_NAMES, Rig, RigConfigError, load_rig, part4_model
 
@@ -87,23 +69,18 @@ def build_report(params: Params) -> dict[str, Any]:
 # -- the controller ------------------------------------------------------------------------
 
 def controller_section(rig: Rig, params: Params) -> dict | None:
-    """The controller's design (ControllerDesign.as_dict) for the file's controller
-    section, or None when it has none; DesignError with the reason when refused."""
+    """The controller's design (ControllerDesign.as_dict; a law of one's own: its
+    report) for the file's controller section, made as the node makes it
+    (heli_control.build), or None when it has none; DesignError when refused."""
     if "controller" not in params:
         return None
-    spec = node_params(params, "controller").get("law")
-    if spec:
-        try:
-            law = load_law(str(spec), rig)
-        except PluginError as err:
-            raise DesignError(f"controller: law={spec!r}: {err}") from None
-        return {"law": str(spec), **law.report().as_dict()}
     try:
-        config = ControllerConfig.from_mapping(node_params(params, "controller"))
-        design = design_controller(rig, config)
-    except (ParameterError, TypeError, ValueError) as err:
+        parts = build_controller(node_params(params, "controller"), rig)
+    except ControllerRefused as err:
         raise DesignError(f"controller: {err}") from None
-    return design.as_dict()
+    if parts.law_spec:
+        return {"law": parts.law_spec, **parts.law.report().as_dict()}
+    return parts.design.as_dict()
 
 
 # -- the estimator -------------------------------------------------------------------------
@@ -116,14 +93,11 @@ def estimator_section(rig: Rig, params: Params) -> dict | None:
     spec = node_params(params, "estimator").get("estimator") if "estimator" in params \
         else None
     if spec:
-        p = node_params(params, "estimator")
-        v_s0 = float(p["v_s0"]) if p.get("v_s0") is not None else rig.params.v_s0
-        own_rig = rig.with_params(v_s0=v_s0, sample_time=_sample_time(rig, p))
         try:
-            estimator = load_estimator(str(spec), own_rig)
-        except PluginError as err:
-            raise DesignError(f"estimator: estimator={spec!r}: {err}") from None
-        return {"estimator": str(spec), **estimator.report().as_dict()}
+            parts = build_estimator(node_params(params, "estimator"), rig)
+        except EstimatorRefused as err:
+            raise DesignError(f"estimator: {err}") from None
+        return {"estimator": parts.spec, **parts.guard.estimator.report().as_dict()}
     built = estimator_for(rig, params)
     if built is None:
         return None
@@ -137,66 +111,47 @@ def estimator_section(rig: Rig, params: Params) -> dict | None:
 
 
 def estimator_for(rig: Rig, params: Params):
-    """(the DiscreteObserver or KalmanFilter the file's estimator section designs, the rig
-    it believes in), or None when the file has none; DesignError when refused, with
+    """(the DiscreteObserver or KalmanFilter the file's estimator section designs, the
+    rig it believes in), or None when the file has none; DesignError when refused, with
     the observability reported."""
+    parts = estimator_parts(rig, params)
+    return None if parts is None else (parts.estimation.observer, parts.rig)
+
+
+def estimator_parts(rig: Rig, params: Params) -> EstimatorParts | None:
+    """The built-in estimator of the file's estimator section, made as the node makes it
+    (heli_estimator.build) with the poles of the file's controller design heard when
+    the arc rule follows them, or None when the file has none; DesignError when refused,
+    with the observability reported."""
     if "estimator" not in params:
         return None
     p = node_params(params, "estimator")
-    if p.get("v_s0") is not None:
-        rig = rig.with_params(v_s0=float(p["v_s0"]))
-    A, B = part4_model(rig)
+    belief = rig.with_params(v_s0=float(p["v_s0"])) if p.get("v_s0") is not None else rig
+    A, _ = part4_model(belief)
     measured = [str(m) for m in p.get("measured", ANGLE_NAMES)]
     try:
         _, obs = require_observable(A, measured)
     except ObserverDesignError as err:
-        raise _refused(err, rig, measured=measured, observability_rank=err.rank,
+        raise _refused(err, belief, measured=measured, observability_rank=err.rank,
                        unobservable=list(err.unobservable)) from None
     method = p.get("method", "luenberger")
+    if method not in ("luenberger", "kalman"):
+        raise DesignError(f"estimator: method={method!r} must be luenberger or kalman",
+                          {"rig": belief.constants()})
+    head = {"method": "kalman"} if method == "kalman" else {}
     try:
-        if method == "kalman":
-            estimator = _kalman(rig, p, A, B, measured)
-        elif method == "luenberger":
-            estimator = _luenberger(rig, params, p, A, B, measured)
-        else:
-            raise DesignError(f"estimator: method={method!r} must be luenberger or kalman",
-                              {"rig": rig.constants()})
-    except ObserverDesignError as err:
-        head = {"method": "kalman"} if method == "kalman" else {}
-        raise _refused(err, rig, **head, measured=measured, observability_rank=obs.rank,
+        parts = build_estimator(p, rig)
+        if parts.designer.follows_controller():
+            parts.designer.heard_poles = _controller_poles(rig, params)
+            parts.estimation.swap(parts.designer.build())
+    except (EstimatorRefused, ObserverDesignError) as err:
+        raise _refused(err, belief, **head, measured=measured, observability_rank=obs.rank,
                        unobservable=[]) from None
-    return estimator, rig
+    return parts
 
 
-def _refused(err: ObserverDesignError, rig: Rig, **section) -> DesignError:
+def _refused(err: Exception, rig: Rig, **section) -> DesignError:
     return DesignError(f"estimator: {err}", {"rig": rig.constants(), "estimator": section})
-
-
-def _luenberger(rig: Rig, params: Params, p: dict, A, B, measured):
-    poles = pairs_to_poles("estimator.poles", p["poles"]) if p.get("poles") else None
-    overrides = triples_to_overrides("estimator.pole_overrides", p.get("pole_overrides", []))
-    controller = _controller_poles(rig, params, p) if poles is None else None
-    design = design_observer(A, measured, poles=poles, controller_poles=controller,
-                             fr=float(p.get("fr", DEFAULT_FR)),
-                             spread=float(p.get("spread", DEFAULT_SPREAD)),
-                             overrides=overrides)
-    return discretize(design, A, B, _sample_time(rig, p), rig.V_s_star)
-
-
-def _kalman(rig: Rig, p: dict, A, B, measured):
-    return design_kalman(
-        A, B, measured, _sample_time(rig, p), rig.V_s_star,
-        counts_per_rev=rig.params.counts_per_rev,
-        process_noise=_floats(p.get("process_noise", DEFAULT_PROCESS_NOISE)),
-        input_noise=_floats(p.get("input_noise", DEFAULT_INPUT_NOISE)),
-        measurement_noise=_floats(p.get("measurement_noise") or []),
-        noise_std=_floats(p.get("noise_std") or [0.0, 0.0, 0.0]),
-        time_varying=bool(p.get("time_varying", False)),
-        initial_covariance=_floats(p.get("initial_covariance", DEFAULT_INITIAL_COVARIANCE)))
-
-
-def _sample_time(rig: Rig, p: dict) -> float:
-    return float(p.get("sample_time", rig.params.sample_time))
 
 
 def _floats(values) -> list[float]:
@@ -206,16 +161,14 @@ def _floats(values) -> list[float]:
         raise DesignError(f"estimator: {values!r} must be an array of numbers") from None
 
 
-def _controller_poles(rig: Rig, params: Params, estimator: dict) -> np.ndarray:
-    if estimator.get("controller_poles"):
-        return pairs_to_poles("estimator.controller_poles", estimator["controller_poles"])
+def _controller_poles(rig: Rig, params: Params) -> list[complex]:
     controller = controller_section(rig, params)
     if not controller or not controller.get("closed_loop_poles"):
         raise DesignError(
             "estimator: the arc rule needs the controller's closed-loop poles: configure the "
             "controller (heli_control, an LQR mode) in this file, or set "
             "estimator.controller_poles ([re, im] pairs) or estimator.poles")
-    return np.array([complex(re, im) for re, im in controller["closed_loop_poles"]])
+    return [complex(re, im) for re, im in controller["closed_loop_poles"]]
 
 
 def _sensor_noise(rig: Rig, params: Params, measured) -> list[float]:
