@@ -132,12 +132,36 @@ def test_small_motions_follow_the_linearized_model(rig):
        v_s=st.floats(-10.0, 10.0), v_d=st.floats(-10.0, 10.0),
        dt=st.sampled_from([0.002, 0.001, 0.0005, 0.01]))
 @settings(max_examples=300, deadline=None)
-def test_the_inlined_rk4_step_is_the_textbook_one_bit_for_bit(x, v_s, v_d, dt):
-    """The simulator's inner loop, written out for speed, computes what RK4 over
-    Rig.derivatives computes, float for float (a lockstep bag depends on it)."""
+def test_the_simulators_rk4_step_is_the_textbook_one_bit_for_bit(x, v_s, v_d, dt):
+    """The simulator's inner loop (heli_plant.plant.rk4 over model.derivatives) computes
+    what RK4 over Rig.derivatives computes, float for float (a lockstep bag depends on
+    it)."""
     rig = load_rig()
     fast, slow = rk4_step(rig, x, v_s, v_d, dt), rk4_reference(rig, x, v_s, v_d, dt)
     assert [v.hex() for v in fast] == [v.hex() for v in slow]
+
+
+@given(xs=st.lists(st.lists(st.floats(-3.0, 3.0), min_size=6, max_size=6), min_size=1,
+                   max_size=5),
+       v_s=st.floats(-10.0, 10.0), v_d=st.floats(-10.0, 10.0))
+@settings(max_examples=100, deadline=None)
+def test_one_rk4_step_and_stops_over_arrays_of_designs_are_the_scalar_ones_per_design(
+        xs, v_s, v_d):
+    """The offline engine's batch steps arrays of designs with the simulator's own rk4
+    and apply_stops: each design's result is its scalar step, float for float."""
+    import numpy as np
+
+    from heli_plant.plant import apply_stops, rk4
+
+    rigs = [load_rig(v_s0=6.0 + 0.3 * i) for i in range(len(xs))]
+    limits = rigs[0].params.pitch_limits, rigs[0].params.elevation_limits
+    terms = tuple(np.array([r.terms for r in rigs]).T.copy())
+    arrays = rk4([np.array(col) for col in zip(*xs)], v_s, v_d, 0.01, terms, np.cos, np.sin)
+    apply_stops(arrays, *limits)
+    for i, (x, rig) in enumerate(zip(xs, rigs)):
+        one = rk4([np.float64(v) for v in x], v_s, v_d, 0.01, rig.terms, np.cos, np.sin)
+        apply_stops(one, *limits)
+        assert [float(a[i]).hex() for a in arrays] == [float(v).hex() for v in one]
 
 
 def test_mechanical_stops_hold_inelastically(rig):

@@ -1,8 +1,8 @@
 """Many designs of one scenario flown at once: the offline engine's loop with numpy
 arrays over the design axis, for sweeps. The scalar engine (heli_offline.engine, the
-nodes' own objects) stays the reference: this module repeats its arithmetic per sample
-operation for operation (the rig's RK4 under the zero-order hold, the stops, the
-encoders, the seeded noise drawn from the same stream, the rate filter; the observer's
+nodes' own objects) stays the reference: the rig's RK4 and stops are its functions
+(heli_plant.plant.rk4, apply_stops, broadcast over the designs), and the rest repeats
+its arithmetic per sample operation for operation (the zero-order hold, the encoders, the seeded noise drawn from the same stream, the rate filter; the observer's
 M [x; u; y]; the affine law with its integrators and back-calculation), and
 test_offline holds the metrics of both equal within 1e-9.
 
@@ -29,7 +29,7 @@ from heli_joystick.profile import ReferenceStream
 from heli_offline import outcome
 from heli_offline.graph import Graph, seconds_to_ns
 from heli_plant.model import ANGLE_NAMES, ANGLE_STATES, STATE_NAMES
-from heli_plant.plant import SimulatedRig
+from heli_plant.plant import SimulatedRig, apply_stops, rk4
 
 
 def reason_not_batched(graph: Graph) -> str | None:
@@ -128,9 +128,7 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
     plants = [g.plant.rig for g in graphs]
     p0 = plants[0]
     samples = g0.plant.last_seq + 1
-    c = np.array([[r.rig.L1, r.rig.J_p, r.rig.L2, r.rig.L3, r.rig.J_e, r.rig.L4,
-                   r.rig.J_lambda] for r in plants]).T.copy()
-    L1, J_p, L2, L3, J_e, L4, J_l = c
+    terms = tuple(np.array([r.rig.terms for r in plants]).T.copy())  # over the designs
     v_max = np.array([r.v_max for r in plants])
     (p_lo, p_hi), (e_lo, e_hi) = p0.pitch_limits, p0.elevation_limits
     enc = list(p0.encoders)
@@ -241,9 +239,8 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
         v_b = np.minimum(np.maximum(0.5 * (s_sat - d_sat), -v_max), v_max)
         vs_in, vd_in = v_f + v_b, v_f - v_b
         for _ in range(substeps):
-            x = _rk4(x, vs_in, vd_in, h, L1, J_p, L2, L3, J_e, L4, J_l)
-            _stops(x, p_lo, p_hi, 0)
-            _stops(x, e_lo, e_hi, 2)
+            x = rk4(x, vs_in, vd_in, h, terms, np.cos, np.sin)
+            apply_stops(x, (p_lo, p_hi), (e_lo, e_hi))
         angles = []
         for i, (j, zero, q) in enumerate(zip(ANGLE_STATES, zeros, qs)):
             a = x[j]
@@ -268,37 +265,3 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
     for row in rows:
         row["wall_s"] = wall / n
     return rows
-
-
-def _rk4(x, v_s, v_d, dt, L1, J_p, L2, L3, J_e, L4, J_l):
-    """rk4_step of heli_plant.plant over the design axis; x six (n,) arrays. The terms
-    are the rig's derivatives (heli_plant.model.Rig.derivatives), grouped as it groups
-    them: L1 V_d / J_p, (L2 cos e + L3 V_s cos p) / J_e, L4 V_s cos e sin p / J_l."""
-    pdd = L1 * v_d / J_p
-    a3, a4 = L3 * v_s, L4 * v_s
-    half = 0.5 * dt
-
-    def f(s):
-        cos_e = np.cos(s[2])
-        return (s[1], pdd, s[3], (L2 * cos_e + a3 * np.cos(s[0])) / J_e, s[5],
-                a4 * cos_e * np.sin(s[0]) / J_l)
-
-    k1 = f(x)
-    k2 = f([xi + half * ki for xi, ki in zip(x, k1)])
-    k3 = f([xi + half * ki for xi, ki in zip(x, k2)])
-    k4 = f([xi + dt * ki for xi, ki in zip(x, k3)])
-    w = dt / 6.0
-    return [xi + w * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
-
-
-def _stops(x, lo, hi, i):
-    """apply_stops on x[i] (an angle) and x[i + 1] (its rate), in place."""
-    angle, rate = x[i], x[i + 1]
-    low = angle <= lo
-    high = ~low & (angle >= hi)
-    if low.any():
-        angle[low] = lo
-        rate[low & (rate < 0.0)] = 0.0
-    if high.any():
-        angle[high] = hi
-        rate[high & (rate > 0.0)] = 0.0

@@ -145,6 +145,8 @@ class Rig:
     K2: float = field(init=False)
     K3: float = field(init=False)
     _frictionless: bool = field(init=False, repr=False, compare=False)
+    #: (L1, J_p, L2, L3, J_e, L4, J_lambda): the constants of `derivatives`.
+    terms: tuple[float, ...] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         p = self.params
@@ -163,6 +165,7 @@ class Rig:
         for name, value in values.items():
             object.__setattr__(self, name, value)
         object.__setattr__(self, "_frictionless", not any(p.friction))
+        object.__setattr__(self, "terms", (L1, J_p, L2, L3, J_e, L4, J_lambda))
 
     def with_params(self, **changes) -> Rig:
         """The same rig with some parameters changed (e.g. another rig's v_s0)."""
@@ -185,15 +188,10 @@ class Rig:
         """x_dot of the nonlinear equations of motion (docs/model.md):
         J_p p'' = L1 V_d, J_e e'' = L2 cos e + L3 V_s cos p, J_l l'' = L4 V_s cos e sin p,
         each less b_i times its rate with the rig's viscous friction b (default 0)."""
+        if self._frictionless:
+            return derivatives(x, v_s, v_d, self.terms)
         p, pd, e, ed, _, ld = x
         cos_e = math.cos(e)
-        if self._frictionless:
-            return (pd,
-                    self.L1 * v_d / self.J_p,
-                    ed,
-                    (self.L2 * cos_e + self.L3 * v_s * math.cos(p)) / self.J_e,
-                    ld,
-                    self.L4 * v_s * cos_e * math.sin(p) / self.J_lambda)
         b_p, b_e, b_l = self.params.friction
         return (pd,
                 (self.L1 * v_d - b_p * pd) / self.J_p,
@@ -232,6 +230,18 @@ class Rig:
 
 
 # -- the lab's state-space models ------------------------------------------------------
+
+def derivatives(x, v_s, v_d, terms: Sequence[float], cos=math.cos, sin=math.sin) -> tuple:
+    """x_dot of the frictionless equations of motion (docs/model.md), terms = Rig.terms:
+    J_p p'' = L1 V_d, J_e e'' = L2 cos e + L3 V_s cos p, J_l l'' = L4 V_s cos e sin p.
+    Broadcast-safe: x's entries, v_s, v_d and terms may be floats or numpy arrays (then
+    cos=np.cos, sin=np.sin), evaluated in the same order either way."""
+    L1, J_p, L2, L3, J_e, L4, J_l = terms
+    p, pd, e, ed, _, ld = x
+    cos_e = cos(e)
+    return (pd, L1 * v_d / J_p, ed, (L2 * cos_e + L3 * v_s * cos(p)) / J_e, ld,
+            L4 * v_s * cos_e * sin(p) / J_l)
+
 
 def part4_model(rig: Rig) -> tuple[np.ndarray, np.ndarray]:
     """(A, B) of Part IV: x = [p, p_dot, e, e_dot, lam, lam_dot], u = [V_s~, V_d~],

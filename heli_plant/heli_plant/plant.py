@@ -16,8 +16,10 @@ import random
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from heli_plant.encoder import Encoders, noise_std_of
-from heli_plant.model import ANGLE_NAMES, ANGLE_STATES, Rig
+from heli_plant.model import ANGLE_NAMES, ANGLE_STATES, Rig, derivatives
 from heli_plant.rate_filter import FilteredDerivative
 
 
@@ -28,50 +30,37 @@ def saturate_motors(v_s: float, v_d: float, v_max: float) -> tuple[float, float]
     return (min(max(v_f, -v_max), v_max), min(max(v_b, -v_max), v_max))
 
 
-def rk4_step(rig: Rig, x: Sequence[float], v_s: float, v_d: float, dt: float) -> list[float]:
-    """One classic Runge-Kutta step of the nonlinear model, input held over dt:
-    x + dt/6 (k1 + 2 k2 + 2 k3 + k4), k_i = rig.derivatives at the stages.
+def rk4(x, v_s, v_d, dt, terms: Sequence[float], cos=math.cos, sin=math.sin) -> list:
+    """One classic Runge-Kutta step of the frictionless model, input held over dt:
+    x + dt/6 (k1 + 2 k2 + 2 k3 + k4), k_i = heli_plant.model.derivatives at the stages.
+    Broadcast-safe as derivatives is: the simulator steps floats, the offline engine's
+    batch steps arrays of designs (cos=np.cos, sin=np.sin)."""
+    f = derivatives
+    half = 0.5 * dt
+    p, pd, e, ed, lam, ld = x
+    k1 = f(x, v_s, v_d, terms, cos, sin)
+    k2 = f((p + half * k1[0], pd + half * k1[1], e + half * k1[2], ed + half * k1[3],
+            lam + half * k1[4], ld + half * k1[5]), v_s, v_d, terms, cos, sin)
+    k3 = f((p + half * k2[0], pd + half * k2[1], e + half * k2[2], ed + half * k2[3],
+            lam + half * k2[4], ld + half * k2[5]), v_s, v_d, terms, cos, sin)
+    k4 = f((p + dt * k3[0], pd + dt * k3[1], e + dt * k3[2], ed + dt * k3[3],
+            lam + dt * k3[4], ld + dt * k3[5]), v_s, v_d, terms, cos, sin)
+    w = dt / 6.0
+    return [xi + w * (a + 2.0 * b + 2.0 * c + d) for xi, a, b, c, d in zip(x, k1, k2, k3, k4)]
 
-    The derivatives are inlined, their terms grouped as Rig.derivatives groups them
-    (L1 V_d / J_p, (L2 cos e + (L3 V_s) cos p) / J_e, ((L4 V_s) cos e) sin p / J_l), so
-    the result is rk4_reference's bit for bit (test_model holds it) at a third of its
-    cost: this is the simulator's and the offline engine's inner loop. A rig with
-    viscous friction (an unmodeled-dynamics option) takes rk4_reference."""
+
+def rk4_step(rig: Rig, x: Sequence[float], v_s: float, v_d: float, dt: float) -> list[float]:
+    """rk4 of the rig (a rig with viscous friction, an unmodeled-dynamics option, takes
+    rk4_reference)."""
     if not rig.frictionless:
         return rk4_reference(rig, x, v_s, v_d, dt)
-    p, pd, e, ed, lam, ld = x
-    pdd = rig.L1 * v_d / rig.J_p
-    a2, a3, a4 = rig.L2, rig.L3 * v_s, rig.L4 * v_s
-    J_e, J_l = rig.J_e, rig.J_lambda
-    cos, sin = math.cos, math.sin
-    half = 0.5 * dt
-    # k1 at x
-    ce = cos(e)
-    k1 = (pd, pdd, ed, (a2 * ce + a3 * cos(p)) / J_e, ld, a4 * ce * sin(p) / J_l)
-    # k2 at x + dt/2 k1
-    s0, s1, s2, s3, s5 = (p + half * k1[0], pd + half * pdd, e + half * k1[2],
-                          ed + half * k1[3], ld + half * k1[5])
-    ce = cos(s2)
-    k2 = (s1, pdd, s3, (a2 * ce + a3 * cos(s0)) / J_e, s5, a4 * ce * sin(s0) / J_l)
-    # k3 at x + dt/2 k2
-    s0, s1, s2, s3, s5 = (p + half * k2[0], pd + half * pdd, e + half * k2[2],
-                          ed + half * k2[3], ld + half * k2[5])
-    ce = cos(s2)
-    k3 = (s1, pdd, s3, (a2 * ce + a3 * cos(s0)) / J_e, s5, a4 * ce * sin(s0) / J_l)
-    # k4 at x + dt k3
-    s0, s1, s2, s3, s5 = (p + dt * k3[0], pd + dt * pdd, e + dt * k3[2],
-                          ed + dt * k3[3], ld + dt * k3[5])
-    ce = cos(s2)
-    k4 = (s1, pdd, s3, (a2 * ce + a3 * cos(s0)) / J_e, s5, a4 * ce * sin(s0) / J_l)
-    w = dt / 6.0
-    return [xi + w * (a + 2.0 * b + 2.0 * c + d)
-            for xi, a, b, c, d in zip((p, pd, e, ed, lam, ld), k1, k2, k3, k4)]
+    return rk4(x, v_s, v_d, dt, rig.terms)
 
 
 def rk4_reference(rig: Rig, x: Sequence[float], v_s: float, v_d: float,
                   dt: float) -> list[float]:
     """rk4_step written over rig.derivatives, as the textbook writes it: the reference
-    the inlined step is held to."""
+    rk4 is held to, and the step of a rig with friction."""
     f = rig.derivatives
     k1 = f(x, v_s, v_d)
     k2 = f([xi + 0.5 * dt * ki for xi, ki in zip(x, k1)], v_s, v_d)
@@ -106,20 +95,33 @@ def rk4_lag_step(rig: Rig, x: Sequence[float], motors: Sequence[float], v_f: flo
     return out[0], out[1]
 
 
-def apply_stops(x: list[float], pitch_limits: tuple[float, float],
+def apply_stops(x: list, pitch_limits: tuple[float, float],
                 elevation_limits: tuple[float, float]) -> bool:
     """Inelastic stops, in place: an angle past its stop is put on it and its rate
-    toward the stop zeroed. Returns whether a stop was hit."""
+    toward the stop zeroed. Returns whether a stop was hit. x's entries are floats, or
+    numpy arrays over designs (the offline engine's batch), each entry stopped alike."""
     hit = False
     for i, (lo, hi) in ((0, pitch_limits), (2, elevation_limits)):
-        if x[i] <= lo:
+        angle, rate = x[i], x[i + 1]
+        if isinstance(angle, np.ndarray):
+            low = angle <= lo
+            high = ~low & (angle >= hi)
+            if low.any():
+                angle[low] = lo
+                rate[low & (rate < 0.0)] = 0.0
+                hit = True
+            if high.any():
+                angle[high] = hi
+                rate[high & (rate > 0.0)] = 0.0
+                hit = True
+        elif angle <= lo:
             x[i] = lo
-            if x[i + 1] < 0.0:
+            if rate < 0.0:
                 x[i + 1] = 0.0
             hit = True
-        elif x[i] >= hi:
+        elif angle >= hi:
             x[i] = hi
-            if x[i + 1] > 0.0:
+            if rate > 0.0:
                 x[i + 1] = 0.0
             hit = True
     return hit
