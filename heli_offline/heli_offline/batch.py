@@ -2,9 +2,10 @@
 arrays over the design axis, for sweeps. The scalar engine (heli_offline.engine, the
 nodes' own objects) stays the reference: the rig's RK4 and stops are its functions
 (heli_plant.plant.rk4, apply_stops, broadcast over the designs), and the rest repeats
-its arithmetic per sample operation for operation (the zero-order hold, the encoders, the seeded noise drawn from the same stream, the rate filter; the observer's
-M [x; u; y]; the affine law with its integrators and back-calculation), and
-test_offline holds the metrics of both equal within 1e-9.
+its arithmetic per sample operation for operation (the zero-order hold, the encoders,
+the seeded noise drawn from the same stream, the rate filter; the observer's M [x; u;
+y]; the affine law with its integrators and back-calculation), and test_offline holds
+the metrics of both equal within 1e-9.
 
 A batch is designs of one scenario whose graphs differ only in numbers: the built-in
 law (one mode), the built-in observer with a constant gain (Luenberger, steady-state

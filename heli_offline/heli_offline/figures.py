@@ -15,6 +15,8 @@ import math
 from collections.abc import Sequence
 from pathlib import Path
 
+#: Columns every row of sweep.csv has before the parameters.
+HEAD = ("design", "lab", "status", "reason", "engine")
 #: Metrics drawn against each parameter, when the rows have them (and the Pareto pair).
 OVERVIEW = ("rise_time", "overshoot_pct", "settling_time", "steady_state_error",
             "peak_voltage", "saturated_s", "time_on_stop_s")
@@ -29,8 +31,6 @@ def default_pareto(rows: Sequence[dict]) -> list[str]:
 
 def _metrics(rows: Sequence[dict]) -> list[str]:
     """The metric columns: numbers that are no parameter (parameters are node.name)."""
-    from heli_offline.sweep import HEAD
-
     ok = [r for r in rows if r["status"] == "ok"]
     if not ok:
         return ["peak_voltage"]

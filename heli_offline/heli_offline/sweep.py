@@ -31,8 +31,6 @@ from heli_offline.graph import NotOffline, OfflineError
 #: 25 s), and its per-sample cost is mostly fixed (~2 s of CPU a batch, then ~12 ms a
 #: design, part3_lqr_integral): few large chunks, at least one per worker.
 CHUNK = 600
-#: Columns every row has before the parameters.
-HEAD = ("design", "lab", "status", "reason", "engine")
 
 
 def add_arguments(parser) -> None:
