@@ -85,6 +85,53 @@ def test_each_node_declares_its_builders_defaults(context):
         assert declared == {k: plain(v) for k, v in defaults.items()}, cls.__name__
 
 
+@pytest.mark.parametrize("name", ["part2_pd", "part2_travel_rate", "part3_lqr",
+                                  "part3_lqr_integral", "part4_observer", "part4_two_sensors",
+                                  "part4_two_sensors_kalman"])
+def test_the_nodes_and_the_offline_graph_build_the_same_objects(context, name):
+    """Each node, started in-process on its section of the scenario, runs what the offline
+    graph runs: the controller's configuration and gains, the simulated rig, and the
+    estimator's design once it has heard the controller's poles."""
+    from rclpy.parameter import Parameter
+
+    from heli_common.scenario import load_scenario, node_params
+    from heli_control.controller_node import Controller
+    from heli_estimator.estimator_node import Estimator
+    from heli_plant.simulator import Simulator
+
+    scenario = load_scenario(name)
+    g = graph.build(scenario)
+
+    def start(cls, section):
+        return cls(context=context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in node_params(scenario.params, section).items()])
+
+    node = start(Controller, "controller")
+    try:
+        assert node.tuner.config == g.controller.config
+        assert repr(node.law.gains) == repr(g.controller.guard.law.gains)
+    finally:
+        node.destroy_node()
+    node = start(Simulator, "sim")
+    try:
+        plant = g.plant.rig
+        assert (node.plant.rig, node.dt, node.plant.substeps, node.plant.x) == (
+            plant.rig, plant.dt, plant.substeps, plant.x)
+    finally:
+        node.destroy_node()
+    if g.estimator is None:
+        return
+    node = start(Estimator, "estimator")
+    try:
+        observer = node.observer
+        if observer is None:  # placed by the arc around the controller's poles
+            node.designer.heard_poles = [complex(z) for z in g.controller.report.poles]
+            observer = node.designer.build()
+        assert repr(observer.as_dict()) == repr(g.estimator.guard.estimator.observer.as_dict())
+    finally:
+        node.destroy_node()
+
+
 def _close(a: dict, b: dict) -> list[str]:
     """The keys whose values differ by more than 1e-9 (NaN equals NaN)."""
     bad = []
