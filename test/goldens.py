@@ -45,13 +45,21 @@ def lockstep_scenarios() -> list[str]:
     return out
 
 
+def _args(verb, argv: list[str]) -> argparse.Namespace:
+    """argv parsed as the verb's own arguments, as `heli <verb>` parses them."""
+    parser = argparse.ArgumentParser()
+    verb.add_arguments(parser)
+    return parser.parse_args(argv)
+
+
 def design_output(config: str) -> dict:
     """{"exit": code, "stdout": text} of `heli design --json config/<config>`."""
     from heli_analysis import design
 
     out = io.StringIO()
+    args = _args(design, [str(CONFIG / config), "--json"])
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(io.StringIO()):
-        code = design.run(argparse.Namespace(params=str(CONFIG / config), json=True))
+        code = design.run(args)
     return {"exit": code, "stdout": out.getvalue()}
 
 
@@ -79,8 +87,7 @@ def sim_digest(scenario: str) -> dict:
 
     with tempfile.TemporaryDirectory(prefix="heli-golden-") as tmp:
         bag = Path(tmp) / "bag"
-        args = argparse.Namespace(scenario=str(CONFIG / f"{scenario}.yaml"), duration=None,
-                                  record=str(bag), storage="mcap", overwrite=False, json=True)
+        args = _args(sim, [str(CONFIG / f"{scenario}.yaml"), "--record", str(bag), "--json"])
         with contextlib.redirect_stdout(io.StringIO()), \
                 contextlib.redirect_stderr(io.StringIO()):
             code = sim.run(args)
