@@ -64,21 +64,72 @@ def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tm
     assert compare_bags(tmp_path / "up", tmp_path / "sim", stamps=True) == []
 
 
-def test_the_offline_graph_reads_each_nodes_parameters_with_the_nodes_defaults(context):
+def test_each_node_declares_its_builders_defaults(context):
+    """The nodes and the offline graph build from one table per node kind: the defaults
+    the node declares are its builder's (an empty array declared unset)."""
+    from heli_control.build import DEFAULTS as CONTROLLER_DEFAULTS
     from heli_control.controller_node import Controller
+    from heli_estimator.build import DEFAULTS as ESTIMATOR_DEFAULTS
     from heli_estimator.estimator_node import Estimator
     from heli_estimator.parameters import plain
+    from heli_plant.build import DEFAULTS as SIM_DEFAULTS
     from heli_plant.simulator import Simulator
 
-    for cls, defaults in ((Simulator, graph.SIM_DEFAULTS),
-                          (Controller, graph.CONTROLLER_DEFAULTS),
-                          (Estimator, graph.ESTIMATOR_DEFAULTS)):
+    for cls, defaults in ((Simulator, SIM_DEFAULTS), (Controller, CONTROLLER_DEFAULTS),
+                          (Estimator, ESTIMATOR_DEFAULTS)):
         node = cls(context=context)
         try:
             declared = {k: plain(node.get_parameter(k).value) for k in defaults}
         finally:
             node.destroy_node()
         assert declared == {k: plain(v) for k, v in defaults.items()}, cls.__name__
+
+
+@pytest.mark.parametrize("name", ["part2_pd", "part2_travel_rate", "part3_lqr",
+                                  "part3_lqr_integral", "part4_observer", "part4_two_sensors",
+                                  "part4_two_sensors_kalman"])
+def test_the_nodes_and_the_offline_graph_build_the_same_objects(context, name):
+    """Each node, started in-process on its section of the scenario, runs what the offline
+    graph runs: the controller's configuration and gains, the simulated rig, and the
+    estimator's design once it has heard the controller's poles."""
+    from rclpy.parameter import Parameter
+
+    from heli_common.scenario import load_scenario, node_params
+    from heli_control.controller_node import Controller
+    from heli_estimator.estimator_node import Estimator
+    from heli_plant.simulator import Simulator
+
+    scenario = load_scenario(name)
+    g = graph.build(scenario)
+
+    def start(cls, section):
+        return cls(context=context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in node_params(scenario.params, section).items()])
+
+    node = start(Controller, "controller")
+    try:
+        assert node.tuner.config == g.controller.config
+        assert repr(node.law.gains) == repr(g.controller.guard.law.gains)
+    finally:
+        node.destroy_node()
+    node = start(Simulator, "sim")
+    try:
+        plant = g.plant.rig
+        assert (node.plant.rig, node.dt, node.plant.substeps, node.plant.x) == (
+            plant.rig, plant.dt, plant.substeps, plant.x)
+    finally:
+        node.destroy_node()
+    if g.estimator is None:
+        return
+    node = start(Estimator, "estimator")
+    try:
+        observer = node.observer
+        if observer is None:  # placed by the arc around the controller's poles
+            node.designer.heard_poles = [complex(z) for z in g.controller.report.poles]
+            observer = node.designer.build()
+        assert repr(observer.as_dict()) == repr(g.estimator.guard.estimator.observer.as_dict())
+    finally:
+        node.destroy_node()
 
 
 def _close(a: dict, b: dict) -> list[str]:
