@@ -2,9 +2,10 @@
 imported, then the node's module is imported and its `main()` runs.
 
 Set-up, in this order:
-- SIGINT/SIGTERM end the process with status 0 and no traceback until the node
-  installs its own handlers: importing python-control and scipy takes a second, and
-  `heli up` or a user may stop a node during it;
+- the stop signals (STOP_SIGNALS: SIGINT, SIGTERM, SIGHUP, SIGQUIT)
+  end the process with status 0 and no traceback until the node installs its own
+  handlers: importing python-control and scipy takes a second, and `heli up`, a user
+  or a closed terminal may stop a node during it;
 - one BLAS thread (OPENBLAS_NUM_THREADS=1 unless set): the nodes work on matrices of
   at most 6x6, where a thread pool only adds waits for its threads;
 - DDS discovery on this machine only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
@@ -33,6 +34,10 @@ import sys
 SUPERVISOR_ENV = "HELI_SUPERVISOR_PID"
 #: prctl(2) option: the signal this process gets when its parent thread ends.
 PR_SET_PDEATHSIG = 1
+
+#: The signals that stop a heli process cleanly, each as SIGTERM does (here, not in
+#: heli_common.runtime, which imports rclpy: this module runs before anything heavy).
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP, signal.SIGQUIT)
 
 #: The process environment every executable starts with, unless the user set it.
 DEFAULT_ENVIRONMENT = {
@@ -74,9 +79,10 @@ def follow_supervisor(environ=os.environ) -> int | None:
 
 def prepare_process() -> None:
     """The set-up above, before the node's imports."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
+    for sig in STOP_SIGNALS:
         # SIG_IGN too: a shell without job control starts background jobs ignoring
-        # SIGINT, and the node installs its own handler regardless once it runs.
+        # SIGINT (nohup: SIGHUP), and the node installs its own handler regardless once
+        # it runs: a node whose terminal closes stops at 0 V rather than fly on unseen.
         if signal.getsignal(sig) in (signal.default_int_handler, signal.SIG_DFL,
                                      signal.SIG_IGN):
             signal.signal(sig, _exit_quietly)

@@ -11,7 +11,7 @@ that build its messages (descriptor, refused, accepted), so the ROS-free tooling
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Collection, Sequence
 from typing import Any
 
 import numpy as np
@@ -107,6 +107,30 @@ def one_of(name: str, value: Any, choices: Sequence[str]) -> str:
     if value not in choices:
         raise ParameterError(f"{name}={value!r} must be one of {list(choices)}")
     return value
+
+
+#: The descriptor constraint of a parameter fixed for the run (see refuse_fixed).
+FIXED_FOR_THE_RUN = "fixed for the run: set it at start (params file, scenario, or -p)"
+
+
+def fixed(description: str, lo: float | None = None, hi: float | None = None, *,
+          integer: bool = False):
+    """The descriptor of a safety parameter fixed for the run: read_only stays off so
+    that a set reaches the node's on-set callback, which refuses it with refuse_fixed
+    (rclpy's own read-only refusal names neither the value nor what to do instead)."""
+    return descriptor(description, lo, hi, integer=integer, constraints=FIXED_FOR_THE_RUN)
+
+
+def refuse_fixed(params: Sequence[Any], names: Collection[str],
+                 in_force: Callable[[str], Any]) -> None:
+    """Raises ParameterError for the first of params (rclpy Parameters) named in names:
+    a safety limit is never loosened, or tightened, while the loop runs."""
+    for p in params:
+        if p.name in names:
+            raise ParameterError(
+                f"{p.name}={p.value!r} refused: {p.name} is a safety parameter, fixed for "
+                f"the run ({in_force(p.name)!r} in force); set it at start, in the "
+                f"scenario or params file or with -p {p.name}:={p.value!r}")
 
 
 def refused(reason: str):

@@ -3,9 +3,10 @@
 rclpy's EventsExecutor costs a fraction of the SingleThreadedExecutor's CPU per
 callback (docs/performance.md), which is what holds 500 Hz across processes. Its
 `spin()` can hang at 100% CPU, deaf to SIGINT, so nodes spin with a
-`spin_once(timeout)` loop under our own SIGINT/SIGTERM handlers, which only set a
-flag: the loop sees it within one timeout and every node's `finally` runs (bags
-closed, motors at 0 V), with exit status 0 and no traceback.
+`spin_once(timeout)` loop under our own handlers of the stop signals (SIGINT, SIGTERM,
+and SIGHUP and SIGQUIT alike: a closed terminal or Ctrl-\\ is a stop, not a death with
+the board open), which only set a flag: the loop sees it within one timeout and every
+node's `finally` runs (bags closed, motors at 0 V), with exit status 0 and no traceback.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 
+from heli_common.entry import STOP_SIGNALS
+
 RCLError = _rclpy.RCLError
 
 EXECUTORS = ("events", "single_threaded")
@@ -49,7 +52,8 @@ class NodeExit(Exception):
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM (or by a node that is done); read by the spin loop."""
+    """Set by a stop signal (STOP_SIGNALS) or by a node that is done; read by the spin
+    loop."""
 
     def __init__(self) -> None:
         self._event = threading.Event()
@@ -101,16 +105,17 @@ def spin_until_stopped(executor, stop: StopFlag, context: Context,
 
 
 def install_stop_handlers(stop: StopFlag) -> None:
+    """Each of STOP_SIGNALS sets the flag (and only that: the loop does the rest)."""
     def handler(signum, _frame):
         stop.set(signum)
-    signal.signal(signal.SIGINT, handler)
-    signal.signal(signal.SIGTERM, handler)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, handler)
 
 
 def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
               args: Sequence[str] | None = None) -> int:
-    """Create the nodes in one process, spin them on one executor until SIGINT or
-    SIGTERM, shut down cleanly. Returns the process exit status."""
+    """Create the nodes in one process, spin them on one executor until a stop signal
+    (STOP_SIGNALS), shut down cleanly. Returns the process exit status."""
     args = list(sys.argv if args is None else args)
     stop = StopFlag()
     install_stop_handlers(stop)

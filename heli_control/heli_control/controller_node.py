@@ -20,7 +20,7 @@ from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
 from heli_common import runs, sequence
-from heli_common.parameters import ParameterError, accepted, positive, refused
+from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.plugins import PluginError
 from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for
@@ -30,6 +30,7 @@ from heli_control.interface import describe, load_law
 from heli_control.laws import Law, gains_for
 from heli_control.loop import RESET_FAILED, WAITING, ControlLoop, Reply
 from heli_control.parameters import (
+    CONTROLLER_FIXED,
     GAIN_PARAMETERS,
     GainTuner,
     config_with,
@@ -151,11 +152,10 @@ class Controller(Node):
         return self.tuner.design if self.tuner is not None else None
 
     def _check_parameters(self, params: list[Parameter]):
-        """Design with the new values; refuse (gains untouched) if that fails."""
+        """Refuse a safety parameter (fixed for the run); design with the new values and
+        refuse (gains untouched) if that fails."""
         try:
-            for p in params:
-                if p.name == "estimate_timeout":
-                    positive("estimate_timeout", p.value)
+            refuse_fixed(params, CONTROLLER_FIXED, lambda name: self.get_parameter(name).value)
             if self.tuner is not None:
                 self.tuner.check(params)
         except ParameterError as err:
@@ -163,13 +163,6 @@ class Controller(Node):
         return accepted()
 
     def _take_parameters(self, params: list[Parameter]) -> None:
-        for p in params:
-            if p.name == "reference_timeout":
-                self.loop.reference_age.timeout_ns = int(round(float(p.value) * 1e9))
-            if p.name == "estimate_timeout":
-                self.estimate_timeout_ns = int(round(float(p.value) * 1e9))
-                if self.loop.watch is not None:
-                    self.loop.watch.timeout_ns = self.estimate_timeout_ns
         design = self.tuner.take(params) if self.tuner is not None else None
         if design is None:
             return

@@ -42,6 +42,10 @@ LAB_ELEVATION_PID = (15.0, 5.0, 12.0)  # K_ep, K_ei, K_ed: the course's elevatio
 #: (docs/control.md, "Anti-windup"; heli_analysis.anti_windup prints the comparison).
 ANTI_WINDUP_TIME = 2.0
 
+#: How far the controller's belief of V_s0 may stray from the rig file's, as a fraction:
+#: another rig of the lab measures 7.0-7.7 V against this one's 6.6 V.
+V_S0_TOLERANCE = 0.3
+
 #: A closed-loop pole counts as stable when its real part is below this (rad/s): the
 #: designs here have their slowest poles near -0.3, so this only catches poles on the
 #: imaginary axis that rounding put a hair to its left.
@@ -387,10 +391,39 @@ def check_config(config: ControllerConfig) -> None:
     finite_array("R", config.R)
 
 
+def v_s0_bounds(rig: Rig) -> tuple[float, float]:
+    """The controller's v_s0 a rig allows, V: (1 - V_S0_TOLERANCE) v_s0 of the rig file
+    up to (1 + V_S0_TOLERANCE) v_s0 or 2 v_max, the lower (the upper bound excluded
+    when it is 2 v_max: check_v_s0)."""
+    p = rig.params
+    return ((1 - V_S0_TOLERANCE) * p.v_s0, min((1 + V_S0_TOLERANCE) * p.v_s0, 2 * p.v_max))
+
+
+def check_v_s0(rig: Rig, v_s0: float) -> None:
+    """Refuses a belief of V_s0 the rig file does not allow: beyond +-V_S0_TOLERANCE of
+    its v_s0, or one whose feed-forward alone saturates a motor. The law's feed-forward
+    V_s* (Rig.V_s_star, = v_s0 by the model's K_f) goes half to each motor, so
+    V_s*/2 >= v_max leaves nothing to control with."""
+    p = rig.params
+    lo, hi = v_s0_bounds(rig)
+    allowed = (f"allowed: {lo:.4g} to {hi:.4g} V, within {V_S0_TOLERANCE:.0%} of the rig "
+               f"file's {p.v_s0:g} V and below 2 v_max = {2 * p.v_max:g} V")
+    share = rig.with_params(v_s0=float(v_s0)).V_s_star / 2
+    if share >= p.v_max:
+        raise ParameterError(
+            f"v_s0={v_s0:g} V: its feed-forward V_s*={2 * share:g} V alone puts "
+            f"{share:g} V on each motor, at or beyond v_max={p.v_max:g} V ({allowed})")
+    if not lo <= v_s0 <= hi:
+        raise ParameterError(f"v_s0={v_s0:g} V is not a belief this rig allows ({allowed})")
+
+
 def design_controller(rig: Rig, config: ControllerConfig) -> ControllerDesign:
-    """The gains of config.mode for this rig (with V_s0 = config.v_s0 when given).
-    Raises ParameterError, naming the parameter, for a design that is refused."""
+    """The gains of config.mode for this rig (with V_s0 = config.v_s0 when given, within
+    check_v_s0's bounds). Raises ParameterError, naming the parameter, for a design that
+    is refused."""
     check_config(config)
+    if config.v_s0 is not None:
+        check_v_s0(rig, config.v_s0)
     if config.anti_windup_time < rig.params.sample_time:
         raise ParameterError(
             f"anti_windup_time={config.anti_windup_time:g} s must be >= the sample time "

@@ -1,14 +1,16 @@
 """The controller's parameters: declared with descriptions and ranges (for the gains, the
 lab's tuning of the mode the node starts in as defaults), and the gain parameters read
 into a ControllerConfig with their types checked; refusals name the value
-(ParameterError); GainTuner, the check-then-swap of a change of them.
+(ParameterError); GainTuner, the check-then-swap of a change of them. The safety
+parameters (CONTROLLER_FIXED) are fixed for the run: a live set is refused
+(heli_common.parameters.refuse_fixed).
 """
 
 from __future__ import annotations
 
 from rclpy.parameter import Parameter
 
-from heli_common.parameters import ParameterError, descriptor
+from heli_common.parameters import ParameterError, descriptor, fixed
 from heli_control.design import (
     ANTI_WINDUP,
     LAB_Q,
@@ -34,7 +36,9 @@ GAIN_PARAMETERS = {
     "R": "LQR input weight on [V_s~, V_d~]: the diagonal (2) or the full matrix (4); "
          "symmetric, > 0 (lab: [1,1])",
     "v_s0": "The controller's belief of the hover voltage sum V_s0, V: sets K_f, K1-K3 and "
-            "the feed-forward V_s* (default: the rig file's)",
+            "the feed-forward V_s* = v_s0 (default: the rig file's); within +-30 % of the "
+            "rig file's v_s0 and below 2 v_max (V_s*/2 on each motor must leave room to "
+            "control)",
     "anti_windup": "back_calculation | conditional_integration | none: how the integral "
                    "states are kept from winding up while the motors saturate",
     "anti_windup_time": "Back-calculation tracking time T_t, s (>= one sample): how fast the "
@@ -46,7 +50,9 @@ _NUMERIC_ARRAYS = ("Q", "R")
 _NUMERIC = ("omega0", "zeta", "K_rp", "K_ep", "K_ei", "K_ed", "v_s0", "anti_windup_time")
 _RANGES = {"omega0": (0.0, 100.0), "zeta": (0.0, 10.0), "K_rp": (-10.0, 10.0),
            "K_ep": (0.0, 1000.0), "K_ei": (0.0, 1000.0), "K_ed": (0.0, 1000.0),
-           "v_s0": (0.1, 20.0), "anti_windup_time": (0.0, 100.0)}
+           "anti_windup_time": (0.0, 100.0)}  # v_s0: the rig's (design.check_v_s0)
+#: The controller's safety parameters: fixed for the run.
+CONTROLLER_FIXED = ("reference_timeout", "state_margin", "max_rate", "estimate_timeout")
 
 
 def declare_controller_parameters(node) -> None:
@@ -56,7 +62,7 @@ def declare_controller_parameters(node) -> None:
         "measurement: the rig's angles and filtered rates (Parts II-III); estimate: "
         "/heli/state_estimate matched to the measurement by seq (Part IV)",
         read_only=True, constraints="measurement | estimate"))
-    node.declare_parameter("estimate_timeout", 0.05, d(
+    node.declare_parameter("estimate_timeout", 0.05, fixed(
         "state_source=estimate: a measurement stamped more than this many seconds after "
         "the newest estimate means the estimates are stale: warned, and each such "
         "measurement answered with the safe output, 0 V on both motors (the rig sinks "
@@ -66,19 +72,18 @@ def declare_controller_parameters(node) -> None:
         "order): answer a sample only once a reference stamped at or after it has come, "
         "so that the reference in force is settled (the simulator re-sends the sample "
         "meanwhile); heli up sets it in lockstep. Never in realtime", read_only=True))
-    node.declare_parameter("reference_timeout", REFERENCE_TIMEOUT, d(
+    node.declare_parameter("reference_timeout", REFERENCE_TIMEOUT, fixed(
         "A reference in force stamped more than this many seconds before the sample falls "
         "back to the neutral reference (all 0: head level, no climb, no travel): a reference "
         "node or teleop that died does not fly on; 0: references hold until the next, "
         "however old", 0.0, 3600.0))
-    node.declare_parameter("state_margin", ANGLE_MARGIN, d(
+    node.declare_parameter("state_margin", ANGLE_MARGIN, fixed(
         "A sample whose pitch or elevation is this far (rad) beyond the stops is not one "
         "the rig can be in: refused, the law not stepped (the last good output held for "
-        f"{HOLD_SAMPLES} samples, then 0 V, until good samples resume)", 0.0, 3.0,
-        read_only=True))
-    node.declare_parameter("max_rate", MAX_RATE, d(
+        f"{HOLD_SAMPLES} samples, then 0 V, until good samples resume)", 0.0, 3.0))
+    node.declare_parameter("max_rate", MAX_RATE, fixed(
         "A sample with a rate beyond this (rad/s) is not one the rig can be in: refused "
-        "as beyond the stops", 0.1, 1000.0, read_only=True))
+        "as beyond the stops", 0.1, 1000.0))
     node.declare_parameter("executor", "events", d(
         "events | single_threaded (read from the command line at start)", read_only=True))
     node.declare_parameter("law", "", d(

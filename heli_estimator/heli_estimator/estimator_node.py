@@ -28,7 +28,7 @@ from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
 from heli_common import runs, sequence
-from heli_common.parameters import accepted, refused
+from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.plugins import PluginError
 from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -46,6 +46,7 @@ from heli_estimator.loop import (
 )
 from heli_estimator.parameters import (
     DESIGN_PARAMETERS,
+    ESTIMATOR_FIXED,
     ObserverDesigner,
     declare_design_parameters,
     declare_estimator_parameters,
@@ -151,6 +152,10 @@ class Estimator(Node):
                 # and nobody could set it again; an empty array clears it.
                 return refused(f"{p.name} given no value (type NOT_SET) would be undeclared; "
                                "to clear it, set an empty array []")
+        try:
+            refuse_fixed(params, ESTIMATOR_FIXED, lambda name: self.get_parameter(name).value)
+        except ParameterError as err:
+            return refused(str(err))
         if self.estimation is None:  # a user's estimator: no design parameters
             return accepted()
         try:

@@ -9,7 +9,7 @@ import math
 from typing import Any
 
 from heli_common import topics
-from heli_common.parameters import descriptor
+from heli_common.parameters import descriptor, fixed
 from heli_estimator.design import (
     DEFAULT_FR,
     DEFAULT_SPREAD,
@@ -32,6 +32,8 @@ from heli_estimator.kalman import (
 from heli_estimator.observer import DiscreteObserver, discretize
 from heli_plant.model import ANGLE_NAMES, Rig, part4_model
 
+#: The estimator's safety parameters: fixed for the run (refuse_fixed).
+ESTIMATOR_FIXED = ("state_margin",)
 #: Parameters that change the observer's design (validated by designing it).
 DESIGN_PARAMETERS = ("method", "measured", "fr", "spread", "poles", "pole_overrides",
                      "controller_poles", "process_noise", "input_noise",
@@ -55,10 +57,10 @@ def declare_estimator_parameters(node, base: Rig) -> None:
         "deviations V_s~ = V_s - V_s* it predicts with", 0.1, 20.0, read_only=True))
     node.declare_parameter("sample_time", base.params.sample_time, d(
         "Sample period the observer is discretized at (ZOH), s", 1e-5, 1.0, read_only=True))
-    node.declare_parameter("state_margin", ANGLE_MARGIN, d(
+    node.declare_parameter("state_margin", ANGLE_MARGIN, fixed(
         "A measurement whose pitch or elevation is this far (rad) beyond the stops is "
         "not one the rig can show: not estimated (a NaN estimate, the estimator not "
-        "stepped)", 0.0, 3.0, read_only=True))
+        "stepped)", 0.0, 3.0))
     node.declare_parameter("executor", "events", d(
         "events | single_threaded (read from the command line at start)", read_only=True))
     node.declare_parameter("estimator", "", d(

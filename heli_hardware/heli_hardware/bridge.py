@@ -9,7 +9,9 @@ executor only takes /heli/voltages, and only those of the bridge's run (run_id) 
 answer one of its samples of the last command_timeout (heli_plant.safety.FreshCommands).
 Rig safety (heli_plant.safety.MotorGuard): 0 V until the first command, after
 command_timeout without one, and latched after an encoder fault; 0 V and HIL.close() at
-shutdown, on SIGINT/SIGTERM and on any error.
+shutdown, on every stop signal (heli_common.runtime), on any error, and when the node's
+construction fails once the board is open. Its safety parameters are fixed for the run
+(heli_hardware.parameters.BRIDGE_FIXED); board_watchdog_off comes from the rig file only.
 `board_type: emulated` swaps in the emulated board (simulated rig with encoder counts,
 in real time) to try the whole stack without hardware.
 """
@@ -24,15 +26,22 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
-from heli_common.parameters import ParameterError, accepted, positive, refused
+from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_hardware.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
 from heli_hardware.hardware import REST_LOOK, HardwareRig, open_board, rest_problem
-from heli_hardware.parameters import BOARD_WATCHDOG, declare_bridge_parameters
+from heli_hardware.parameters import (
+    BOARD_WATCHDOG,
+    BRIDGE_FIXED,
+    HARDWARE_SECTION,
+    declare_bridge_parameters,
+    rig_file_watchdog_off,
+)
 from heli_msgs.msg import Measurement, Voltages
 from heli_plant.clocking import GraphCounts, StartGate
 from heli_plant.encoder import Encoders
+from heli_plant.model import RigConfigError, default_rig_file
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
 
@@ -54,10 +63,22 @@ class Bridge(Node):
         self._stop = stop if stop is not None else StopFlag()
         rig = declare_rig(self)
         p = rig.params
-        declare_bridge_parameters(self, rig)
+        gp = lambda name: self.get_parameter(name).value  # noqa: E731
+        rig_file = gp("rig_file") or str(default_rig_file())
+        try:
+            watchdog_off = rig_file_watchdog_off(gp("rig_file"))
+        except RigConfigError as err:
+            raise NodeExit(2, str(err)) from None
+        declare_bridge_parameters(self, rig, watchdog_off)
+        if bool(gp("board_watchdog_off")) != watchdog_off:
+            raise NodeExit(2, f"board_watchdog_off={gp('board_watchdog_off')} refused: it is "
+                              f"taken from the rig file only ({HARDWARE_SECTION}: "
+                              f"board_watchdog_off: true in {rig_file}, which says "
+                              f"{str(watchdog_off).lower()}), never from -p or a params "
+                              "file: a board without its own watchdog is a fact of the rig, "
+                              "not of one run")
         self.run_id = declare_run_id(self, "plant") or new_run_id()
 
-        gp = lambda name: self.get_parameter(name).value  # noqa: E731
         try:
             self.config = BoardConfig(
                 board_type=str(gp("board_type")), identifier=str(gp("board_identifier")),
@@ -77,12 +98,13 @@ class Bridge(Node):
         except (ValueError, TypeError) as err:
             raise NodeExit(2, str(err)) from None
         if (self.config.watchdog_timeout == 0 and self.config.board_type != "emulated"
-                and not gp("board_watchdog_off")):
+                and not watchdog_off):
             raise NodeExit(2, f"board_watchdog=0 turns the {self.config.board_type} board's "
                               "own watchdog off: a killed bridge would leave the last "
                               f"voltages on the motors. Use the rig's {BOARD_WATCHDOG:g} s "
-                              "(config/rig_q8usb.yaml), or set board_watchdog_off: true in "
-                              "the rig file if this board has none")
+                              f"(config/rig_q8usb.yaml), or, if this board has none, say "
+                              f"{HARDWARE_SECTION}: board_watchdog_off: true in the rig "
+                              f"file ({rig_file})")
         self.dt = 1.0 / self.config.rate_hz
         self.fresh = FreshCommands(self.run_id, self.dt, self.guard.command_timeout)
 
@@ -96,20 +118,36 @@ class Bridge(Node):
             except RuntimeError as err:
                 raise NodeExit(1, str(err)) from None
         self.board = board
+        self._halt = threading.Event()
+        self._thread: threading.Thread | None = None
+        try:
+            self._start(gp, p.rate_filter_bandwidth)
+        except NodeExit:
+            raise  # said, and the board shut down, by _start_when_ready
+        except BaseException as err:  # the runtime never gets a node to close: close here
+            self._halt.set()
+            if self._thread is not None:
+                self._thread.join(timeout=1.0)
+            problems = board.shutdown()
+            raise NodeExit(1, f"bridge did not start: {error_text(err)}"
+                           + (f"; while closing: {'; '.join(problems)}" if problems else "")
+                           + "; motors at 0 V, board closed") from err
+
+    def _start(self, gp, rate_filter_bandwidth: float) -> None:
+        """Everything after the board opened: parameters, topics, the start rule (which
+        starts the board's task and the I/O thread once the graph is ready)."""
+        board = self.board
         self.rest_check = bool(gp("rest_check"))
         min_readers = int(gp("realtime_min_subscribers"))
         self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
 
         self.add_on_set_parameters_callback(self._check_parameters)
-        self.add_post_set_parameters_callback(self._take_parameters)
         self.measurement_pub = self.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
         self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
                                                     io.CONTROL_QOS)
-        self.hardware = HardwareRig(board, self.encoders, self.guard, p.rate_filter_bandwidth,
+        self.hardware = HardwareRig(board, self.encoders, self.guard, rate_filter_bandwidth,
                                     clock_ns=lambda: self.get_clock().now().nanoseconds)
         self.failure: BaseException | None = None
-        self._halt = threading.Event()
-        self._thread: threading.Thread | None = None
         self._waiting_since = time.monotonic()
         self._gate_watch = None
         if not self._start_when_ready(at_init=True):
@@ -183,19 +221,13 @@ class Bridge(Node):
     # -- parameters -------------------------------------------------------------------
 
     def _check_parameters(self, params: list[Parameter]):
+        """The bridge changes no parameter live: its safety ones are refused here with
+        the reason, the others are read-only."""
         try:
-            for p in params:
-                if p.name == "command_timeout":
-                    positive(p.name, p.value)
+            refuse_fixed(params, BRIDGE_FIXED, lambda name: self.get_parameter(name).value)
         except ParameterError as err:
             return refused(str(err))
         return accepted()
-
-    def _take_parameters(self, params: list[Parameter]) -> None:
-        for p in params:
-            if p.name == "command_timeout":
-                self.guard.command_timeout = float(p.value)
-                self.fresh.set_timeout(float(p.value))
 
     # -- commands (executor thread) -----------------------------------------------------
 

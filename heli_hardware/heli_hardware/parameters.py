@@ -1,17 +1,51 @@
 """The bridge's parameters, declared with descriptions and ranges (the rig file's values
-as defaults); the node reads them once at start."""
+as defaults); the node reads them once at start. Its safety parameters (BRIDGE_FIXED)
+are fixed for the run: a live change is refused (heli_common.parameters.refuse_fixed);
+board_watchdog_off comes from the rig file only (rig_file_watchdog_off)."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 from heli_common.parameters import descriptor as d
-from heli_plant.model import Rig
+from heli_common.parameters import fixed
+from heli_plant.model import Rig, RigConfigError, default_rig_file
 
 #: The board watchdog's default, s: the rig's (config/rig_q8usb.yaml).
 BOARD_WATCHDOG = 0.1
+#: The longest board watchdog, s: a stalled bridge leaves the motors on no longer.
+BOARD_WATCHDOG_MAX = 1.0
+#: The rig file's section of facts of its hardware (beside `rig:`, its dynamics).
+HARDWARE_SECTION = "hardware"
+#: The bridge's safety parameters: fixed for the run.
+BRIDGE_FIXED = ("command_timeout", "board_watchdog", "board_watchdog_off")
 
 
-def declare_bridge_parameters(node, rig: Rig) -> None:
-    """The bridge's own parameters (the rig's: heli_plant.rig_parameter)."""
+def rig_file_watchdog_off(rig_file: str | None) -> bool:
+    """Whether the rig file (default: default_rig_file()) says its board has no
+    watchdog: `hardware: {board_watchdog_off: true}`; False when it says nothing.
+    Raises RigConfigError naming the file for anything but true or false."""
+    import yaml
+
+    path = Path(rig_file) if rig_file else default_rig_file()
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as err:
+        raise RigConfigError(f"{path}: cannot read its {HARDWARE_SECTION}: section "
+                             f"({' '.join(str(err).split())})") from None
+    section = data.get(HARDWARE_SECTION) if isinstance(data, dict) else None
+    if section is None:
+        return False
+    value = section.get("board_watchdog_off", False) if isinstance(section, dict) else None
+    if not isinstance(value, bool):
+        raise RigConfigError(f"{path}: {HARDWARE_SECTION}: board_watchdog_off={value!r} "
+                             "must be true or false")
+    return value
+
+
+def declare_bridge_parameters(node, rig: Rig, watchdog_off: bool) -> None:
+    """The bridge's own parameters (the rig's: heli_plant.rig_parameter); watchdog_off:
+    what the rig file says (rig_file_watchdog_off)."""
     p = rig.params
     node.declare_parameter("board_type", "q8_usb", d(
         "HIL board type as Quanser's SDK names it (q8_usb), or 'emulated' for the "
@@ -37,7 +71,7 @@ def declare_bridge_parameters(node, rig: Rig) -> None:
         "immediate reads timed by the OS", read_only=True))
     node.declare_parameter("v_max", float(p.v_max), d(
         "Saturation of each motor voltage, V", 0.1, 10.0, read_only=True))
-    node.declare_parameter("command_timeout", 0.1, d(
+    node.declare_parameter("command_timeout", 0.1, fixed(
         "No voltage for this long (s) puts 0 V on both motors until commands resume",
         0.001, 10.0))
     node.declare_parameter("fault_margin", 0.15, d(
@@ -46,14 +80,15 @@ def declare_bridge_parameters(node, rig: Rig) -> None:
     node.declare_parameter("reset_encoders", True, d(
         "Zero the encoders at start (the rig at rest on its lower stop, head level)",
         read_only=True))
-    node.declare_parameter("board_watchdog", BOARD_WATCHDOG, d(
+    node.declare_parameter("board_watchdog", BOARD_WATCHDOG, fixed(
         "Board watchdog, s: the board itself puts the motors at 0 V when the bridge "
         "misses it this long (crash, SIGKILL); 0: off, refused on a real board unless "
-        "board_watchdog_off is true", 0.0, 10.0, read_only=True))
-    node.declare_parameter("board_watchdog_off", False, d(
+        "its rig file says board_watchdog_off", 0.0, BOARD_WATCHDOG_MAX))
+    node.declare_parameter("board_watchdog_off", watchdog_off, fixed(
         "true: a real board may run with board_watchdog 0 (nothing then puts its "
-        "motors at 0 V if this process is killed); say so in the rig file",
-        read_only=True))
+        f"motors at 0 V if this process is killed). Taken from the rig file only "
+        f"({HARDWARE_SECTION}: board_watchdog_off: true in the file rig_file names); "
+        "any other value from -p or a params file is refused at start"))
     node.declare_parameter("watchdog_digital_channels", list(range(8)), d(
         "Digital outputs that go tristate when the board watchdog expires (the "
         "Q8-series resets its analog outputs to 0 V only together with these)",

@@ -1,10 +1,16 @@
 """The simulator's parameters, declared with descriptions and ranges (the rig file's
-values as defaults); the node reads them once at start."""
+values as defaults); the node reads them once at start. Its safety parameters
+(SIMULATOR_FIXED) are fixed for the run: a live change is refused
+(heli_common.parameters.refuse_fixed)."""
 
 from __future__ import annotations
 
 from heli_common.parameters import descriptor as d
+from heli_common.parameters import fixed
 from heli_plant.model import Rig
+
+#: The simulator's safety parameters: fixed for the run.
+SIMULATOR_FIXED = ("command_timeout",)
 
 
 def declare_simulator_parameters(node, base: Rig) -> None:
@@ -19,7 +25,7 @@ def declare_simulator_parameters(node, base: Rig) -> None:
         "Sample rate, Hz (the rig runs at 500)", 1.0, 10000.0, read_only=True))
     node.declare_parameter("initial_state", [0.0] * 6, d(
         "Initial [p, p_dot, e, e_dot, travel, travel_rate] in rad, rad/s", read_only=True))
-    node.declare_parameter("command_timeout", 0.1, d(
+    node.declare_parameter("command_timeout", 0.1, fixed(
         "realtime: no voltage for this long (s) puts 0 V on both motors", 0.001, 10.0))
     node.declare_parameter("lockstep_timeout", 10.0, d(
         "lockstep: wall-clock seconds to wait for an answer (or for the graph at start) "

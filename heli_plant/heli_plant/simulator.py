@@ -22,13 +22,13 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from heli_common import interfaces as io
-from heli_common.parameters import ParameterError, accepted, positive, refused
+from heli_common.parameters import ParameterError, accepted, positive, refuse_fixed, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant import clocking
 from heli_plant.clocking import GraphCounts, LockstepLoop, RealtimeLoop, StartGate
-from heli_plant.parameters import declare_simulator_parameters
+from heli_plant.parameters import SIMULATOR_FIXED, declare_simulator_parameters
 from heli_plant.plant import SimulatedRig
 from heli_plant.rig_parameter import declare_rig
 
@@ -112,8 +112,9 @@ class Simulator(Node):
 
     def _check_parameters(self, params: list[Parameter]):
         try:
+            refuse_fixed(params, SIMULATOR_FIXED, lambda name: self.get_parameter(name).value)
             for p in params:
-                if p.name in ("command_timeout", "lockstep_timeout", "lockstep_resend"):
+                if p.name in ("lockstep_timeout", "lockstep_resend"):
                     positive(p.name, p.value)
         except ParameterError as err:
             return refused(str(err))
@@ -121,12 +122,10 @@ class Simulator(Node):
 
     def _take_parameters(self, params: list[Parameter]) -> None:
         for p in params:
-            if p.name in ("command_timeout", "lockstep_timeout", "lockstep_resend"):
+            if p.name in ("lockstep_timeout", "lockstep_resend"):
                 setattr(self, p.name, float(p.value))
             if p.name == "lockstep_timeout" and self.mode == "lockstep":
                 self.gate.timeout = float(p.value)
-            if p.name == "command_timeout" and self.mode == "realtime":
-                self.loop.set_timeout(float(p.value))
 
     # -- publishing ---------------------------------------------------------------------
 
