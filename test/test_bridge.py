@@ -536,7 +536,7 @@ def test_the_board_watchdog_puts_running_motors_at_0_V_when_the_bridge_stalls(
 
 
 def test_the_board_watchdog_is_on_by_default_and_off_only_when_the_rig_file_says_so(
-        context):
+        context, tmp_path):
     bridge = Bridge(context=context, parameter_overrides=[
         Parameter("board_type", value="emulated")])
     try:
@@ -547,13 +547,17 @@ def test_the_board_watchdog_is_on_by_default_and_off_only_when_the_rig_file_says
     with pytest.raises(NodeExit, match="board_watchdog=0 turns the q8_usb board's own "
                                        "watchdog off") as err:
         Bridge(context=context, parameter_overrides=[Parameter("board_watchdog", value=0.0)])
-    assert err.value.status == 2 and "board_watchdog_off: true" in str(err.value)
-    # Said explicitly: taken (here it then stops on the missing SDK, or opens the board).
+    assert err.value.status == 2 and "hardware: board_watchdog_off: true" in str(err.value)
+    # Said by the rig file: taken (here it then stops on the missing SDK, or opens the board).
+    from heli_plant.model import default_rig_file
+    rig_file = tmp_path / "no_watchdog.yaml"
+    rig_file.write_text(default_rig_file().read_text()
+                        + "hardware:\n  board_watchdog_off: true\n")
     with pytest.raises(NodeExit) as err:
         Bridge(context=context, parameter_overrides=[
-            Parameter("board_watchdog", value=0.0), Parameter("board_watchdog_off", value=True),
+            Parameter("board_watchdog", value=0.0), Parameter("rig_file", value=str(rig_file)),
             Parameter("board_identifier", value="no-such-board")])
-    assert "board_watchdog=0" not in str(err.value)
+    assert "board_watchdog" not in str(err.value)
 
 
 def test_a_board_that_does_not_start_is_closed_and_the_node_refused(context):
