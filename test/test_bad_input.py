@@ -134,6 +134,9 @@ def check_controller_design(c) -> None:
     for name in ("omega0", "zeta", "K_rp", "K_ep", "K_ei", "K_ed", "v_s0",
                  "anti_windup_time"):
         assert math.isfinite(float(getattr(d.config, name))), name
+    from heli_control.design import v_s0_bounds
+    lo, hi = v_s0_bounds(c.rig)
+    assert lo <= d.config.v_s0 <= hi and d.V_s_star / 2 < c.rig.params.v_max, d.config.v_s0
 
 
 @pytest.mark.parametrize("mode", ["lqr", "lqr_integral", "pd", "travel_rate"])
@@ -360,8 +363,9 @@ def test_every_observable_measured_set_is_taken_and_every_other_refused(context)
 
 SIM_NAMES = ["command_timeout", "lockstep_timeout", "lockstep_resend", "mode", "rate_hz",
              "initial_state", "noise_std", "v_s0", "substeps", "quantize"]
-SIM_RANGES = {"command_timeout": (0.001, 10.0), "lockstep_timeout": (0.01, 3600.0),
-              "lockstep_resend": (0.001, 3600.0)}
+SIM_RANGES = {"lockstep_timeout": (0.01, 3600.0), "lockstep_resend": (0.001, 3600.0)}
+#: Safety limits: fixed for the run, never taken live.
+SIM_FIXED = {"command_timeout"}
 
 
 def one_at_a_time(node, names, state, taken) -> None:
@@ -393,11 +397,13 @@ def test_the_simulator_refuses_bad_timeouts_and_keeps_its_own(context):
     sim = Simulator(context=context)
 
     def taken(name, value):
+        assert name not in SIM_FIXED, (name, value)
         lo, hi = SIM_RANGES[name]
         assert isinstance(value, float) and lo <= value <= hi, value
         assert getattr(sim, name) == value
 
-    one_at_a_time(sim, SIM_NAMES, lambda: {n: getattr(sim, n) for n in SIM_RANGES}, taken)
+    one_at_a_time(sim, SIM_NAMES, lambda: {n: getattr(sim, n) for n in {*SIM_RANGES, *SIM_FIXED}},
+                  taken)
 
 
 TELEOP_NAMES = ["dead_zone", "dead_zone_gain", "enable_button", "joy_timeout", "pitch.axis",
@@ -656,19 +662,19 @@ def test_the_bridge_starts_on_any_good_parameter_or_refuses_it_and_leaves_0_V(co
     check()
 
 
-def test_the_bridge_refuses_a_bad_command_timeout_live_and_keeps_its_own(context):
+def test_the_bridge_takes_no_safety_limit_live_and_keeps_its_own(context):
     from heli_hardware.bridge import Bridge
 
     bridge = Bridge(context=context, parameter_overrides=[
         Parameter("board_type", value="emulated")])
 
     def taken(name, value):
-        assert isinstance(value, float) and value > 0 and math.isfinite(value), value
-        assert bridge.guard.command_timeout == value
+        raise AssertionError(f"{name}={value!r} taken live")
 
     try:
-        one_at_a_time(bridge, ["command_timeout"], lambda: bridge.guard.command_timeout,
-                      taken)
+        one_at_a_time(bridge, ["command_timeout", "board_watchdog", "board_watchdog_off"],
+                      lambda: (bridge.guard.command_timeout, bridge.fresh.window,
+                               bridge.config.watchdog_timeout), taken)
     finally:
         bridge.close()
 

@@ -26,6 +26,8 @@ def assert_fixed(node, name, value, in_force):
     assert f"{name}={value!r}" in reason and "fixed for the run" in reason, reason
     assert f"-p {name}:=" in reason and "params file" in reason, reason
     assert node.get_parameter(name).value == in_force
+    [same] = node.set_parameters([Parameter(name, value=in_force)])  # no change: taken
+    assert same.successful, same.reason
 
 
 def test_the_simulators_command_timeout_is_fixed_for_the_run(context):

@@ -17,6 +17,7 @@ import time
 
 import pytest
 import rclpy
+from test_bridge import WATCHDOG, Answerer
 
 from heli_bringup import processes as procs
 from heli_common import interfaces as io
@@ -24,7 +25,6 @@ from heli_common.command_line import ros_args
 from heli_msgs.msg import Voltages
 
 from graph import Collector, spin_until
-from test_bridge import WATCHDOG, Answerer
 
 #: Wall-clock bound on a process starting or stopping, s (a loaded 2-core machine).
 TIMEOUT = 30.0

@@ -123,10 +123,12 @@ def fixed(description: str, lo: float | None = None, hi: float | None = None, *,
 
 def refuse_fixed(params: Sequence[Any], names: Collection[str],
                  in_force: Callable[[str], Any]) -> None:
-    """Raises ParameterError for the first of params (rclpy Parameters) named in names:
-    a safety limit is never loosened, or tightened, while the loop runs."""
+    """Raises ParameterError for the first of params (rclpy Parameters) named in names
+    whose value is not the one in force: a safety limit is never loosened, or
+    tightened, while the loop runs (a client that sends every parameter back as it is
+    changes none)."""
     for p in params:
-        if p.name in names:
+        if p.name in names and p.value != in_force(p.name):
             raise ParameterError(
                 f"{p.name}={p.value!r} refused: {p.name} is a safety parameter, fixed for "
                 f"the run ({in_force(p.name)!r} in force); set it at start, in the "
