@@ -392,9 +392,9 @@ def check_config(config: ControllerConfig) -> None:
 
 
 def v_s0_bounds(rig: Rig) -> tuple[float, float]:
-    """The controller's v_s0 a rig allows, V: (1 - V_S0_TOLERANCE) v_s0 of the rig file
-    up to (1 + V_S0_TOLERANCE) v_s0 or 2 v_max, the lower (the upper bound excluded
-    when it is 2 v_max: check_v_s0)."""
+    """(lo, hi), V, of the controller's v_s0 a rig allows: lo = (1 - V_S0_TOLERANCE) v_s0,
+    hi = min((1 + V_S0_TOLERANCE) v_s0, 2 v_max), with the rig file's v_s0 and v_max;
+    hi itself is refused when it is 2 v_max (check_v_s0)."""
     p = rig.params
     return ((1 - V_S0_TOLERANCE) * p.v_s0, min((1 + V_S0_TOLERANCE) * p.v_s0, 2 * p.v_max))
 

@@ -2,7 +2,7 @@
 lab's tuning of the mode the node starts in as defaults), and the gain parameters read
 into a ControllerConfig with their types checked; refusals name the value
 (ParameterError); GainTuner, the check-then-swap of a change of them. The safety
-parameters (CONTROLLER_FIXED) are fixed for the run: a live set is refused
+parameters (CONTROLLER_FIXED) are fixed for the run: a live change is refused
 (heli_common.parameters.refuse_fixed).
 """
 
