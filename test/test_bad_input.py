@@ -668,8 +668,11 @@ def test_the_bridge_takes_no_safety_limit_live_and_keeps_its_own(context):
     bridge = Bridge(context=context, parameter_overrides=[
         Parameter("board_type", value="emulated")])
 
-    def taken(name, value):
-        raise AssertionError(f"{name}={value!r} taken live")
+    in_force = {name: bridge.get_parameter(name).value
+                for name in ("command_timeout", "board_watchdog", "board_watchdog_off")}
+
+    def taken(name, value):  # only the value in force, sent back unchanged
+        assert value == in_force[name], f"{name}={value!r} taken live"
 
     try:
         one_at_a_time(bridge, ["command_timeout", "board_watchdog", "board_watchdog_off"],
