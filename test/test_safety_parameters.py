@@ -171,6 +171,8 @@ def test_the_board_watchdog_is_at_most_1_s_and_off_only_by_the_rig_file(context,
 
 
 def test_a_bridge_that_fails_after_its_board_started_closes_it_at_0_V(context, monkeypatch):
+    """The failure comes after the board's task and the I/O thread started (in the line
+    that says so): the constructor stops the thread and shuts the board down."""
     from heli_hardware import bridge as bridge_module
     from heli_hardware.board import BoardConfig
     from heli_hardware.emulated import open_emulated_board
@@ -182,10 +184,10 @@ def test_a_bridge_that_fails_after_its_board_started_closes_it_at_0_V(context, m
 
     def failing(*args, **kwargs):
         assert any(e.startswith("task_start") for e in board.card.events)  # it runs
-        raise RuntimeError("no sample loop today")
+        raise RuntimeError("no log line today")
 
-    monkeypatch.setattr(bridge_module, "HardwareRig", failing)
-    with pytest.raises(NodeExit, match="bridge did not start: no sample loop today") as err:
+    monkeypatch.setattr(bridge_module, "run_text", failing)
+    with pytest.raises(NodeExit, match="bridge did not start: no log line today") as err:
         bridge_module.Bridge(context=context, board=board)
     assert err.value.status == 1 and "motors at 0 V, board closed" in err.value.message
     assert board.card.closed and board.card.last_analog == [0.0, 0.0]
