@@ -1,8 +1,10 @@
 """The offline engine beside the node graph (issue 15), in the same run: one full run of
 part4_observer (25 s simulated) in `heli sim`'s engine on one core, against the same
 scenario's lockstep graph in 4 processes and composed in one (heli_bench.loop), as
-realtime factors and their ratios; and a sweep of 1,000 designs of part3_lqr_integral
-(25 s each) on the CPUs this process may use: wall time, designs per second.
+realtime factors and their ratios; a sweep of 1,000 designs of part3_lqr_integral
+(25 s each) on the CPUs this process may use: wall time, designs per second; and beside
+it `heli check` of that part on one design (in-process) and a class of 30 designs on 8
+rigs each (`heli check --designs --rigs 8`, a generated folder): wall times.
 
 Figures are measured, never asserted. The engine's wall time is its loop's
 (heli_offline.engine.Flight.wall_s); its CPU time beside it shows what the machine's
@@ -62,6 +64,58 @@ def sweep_1000() -> dict:
             "sweep_batched": sum(r.get("engine") == "batch" for r in rows)}
 
 
+CHECK_SPEC = "part3_lqr_integral"
+
+
+def check_one(spec: str = CHECK_SPEC) -> dict:
+    """`heli check SPEC` on the lab's design, in this process: the verb's wall time."""
+    import contextlib
+    import io
+
+    from heli_bringup.cli import main
+
+    t0 = time.monotonic()
+    with contextlib.redirect_stdout(io.StringIO()):
+        rc = main(["check", spec, "--json"])
+    wall = time.monotonic() - t0
+    if rc not in (0, 1):
+        raise RuntimeError(f"heli check {spec} exited {rc}")
+    return {"check_one_wall_s": wall}
+
+
+def check_class(designs: int = 30, rigs: int = 8, spec: str = CHECK_SPEC) -> dict:
+    """`heli check SPEC --designs DIR --rigs N` of a generated class: `designs` params files
+    (the lab's Q with the elevation weight scaled 0.5-2x), on the CPUs this process may
+    use."""
+    import tempfile
+    from pathlib import Path
+
+    from heli_grade import classroom, family
+    from heli_grade.spec import load_spec
+
+    s = load_spec(spec)
+    jobs = len(os.sched_getaffinity(0))
+    with tempfile.TemporaryDirectory(prefix="heli-bench-class-") as tmp:
+        for i in range(designs):
+            q0 = 90.0 * 2.0 ** (2.0 * i / max(1, designs - 1) - 1.0)
+            (Path(tmp) / f"student{i:02d}.yaml").write_text(
+                "controller:\n  ros__parameters:\n    mode: lqr_integral\n"
+                f"    Q: [{q0!r}, 25.0, 90.0, 50.0, 40.0]\n    R: [1.0, 1.0]\n"
+                "    anti_windup: back_calculation\n    anti_windup_time: 2.0\n")
+        t0 = time.monotonic()
+        _, rows = classroom.grade_class(s, Path(tmp), jobs=jobs, rigs=rigs,
+                                        spread=family.DEFAULT_SPREAD)
+        wall = time.monotonic() - t0
+    broken = [r for r in rows if r["status"] not in ("pass", "fail")]
+    if broken:
+        raise RuntimeError(f"heli check --designs: {len(broken)} design(s) not flown: "
+                           f"{broken[0]['reason']}")
+    tag = f"check_{designs}x{rigs}"
+    return {f"{tag}_wall_s": wall, f"{tag}_jobs": jobs,
+            f"{tag}_flights_per_s": designs * rigs / wall,
+            f"{tag}_passing": sum(r["status"] == "pass" for r in rows)}
+
+
 def run() -> dict:
     out = {}
     out.update(loop.lockstep_graph())
@@ -73,4 +127,6 @@ def run() -> dict:
         if graph:
             out[f"offline_over_{tag}_ratio"] = fast / graph
     out.update(sweep_1000())
+    out.update(check_one())
+    out.update(check_class())
     return out

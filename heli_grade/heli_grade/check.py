@@ -49,6 +49,18 @@ def add_arguments(parser) -> None:
                         help="the family's relative half-widths (default: v_s0=0.1,m_p=0.02,"
                         "m_c=0.02)")
     parser.add_argument("--seed", type=int, default=0, help="the family's seed (default 0)")
+    parser.add_argument("--designs", metavar="DIR", type=Path,
+                        help="grade every design in DIR (NAME.yaml params files, NAME/"
+                        "design.yaml naming config, law, estimator): one row each, "
+                        "-o DIR gets grades.csv and grades.html (default grades-SPEC)")
+    parser.add_argument("--jobs", type=int, default=0, metavar="N",
+                        help="--designs: local processes (default: the CPUs this process "
+                        "may use)")
+    parser.add_argument("--cluster", metavar="ADDRESS",
+                        help="--designs: on this Dask distributed scheduler (tcp://host:8786)")
+    parser.add_argument("--design-timeout", type=float, metavar="S",
+                        help="--designs: s a design may take before its process is killed "
+                        "(default 60 per rig flown)")
 
 
 def run(args) -> int:
@@ -58,13 +70,19 @@ def run(args) -> int:
     from heli_bag.bagio import BagError
     from heli_common.params_file import ParamsFileError
     from heli_common.scenario import ScenarioError, load_scenario
-    from heli_grade import design, family, judge, spec
+    from heli_grade import classroom, design, family, judge, spec
     from heli_plant.model import RigConfigError
     from heli_record.recording import RecordError
 
     d = design.Design(args.config, args.law, args.estimator)
     try:
         s = spec.load_spec(args.spec)
+        if args.designs is not None:
+            if args.bag or args.config or args.law or args.estimator or args.html:
+                raise spec.SpecError("--designs grades a folder of designs: --bag, "
+                                     "--config, --law, --estimator and --html are of one "
+                                     "design; give one or the other")
+            return _class(args, s)
         if args.rigs is not None or args.rig_spread is not None:
             if args.bag or args.output or args.html:
                 raise spec.SpecError("--rigs flies a family of rigs: --bag, -o and --html "
@@ -96,6 +114,7 @@ def run(args) -> int:
                     bag = _write_bag(flight, Path(tmp) / "bag", False)
                 _html(args.html, bag, scenario.path, s, what, verdicts)
     except (spec.SpecError, design.DesignError, family.FamilyError, OfflineError,
+            classroom.ClassError,
             ScenarioError, ParamsFileError, RigConfigError, RecordError, ReportError,
             BagError) as err:
         print(f"heli check: {err}", file=sys.stderr)
@@ -118,22 +137,11 @@ def run(args) -> int:
 
 def _family(args, s, d) -> int:
     """The design on the family of rigs: per bound the fraction passing, the worst rig."""
-    from heli_grade import design, family, judge
+    from heli_grade import family
 
     spread = family.parse_spread(args.rig_spread)
-    g = design.build(s, d)
-    sim = g.plant.rig.rig.params
-    draws = family.draw(sim, args.rigs if args.rigs is not None else 8, spread, args.seed)
-    per_rig = []
-    with tempfile.TemporaryDirectory(prefix="heli-check-rigs-") as tmp:
-        for i, values in enumerate(draws):
-            path = family.overlay(_rig_file(g), values, Path(tmp) / f"rig{i}.yaml")
-            sim_params = {"rig_file": str(path)}
-            if "v_s0" in values:
-                sim_params["v_s0"] = float(values["v_s0"])
-            _, r = design.fly(design.build(s, d, sim_params))
-            per_rig.append(judge.judge(s, r))
-    bounds = family.over_rigs(per_rig)
+    draws, bounds = on_rigs(s, d, args.rigs if args.rigs is not None else 8, spread,
+                            args.seed)
     failed = [b for b in bounds if b.passing < b.rigs]
     spread_text = ", ".join(f"{k} ±{v * 100:g} %" for k, v in sorted(spread.items()))
     if args.json:
@@ -157,6 +165,68 @@ def _family(args, s, d) -> int:
     print(f"heli check: {'FAIL' if failed else 'PASS'}: {len(bounds) - len(failed)} of "
           f"{len(bounds)} bounds pass on every rig")
     return 1 if failed else 0
+
+
+def _class(args, s) -> int:
+    """Every design of a folder: a row each, grades.csv and grades.html."""
+    from heli_analysis.progress import Progress
+    from heli_grade import classroom, family, spec
+
+    if args.jobs < 0 or (args.design_timeout is not None and not args.design_timeout > 0):
+        raise spec.SpecError(f"--jobs {args.jobs} / --design-timeout "
+                             f"{args.design_timeout}: give a count >= 0 and a time > 0 s")
+    family_asked = args.rigs is not None or args.rig_spread is not None
+    spread = family.parse_spread(args.rig_spread) if family_asked else None
+    rigs = (args.rigs if args.rigs is not None else 8) if family_asked else None
+    if rigs is not None and rigs < 1:
+        raise family.FamilyError(f"--rigs {rigs}: the family needs at least one rig")
+    entries = classroom.find_designs(args.designs)
+    out = Path(args.output or f"grades-{s.name}")
+    written = [out / "grades.csv", out / "grades.html"]
+    if any(p.exists() for p in written) and not args.overwrite:
+        raise spec.SpecError(f"-o {out} already holds grades; choose another directory or "
+                             "pass --overwrite")
+    with Progress(f"heli check {s.name} --designs", unit="design",
+                  total=len(entries)) as bar:
+        entries, rows = classroom.grade_class(
+            s, args.designs, jobs=args.jobs, cluster=args.cluster,
+            timeout=args.design_timeout, rigs=rigs, spread=spread, seed=args.seed,
+            done=bar.step)
+    records = classroom.table(entries, rows)
+    out.mkdir(parents=True, exist_ok=True)
+    classroom.write_csv(records, written[0])
+    classroom.write_html(records, written[1], f"heli check {s.name} ({s.part}): "
+                         f"{args.designs}", rigs)
+    on = f" on {rigs} rigs (seed {args.seed})" if rigs else ""
+    print(f"heli check {s.name} ({s.part}): {len(entries)} designs in {args.designs}{on}")
+    width = max(len(e.name) for e in entries)
+    for r in records:
+        why = r["reason"] or r["failing"]
+        print(f"  {r['design'].ljust(width)}  {'pass' if r['passed'] else 'FAIL':4}  "
+              f"{r['bounds_passed']}/{r['bounds']} bounds" + (f"  {why}" if why else ""))
+    failed = sum(not r["passed"] for r in records)
+    print(f"heli check: {'FAIL' if failed else 'PASS'}: {len(records) - failed} of "
+          f"{len(records)} designs pass; wrote {written[0]}, {written[1]}")
+    return 1 if failed else 0
+
+
+def on_rigs(s, d, n: int, spread: dict[str, float], seed: int):
+    """(the rigs drawn, per bound the rigs passing and the worst): the design flown on n
+    rigs of the family, one by one in the scalar engine."""
+    from heli_grade import design, family, judge
+
+    g = design.build(s, d)
+    draws = family.draw(g.plant.rig.rig.params, n, spread, seed)
+    per_rig = []
+    with tempfile.TemporaryDirectory(prefix="heli-check-rigs-") as tmp:
+        for i, values in enumerate(draws):
+            path = family.overlay(_rig_file(g), values, Path(tmp) / f"rig{i}.yaml")
+            sim_params = {"rig_file": str(path)}
+            if "v_s0" in values:
+                sim_params["v_s0"] = float(values["v_s0"])
+            _, r = design.fly(design.build(s, d, sim_params))
+            per_rig.append(judge.judge(s, r))
+    return draws, family.over_rigs(per_rig)
 
 
 def _rig_file(g) -> Path:

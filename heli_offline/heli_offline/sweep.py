@@ -135,20 +135,33 @@ def run_cluster(address, scenario, duration, items, scalar: bool,
                 done: Callable[[int], None]) -> list[dict]:
     """The same chunks on a Dask distributed cluster: `address` of its scheduler, or a
     dask.distributed Client already made (a LocalCluster's, in the tests)."""
+    def work(workers: int):
+        parts = chunks(items, workers)
+        return [(fly_chunk, (scenario, duration, part, scalar)) for part in parts]
+
+    rows: list[dict] = []
+    for part in on_cluster(address, work, lambda part: done(len(part))):
+        rows += part
+    return rows
+
+
+def on_cluster(address, work, done: Callable[[Any], None]) -> list:
+    """The results of tasks [(function, args)] on a Dask distributed cluster, in their
+    order (`work` may be a function of the cluster's thread count giving them), done()
+    called with each result as it arrives; `address` of its scheduler or a Client."""
     from dask.distributed import Client, as_completed
 
     client = address if isinstance(address, Client) else Client(address)
     try:
-        workers = max(1, sum(client.nthreads().values()))
-        parts = chunks(items, workers)
-        futures = [client.submit(fly_chunk, scenario, duration, part, scalar, pure=False)
-                   for part in parts]
-        sizes = {f.key: len(p) for f, p in zip(futures, parts)}
-        rows: list[dict] = []
+        if callable(work):
+            work = work(max(1, sum(client.nthreads().values())))
+        futures = [client.submit(fn, *args, pure=False) for fn, args in work]
+        order = {f.key: i for i, f in enumerate(futures)}
+        results: list = [None] * len(futures)
         for future in as_completed(futures):
-            rows += future.result()
-            done(sizes[future.key])
-        return rows
+            results[order[future.key]] = future.result()
+            done(results[order[future.key]])
+        return results
     finally:
         if client is not address:
             client.close()
