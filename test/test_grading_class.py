@@ -153,6 +153,35 @@ def test_a_class_on_a_family_of_rigs_is_the_same_fractions_as_heli_check_rigs(
         assert float(row[b["name"]]) == pytest.approx(b["worst"]["measured"], nan_ok=True)
 
 
+@pytest.mark.timeout(300)
+def test_a_class_on_a_dask_cluster_gets_the_rows_of_local_processes(
+        graded, tmp_path, monkeypatch):
+    """Each design a task, flown in a child interpreter of the worker: the same rows."""
+    import os
+    import shutil
+
+    from dask.distributed import Client, LocalCluster
+
+    monkeypatch.setenv("PYTHONPATH", f"{EXAMPLE}{os.pathsep}{os.environ.get('PYTHONPATH', '')}")
+    folder = a_class(tmp_path / "all")
+    for name in ("bea", "dan", "fay"):
+        shutil.rmtree(folder / name, ignore_errors=True)
+        (folder / f"{name}.yaml").unlink(missing_ok=True)
+    s = spec.load_spec(SPEC)
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=True,
+                      dashboard_address=None) as cluster, Client(cluster) as client:
+        entries, rows = classroom.grade_class(s, folder, cluster=client, timeout=120.0)
+    records = classroom.table(entries, rows)
+    assert [r["design"] for r in records] == ["ada", "cid", "eve"]
+    here = graded[2]
+    for r in records:
+        local = here[r["design"]]
+        assert {k: str(v) for k, v in r.items() if k != "reason"} == \
+            {k: v for k, v in local.items() if k != "reason"}, r["design"]
+        # the same reason, of a file in another folder
+        assert r["reason"].rpartition("/")[2] == local["reason"].rpartition("/")[2]
+
+
 @pytest.mark.parametrize("args, says", [
     (["--designs", "{tmp}/none"], "not a folder"),
     (["--designs", "{tmp}"], "no designs"),
@@ -182,3 +211,16 @@ def test_the_folders_layout_names_each_design_and_its_import_path(tmp_path):
     assert entries["cid"].law == "cid_law:Refuses"
     assert entries["cid"].path == str((tmp_path / "cid").resolve())
     assert entries["ada"].config == str(tmp_path / "ada.yaml") and not entries["ada"].path
+
+
+def test_make_benchs_check_figures_are_measured_on_a_tiny_class():
+    """heli_bench.offline's two figures of heli check, at tiny sizes: measured, named as
+    their goals name them, every design flown (speeds are make bench's, not a test's)."""
+    from heli_bench import goals, offline
+
+    figures = {**offline.check_one(),
+               **offline.check_class(designs=2, rigs=1)}
+    named = {g.figure for g in goals.GOALS if g.figure.startswith("check_")}
+    assert named == {"check_one_wall_s", "check_class_wall_s"} <= set(figures)
+    assert all(figures[n] > 0 for n in named)
+    assert figures["check_class_designs"] == 2 and figures["check_class_rigs"] == 1

@@ -99,7 +99,7 @@ GOALS = (
          "heli sweep, 1,001 designs"),
     Goal("heli_bench.offline", "check_one_wall_s", "<=", 2.0, "s",
          "heli check part3_lqr_integral, one design"),
-    Goal("heli_bench.offline", "check_30x8_wall_s", "<=", 60.0, "s",
+    Goal("heli_bench.offline", "check_class_wall_s", "<=", 60.0, "s",
          "heli check --designs, 30 designs x 8 rigs"),
 )
 

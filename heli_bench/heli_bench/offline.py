@@ -110,10 +110,10 @@ def check_class(designs: int = 30, rigs: int = 8, spec: str = CHECK_SPEC) -> dic
     if broken:
         raise RuntimeError(f"heli check --designs: {len(broken)} design(s) not flown: "
                            f"{broken[0]['reason']}")
-    tag = f"check_{designs}x{rigs}"
-    return {f"{tag}_wall_s": wall, f"{tag}_jobs": jobs,
-            f"{tag}_flights_per_s": designs * rigs / wall,
-            f"{tag}_passing": sum(r["status"] == "pass" for r in rows)}
+    return {"check_class_designs": designs, "check_class_rigs": rigs,
+            "check_class_jobs": jobs, "check_class_wall_s": wall,
+            "check_class_flights_per_s": designs * rigs / wall,
+            "check_class_passing": sum(r["status"] == "pass" for r in rows)}
 
 
 def run() -> dict:

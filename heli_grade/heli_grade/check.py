@@ -202,7 +202,9 @@ def _class(args, s) -> int:
     width = max(len(e.name) for e in entries)
     for r in records:
         why = r["reason"] or r["failing"]
-        print(f"  {r['design'].ljust(width)}  {'pass' if r['passed'] else 'FAIL':4}  "
+        verdict = "pass" if r["passed"] else "FAIL" if r["status"] == "fail" \
+            else r["status"].upper()
+        print(f"  {r['design'].ljust(width)}  {verdict:7}  "
               f"{r['bounds_passed']}/{r['bounds']} bounds" + (f"  {why}" if why else ""))
     failed = sum(not r["passed"] for r in records)
     print(f"heli check: {'FAIL' if failed else 'PASS'}: {len(records) - failed} of "
