@@ -16,6 +16,7 @@
   <exec_depend>heli_bag</exec_depend>
   <exec_depend>heli_analysis</exec_depend>
   <exec_depend>heli_offline</exec_depend>
+  <exec_depend>heli_grade</exec_depend>
   <exec_depend>heli_bringup</exec_depend>
   <exec_depend>heli_joystick</exec_depend>
   <exec_depend>heli_scope</exec_depend>
