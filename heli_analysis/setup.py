@@ -23,7 +23,6 @@ setup(
         "console_scripts": [],
         "heli.verbs": [
             "design = heli_analysis.verbs:design",
-            "analyze = heli_analysis.verbs:analyze",
             "estimate-noise = heli_analysis.verbs:estimate_noise",
             "export = heli_analysis.verbs:export",
             "identify = heli_analysis.verbs:identify",

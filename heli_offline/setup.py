@@ -24,6 +24,7 @@ setup(
         "heli.verbs": [
             "sim = heli_offline.verbs:sim",
             "sweep = heli_offline.verbs:sweep",
+            "analyze = heli_offline.verbs:analyze",
         ],
     },
 )

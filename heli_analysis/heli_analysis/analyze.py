@@ -334,11 +334,11 @@ FIGURES = (
     ("poles.png", "pole map of controller and observer", fig_poles),
 )
 
-def analyze(bag, out_dir, compare=None, echo=print, compare_sim=False, scenario=None,
+def analyze(bag, out_dir, compare=None, echo=print, compare_sim=None, scenario=None,
             rig_file=None) -> dict:
-    """Figures into out_dir, metrics dict (also out_dir/metrics.json). compare_sim: fly
-    the run's scenario (`scenario`, else the one named like the run) offline beside it,
-    on rig_file if given."""
+    """Figures into out_dir, metrics dict (also out_dir/metrics.json). compare_sim (a
+    heli_analysis.compare_sim.Fly): fly the run's scenario (`scenario`, else the one
+    named like the run) offline beside it, on rig_file if given."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plt = _plt()
@@ -355,7 +355,8 @@ def analyze(bag, out_dir, compare=None, echo=print, compare_sim=False, scenario=
                         lambda: fig_compare(run, other, out, plt)))
     if compare_sim:
         jobs.insert(1, ("compare_sim.png", "the run against its model",
-                        lambda: _compare_sim(run, report, out, plt, scenario, rig_file)))
+                        lambda: _compare_sim(run, report, out, plt, scenario, rig_file,
+                                             compare_sim)))
     for name, what, job in jobs:
         try:
             path = job()
@@ -368,7 +369,7 @@ def analyze(bag, out_dir, compare=None, echo=print, compare_sim=False, scenario=
     (out / "metrics.json").write_text(json.dumps(report, indent=2, default=_json_default))
     return report
 
-def _compare_sim(run: Run, report: dict, out: Path, plt, scenario, rig_file) -> Path:
+def _compare_sim(run: Run, report: dict, out: Path, plt, scenario, rig_file, fly) -> Path:
     from heli_analysis import compare_sim
     from heli_analysis.report import find_scenario
 
@@ -378,7 +379,7 @@ def _compare_sim(run: Run, report: dict, out: Path, plt, scenario, rig_file) -> 
     if path is None:
         raise compare_sim.CompareError(
             f"{run.path}: no scenario named like the run; name it with --scenario")
-    c = compare_sim.compare(run.t, run.measured, run.truth, path, rig_file)
+    c = compare_sim.compare(run.t, run.measured, run.truth, path, fly, rig_file)
     report["compare_sim"] = c.as_dict()
     return compare_sim.figure(c, run.label, out, plt)
 
@@ -434,13 +435,18 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", metavar="DIR", required=True,
                         help="directory for the figures and metrics.json")
 
-def run(args) -> int:
+def run(args, fly=None) -> int:
+    """The verb; fly (heli_analysis.compare_sim.Fly) flies --compare-sim's model."""
     from heli_analysis.compare_sim import CompareError
     from heli_analysis.report import ReportError
     from heli_plant.model import RigConfigError
 
     try:
-        report = analyze(args.bag, args.output, args.compare, compare_sim=args.compare_sim,
+        if args.compare_sim and fly is None:
+            raise CompareError("--compare-sim needs the offline engine: run it as "
+                               "`heli analyze` (heli_offline registers the verb)")
+        report = analyze(args.bag, args.output, args.compare,
+                         compare_sim=fly if args.compare_sim else None,
                          scenario=args.scenario, rig_file=args.rig_file)
     except (bagio.BagError, FileNotFoundError, CompareError, ReportError,
             RigConfigError) as err:

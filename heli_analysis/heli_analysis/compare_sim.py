@@ -12,6 +12,7 @@ was. A lockstep run of the simulator on the same rig comes back sample for sampl
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -55,29 +56,19 @@ def initial_state(measured: dict[str, np.ndarray], truth: dict[str, np.ndarray]
     return [float(measured[n][0]) for n in STATE_NAMES], "measurement"
 
 
+#: fly(scenario_path, x0, duration_s, rig_file) -> (t_s, measured in FLIGHT_ORDER):
+#: the scenario flown offline (heli_offline.replay.fly_from).
+Fly = Callable[[Path, list, float, "str | None"], "tuple[np.ndarray, np.ndarray]"]
+
+
 def compare(t: np.ndarray, measured: dict[str, np.ndarray], truth: dict[str, np.ndarray],
-            scenario_path: Path, rig_file: str | None = None) -> Comparison:
+            scenario_path: Path, fly: Fly, rig_file: str | None = None) -> Comparison:
     """Fly the scenario offline from the run's initial state for its length (on
     rig_file, if given) and set its measurement beside the run's."""
-    from heli_common.scenario import ScenarioError, load_scenario
-    from heli_offline import engine, graph
-
     if t is None or t.size < 2:
         raise CompareError("the run has fewer than two measurements: nothing to compare")
     x0, source = initial_state(measured, truth)
-    try:
-        scenario = load_scenario(str(scenario_path))
-        sims = [s.name for s in scenario.nodes if (s.package, s.executable) == graph.SIM]
-        changes = {name: {"initial_state": x0} for name in sims}
-        if rig_file:
-            for name in sims:
-                changes[name]["rig_file"] = str(Path(rig_file).absolute())
-        g = graph.build(scenario, float(t[-1] - t[0]), changes)
-    except (ScenarioError, graph.NotOffline, graph.OfflineError) as err:
-        raise CompareError(f"{scenario_path}: cannot fly it offline: {err}") from None
-    flight = engine.fly(g)
-    tm = (np.asarray(flight.t_ns) - flight.t_ns[0]) * 1e-9
-    flown = np.asarray(flight.measured)
+    tm, flown = fly(scenario_path, x0, float(t[-1] - t[0]), rig_file)
     rel = t - t[0]
     # A lockstep run's samples are the model's (by index); a realtime run's are wherever
     # its clock put them (interpolated).

@@ -3,7 +3,6 @@
 from heli_common.verbs import Verb
 
 design = Verb("heli_analysis.design", "print the rig's constants and the designed gains")
-analyze = Verb("heli_analysis.analyze", "figures and step metrics of a bag")
 estimate_noise = Verb("heli_analysis.estimate_noise",
                       "measurement-noise variances from a still segment of a bag")
 export = Verb("heli_analysis.export",

@@ -6,3 +6,4 @@ sim = Verb("heli_offline.sim",
            "a lockstep scenario offline, in one Python loop: the node graph's bag, faster")
 sweep = Verb("heli_offline.sweep",
              "fly many designs of a scenario offline: metrics table, CSV/Parquet, figures")
+analyze = Verb("heli_offline.analyze", "figures and step metrics of a bag")

@@ -1,0 +1,13 @@
+"""`heli analyze`: heli_analysis's figures and metrics of a bag, with `--compare-sim`'s
+model flown by this package's engine (heli_offline.replay)."""
+
+from __future__ import annotations
+
+from heli_analysis.analyze import add_arguments  # noqa: F401 (the verb's arguments)
+
+
+def run(args) -> int:
+    from heli_analysis import analyze
+    from heli_offline.replay import fly_from
+
+    return analyze.run(args, fly=fly_from)
