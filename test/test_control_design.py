@@ -301,9 +301,11 @@ def test_each_motor_is_clipped_at_v_max(rig):
 
 def test_back_calculation_keeps_the_integrators_from_winding_up(rig):
     """Under a demand the motors cannot meet, the integrator without anti-windup grows
-    without bound; with back-calculation it settles where the law asks just a little
-    more than the motors give, within a few tracking times T_t."""
+    until its share alone spans the motors' range (laws.py's bound); with
+    back-calculation it settles where the law asks just a little more than the motors
+    give, within a few tracking times T_t."""
     finals = {}
+    T_t = cd.ANTI_WINDUP_TIME
     for scheme in ("back_calculation", "none"):
         law = Law(gains_for(cd.design_controller(rig, lab("lqr_integral", anti_windup=scheme))))
         history = []
@@ -313,13 +315,15 @@ def test_back_calculation_keeps_the_integrators_from_winding_up(rig):
         finals[scheme] = (history, law.demand[0])
     wound, demand_wound = finals["none"]
     held, demand_held = finals["back_calculation"]
-    assert wound[-1] == pytest.approx(-60.0, rel=1e-3)  # zeta = -1 rad/s for 60 s
+    design = cd.design_controller(rig, lab("lqr_integral"))
+    k15 = -gains_for(design).G[0, 1]
+    bound = (2 * rig.params.v_max + design.V_s_star) / k15
+    assert wound[1000] == pytest.approx(-2.0, rel=1e-3) and 2.0 < bound  # -1 rad/s for 2 s
+    assert wound[-1] == pytest.approx(-bound, rel=1e-12)  # then bounded
     assert abs(held[-1] - held[-500]) < 1e-6  # settled
-    assert demand_wound > 60
+    assert demand_wound > 2 * rig.params.v_max + k15 * T_t
     # Settled where the pull-back balances the e_dot error of 1 rad/s:
     # (1/T_t) excess / k15 = 1, so the law asks k15 T_t more than the 10 V.
-    k15 = -gains_for(cd.design_controller(rig, lab("lqr_integral"))).G[0, 1]
-    T_t = cd.ANTI_WINDUP_TIME
     assert demand_held - 10.0 == pytest.approx(k15 * T_t * 1.0, rel=1e-3)
 
 

@@ -220,15 +220,102 @@ def test_the_guard_tells_the_first_bad_sample_the_switch_to_0_V_and_the_recovery
 def test_a_reference_grown_old_is_told_once_and_so_is_a_fresh_one():
     age = ReferenceAge(timeout_ns=100 * MS)
     r = (0.1, 0.0, 0.0, 0.0)
-    assert age.check(r, 0, 50 * MS) == r and age.note(25) is None
-    assert age.check(r, 0, 150 * MS) == safety.NEUTRAL_REFERENCE
+    assert age.check(r, 0, 50 * MS, LEVEL) == r and age.note(25) is None
+    assert age.check(r, 0, 150 * MS, LEVEL) == (0.0, 0.0, 0.0, 0.1)  # held where it is
     note = age.note(75)
-    assert note.kind == safety.REFERENCE_TOO_OLD and note.text.startswith(
-        "sample 75: the reference in force is 0.150 s old (> reference_timeout 0.1 s)")
-    age.check(r, 0, 152 * MS)
+    assert note.kind == safety.REFERENCE_TOO_OLD and note.text == (
+        "sample 75: the reference in force is 0.150 s old (> reference_timeout 0.1 s): "
+        "holding pitch 0.000 rad and elevation 0.100 rad where they are, rates 0, until a "
+        "fresh one comes")
+    age.check(r, 0, 152 * MS, LEVEL)
     assert age.note(76) is None  # the same spell: said once
-    age.check(r, 160 * MS, 162 * MS)
+    age.check(r, 160 * MS, 162 * MS, LEVEL)
     assert age.note(81).kind == safety.REFERENCE_FRESH
+
+
+def test_a_lost_reference_holds_pitch_and_elevation_where_they_were_with_rates_zero():
+    """The hold is taken from the state of the sample at which the reference grew old,
+    and kept for the whole spell, however the rig moves meanwhile; a state not finite at
+    that sample is not taken (the law is not stepped on it): the next finite one is."""
+    age = ReferenceAge(timeout_ns=100 * MS)
+    r = (0.2, 0.4, 0.3, 0.25)  # climbing, travelling, pitched
+    lost = (-0.05, 0.1, -0.3, 0.2, 1.0, 0.3)
+    assert age.check(r, 0, 101 * MS, lost) == (-0.05, 0.0, 0.0, -0.3)
+    assert age.check(r, 0, 103 * MS, (0.1, 0.0, -0.2, 0.0, 1.1, 0.0)) == (-0.05, 0.0, 0.0, -0.3)
+    assert age.check(r, 110 * MS, 111 * MS, lost) == r  # a fresh reference: followed
+    bad = (math.nan,) * 6
+    assert age.check(r, 110 * MS, 300 * MS, bad) == (0.2, 0.0, 0.0, 0.25)  # rates 0 at once
+    assert "the next finite state" in age.note(150).text
+    assert age.check(r, 110 * MS, 302 * MS, LEVEL) == (0.0, 0.0, 0.0, 0.1)
+    assert age.check(r, 110 * MS, 304 * MS, lost) == (0.0, 0.0, 0.0, 0.1)
+
+
+class Recording(Fixed):
+    """A user's law that answers 6.6 V and keeps the references it was given."""
+
+    def __init__(self):
+        super().__init__(6.6)
+        self.given = []
+
+    def step(self, x, r, t_ns):
+        self.given.append(tuple(r))
+        return super().step(x, r, t_ns)
+
+
+def test_a_reference_the_rig_cannot_reach_is_flown_at_the_edge_of_what_it_can():
+    """Pitch and elevation within the stops of the rig's model, rates within
+    +-max_rate, whatever law runs; each kind told (the node throttles them), naming the
+    value asked and the one flown; a reachable reference passes untouched, silently."""
+    bounds = StateBounds.of_rig(RIG, max_rate=2.0)
+    guard = SafeLaw(Recording(), V_MAX, bounds=bounds)
+    (p_lo, p_hi), (e_lo, e_hi) = RIG.params.pitch_limits, RIG.params.elevation_limits
+    guard.step(LEVEL, (1e6, 1e300, -3.0, -1e9), 0)
+    assert guard.law.given[-1] == (p_hi, 2.0, -2.0, e_lo)
+    stops, fast = guard.reference_notes(7)
+    assert stops.kind == safety.REFERENCE_BEYOND_STOPS and stops.text == (
+        f"sample 7: a reference beyond the rig's stops: pitch=1e+06 flown as {p_hi:g} "
+        f"(reachable [{p_lo:g}, {p_hi:g}]), elevation=-1e+09 flown as {e_lo:g} "
+        f"(reachable [{e_lo:g}, {e_hi:g}])")
+    assert fast.kind == safety.REFERENCE_TOO_FAST and fast.text.startswith(
+        "sample 7: a reference faster than max_rate: elevation_rate=1e+300 flown as 2 "
+        "(reachable [-2, 2]), travel_rate=-3 flown as -2")
+    r = (p_lo, -2.0, 2.0, e_hi)  # at the edges: reachable
+    guard.step(LEVEL, r, 2 * MS)
+    assert guard.law.given[-1] == r and guard.reference_notes(8) == []
+
+
+def test_a_reference_beyond_reach_does_not_wind_the_integrators():
+    """The error of a reference the rig cannot fly means nothing: the integrators hold
+    while it is in force, and take up again with the first reachable one."""
+    law = built_in("lqr_integral")
+    guard = SafeLaw(law, V_MAX, law_saturates=True, bounds=BOUNDS)
+    for k in range(100):
+        guard.step(LEVEL, (0.05, 0.2, 0.0, 0.0), k * 2 * MS)
+    z = None
+    for k in range(100, 600):  # a second of pitch 1e6 rad, then of 1e300 rad/s
+        guard.step(LEVEL, (1e6, 0.0, 0.0, 0.0) if k < 350 else (0.0, 1e300, 0.0, 0.0),
+                   k * 2 * MS)
+        assert guard.beyond and not guard.failing
+        z = z or list(law.z)  # as the last reachable one's sample left them
+    guard.step(LEVEL, (0.05, 0.2, 0.0, 0.0), 600 * 2 * MS)
+    assert law.z == z
+    guard.step(LEVEL, (0.05, 0.2, 0.0, 0.0), 601 * 2 * MS)
+    assert law.z != z  # integrating again
+
+
+@pytest.mark.parametrize("mode", ["pd", "lqr_integral"])
+def test_no_integrator_asks_more_than_the_whole_range_of_the_motors(mode):
+    """Sixty seconds of a reachable reference the rig never follows (a rig held on its
+    stop), without anti-windup: each integrator stops where its share of the voltages
+    alone spans the motors' range, 2 v_max + V_s*, on the larger entry of its column."""
+    law = Law(gains_for(design_controller(RIG, ControllerConfig.from_mapping(
+        {"mode": mode, "anti_windup": "none"}))))
+    g = law.gains
+    bound = 2 * V_MAX + g.V_s_star
+    for k in range(30001):
+        law.step(LEVEL, (0.2, 1.0, 0.0, RIG.params.elevation_limits[1]), k * 2 * MS)
+    share = np.max(np.abs(g.G * np.array(law.z)), axis=0)
+    assert share == pytest.approx([bound] * g.n_integrators, rel=1e-12)
 
 
 def test_stale_estimates_are_told_at_once_then_as_repeats_and_their_return_once():

@@ -104,6 +104,8 @@ class Controller(Node):
             schedule.BAD_REFERENCE: lambda text: log.warn(text, throttle_duration_sec=1.0),
             safety.REFERENCE_TOO_OLD: lambda text: log.warn(text),
             safety.REFERENCE_FRESH: lambda text: log.info(text),
+            safety.REFERENCE_BEYOND_STOPS: lambda text: log.warn(text, throttle_duration_sec=1.0),
+            safety.REFERENCE_TOO_FAST: lambda text: log.warn(text, throttle_duration_sec=1.0),
             safety.BAD_SAMPLE: lambda text: log.warn(text),
             safety.STILL_BAD: lambda text: log.warn(text, throttle_duration_sec=1.0),
             safety.SAFE_OUTPUT_NOW: lambda text: log.warn(text),

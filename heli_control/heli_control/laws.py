@@ -10,7 +10,11 @@ u = [V_s~, V_d~], z = the integral states):
     z_(k+1) = z_k + (t_(k+1) - t_k) (H_x x_k + H_r r_k + (1/T_t) G^+ (u_sat,k - u_k))
 
 The integrators see the state and reference held over the sample (exact for the rig's
-zero-order hold). The motor voltages are then V_s = V_s* + u_s, V_d = u_d, each motor
+zero-order hold); each stays within +-z_max_i, where its share of u alone spans the
+motors' whole range (|G_ji| z_max_i = 2 v_max + V_s* on the larger entry of its
+column): more than that is windup whatever the scheme. A sample whose reference the rig
+cannot reach (`frozen`, set by heli_control.safety.SafeLaw) does not move them: its
+error means nothing. The motor voltages are then V_s = V_s* + u_s, V_d = u_d, each motor
 (V_f, V_b) clipped to +-v_max. The anti-windup (docs/control.md):
 - back_calculation: the last term drives the integrators, with time constant T_t,
   toward the values for which the unsaturated law asks what the motors can give;
@@ -73,6 +77,8 @@ class Gains:
     #: Conditional integration: the columns of G, one (s, d) pair per integral state
     #: (how it moves u); None: not this scheme.
     hold: tuple[tuple[float, float], ...] | None = None
+    #: The bound of each integral state (the module docstring).
+    z_max: tuple[float, ...] = ()
 
     @property
     def n_integrators(self) -> int:
@@ -132,6 +138,9 @@ def gains_for(design: ControllerDesign) -> Gains:
     elif config.anti_windup == "conditional_integration":
         hold = tuple((float(a), float(b)) for a, b in G.T)
     p = design.rig.params
+    span = 2.0 * float(p.v_max) + abs(float(design.V_s_star))
+    z_max = tuple(span / float(np.max(np.abs(column))) if np.any(column) else math.inf
+                  for column in G.T)
     return Gains(
         mode=design.mode, V_s_star=design.V_s_star, v_max=float(p.v_max),
         dt=float(p.sample_time),
@@ -139,7 +148,7 @@ def gains_for(design: ControllerDesign) -> Gains:
         ud_x=_row(M["Fx"][1]), ud_r=_row(M["Fr"][1]), ud_z=_row(G[1]),
         z_x=tuple(_row(h) for h in M["Hx"]), z_r=tuple(_row(h) for h in M["Hr"]),
         aw=aw, G=G, G_pinv=G_pinv, report=report_for(design, bool(M["Hx"].shape[0])),
-        hold=hold)
+        hold=hold, z_max=z_max)
 
 
 def report_for(design: ControllerDesign, has_integrators: bool) -> LawReport:
@@ -164,6 +173,10 @@ def _dot(row: Row, v: Sequence[float]) -> float:
     return s
 
 
+def _within(v: float, bound: float) -> float:
+    return max(-bound, min(bound, v))
+
+
 class Law:
     """The running law: gains (swapped whole) and the integral states; a ControlLaw
     (heli_control.interface)."""
@@ -180,6 +193,9 @@ class Law:
         self._t_ns: int | None = None
         self.saturated = False
         self.demand = (0.0, 0.0)  # the unsaturated (V_s, V_d) of the last sample
+        #: Set by the caller for a sample whose reference asks what the rig cannot do
+        #: (heli_control.safety.SafeLaw): the integrators do not take its error.
+        self.frozen = False
 
     def report(self) -> LawReport:
         return self.gains.report
@@ -195,7 +211,8 @@ class Law:
             return
         if gains.n_integrators:
             T = gains.G_pinv @ old.G
-            self.z = (T @ np.asarray(self.z)).tolist()
+            self.z = [_within(v, m) for v, m in zip((T @ np.asarray(self.z)).tolist(),
+                                                    gains.z_max)]
             self._rate = (T @ np.asarray(self._rate)).tolist()
 
     def step(self, x: Sequence[float], r: Sequence[float], t_ns: int) -> tuple[float, float]:
@@ -210,9 +227,11 @@ class Law:
                     dt = g.dt
                 elif dt > MAX_HOLD_SAMPLES * g.dt:
                     dt = MAX_HOLD_SAMPLES * g.dt
-                rate = self._rate
+                rate, z_max = self._rate, g.z_max
                 for i in range(len(z)):
-                    z[i] += dt * rate[i]
+                    v = z[i] + dt * rate[i]
+                    m = z_max[i]
+                    z[i] = m if v > m else (-m if v < -m else v)
         self._t_ns = t_ns
         u_s = _dot(g.us_x, x) + _dot(g.us_r, r) + _dot(g.us_z, z)
         u_d = _dot(g.ud_x, x) + _dot(g.ud_r, r) + _dot(g.ud_z, z)
@@ -224,7 +243,9 @@ class Law:
         self.demand = (v_s, v_d)
         s_sat = f + b
         d_sat = f - b
-        if z:
+        if z and self.frozen:
+            self._rate = [0.0] * len(z)
+        elif z:
             rate = self._rate
             aw, hold = g.aw, g.hold
             ex_s = s_sat - v_s

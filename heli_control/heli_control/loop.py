@@ -83,13 +83,15 @@ class ControlLoop:
                                        f"or after {t_ns * 1e-9:g} s (wait_for_reference)"))
             return Reply.NONE, notes
         r = self.reference_age.check(self.references.at(t_ns), self.references.in_force_ns,
-                                     t_ns)
+                                     t_ns, x)
         note = self.reference_age.note(seq)
         if note is not None:
             notes.append(note)
         self.output, note = self.guard.answer(seq, x, r, t_ns)
         if note is not None:
             notes.append(note)
+        if self.guard.beyond:
+            notes.extend(self.guard.reference_notes(seq))
         self.seq.answered(seq)
         self.samples += 1
         if self.guard.saturated:
@@ -110,9 +112,11 @@ class ControlLoop:
         return (Reply.SAFE if safe else Reply.NONE), notes
 
     def restart(self, notes: list[Note]) -> None:
-        """Integrators to zero and references looked up afresh (a restarted simulator)."""
+        """Integrators to zero, references looked up afresh and a hold taken anew (a
+        restarted simulator)."""
         if not self.guard.reset():
             notes.append(Note(RESET_FAILED, f"law {self.label}: {self.guard.error}"))
+        self.reference_age.held = None
         self.seq.last = None
         self.references.restart()
 

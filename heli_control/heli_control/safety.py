@@ -2,9 +2,11 @@
 that is not finite or not one the rig can be in (StateBounds), a law that raises or
 answers with something not finite, get the last good output for HOLD_SAMPLES samples,
 then the safe output (0 V on both motors: the rig sinks onto its lower stop), until
-good samples resume; each motor clipped to +-v_max; and, on estimates, the watch that
-answers with the safe output once they fall behind the measurements. Plain Python, no
-ROS.
+good samples resume; a reference beyond what the rig can reach is flown at the edge of
+what it can (StateBounds.reachable); each motor clipped to +-v_max; a reference grown
+old gives way to holding the rig where it is (ReferenceAge); and, on estimates, the
+watch that answers with the safe output once they fall behind the measurements. Plain
+Python, no ROS.
 """
 
 from __future__ import annotations
@@ -29,9 +31,7 @@ HOLD_SAMPLES = 3
 #: and rad/s of any rate (the lab's flights stay below 1 rad/s).
 ANGLE_MARGIN = 0.15
 MAX_RATE = 10.0
-#: The reference when none is fresh: (pitch, elevation_rate, travel_rate, elevation) 0.
-NEUTRAL_REFERENCE = (0.0, 0.0, 0.0, 0.0)
-#: s a reference may be old before the neutral one applies (the reference node and
+#: s a reference may be old before the rig is held where it is (the reference node and
 #: teleop send many a second).
 REFERENCE_TIMEOUT = 1.0
 _BIG = sys.float_info.max  # a bound that only excludes inf
@@ -43,6 +43,11 @@ BAD_SAMPLE = "bad sample"
 STILL_BAD = "still bad"
 SAFE_OUTPUT_NOW = "safe output"
 GOOD_AGAIN = "good again"
+#: Note kinds of SafeLaw.reference_notes: a reference flown at the edge of what the rig
+#: can reach, its pitch or elevation beyond the stops, or a rate beyond max_rate (one a
+#: sample while it is in force: throttle them).
+REFERENCE_BEYOND_STOPS = "reference beyond the stops"
+REFERENCE_TOO_FAST = "reference too fast"
 #: Note kinds of ReferenceAge.note: the reference in force grew too old; a fresh one
 #: came after that (each once a spell).
 REFERENCE_TOO_OLD = "reference too old"
@@ -63,15 +68,31 @@ class StateBounds:
 
     low: tuple[float, ...]
     high: tuple[float, ...]
+    #: The references r = [p_c, e_dot_c, lam_dot_c, e_c] the rig can fly: pitch and
+    #: elevation within their stops, each rate within +-max_rate (None: any finite one).
+    reach_low: tuple[float, ...] | None = None
+    reach_high: tuple[float, ...] | None = None
 
     @classmethod
     def of_rig(cls, rig: Rig, margin: float = ANGLE_MARGIN, max_rate: float = MAX_RATE
                ) -> StateBounds:
         (p_lo, p_hi), (e_lo, e_hi) = rig.params.pitch_limits, rig.params.elevation_limits
-        e_lo = min(e_lo, rig.params.elevation_offset)
+        e_stop = min(e_lo, rig.params.elevation_offset)
         r = float(max_rate)
-        return cls((p_lo - margin, -r, e_lo - margin, -r, -_BIG, -r),
-                   (p_hi + margin, r, e_hi + margin, r, _BIG, r))
+        return cls((p_lo - margin, -r, e_stop - margin, -r, -_BIG, -r),
+                   (p_hi + margin, r, e_hi + margin, r, _BIG, r),
+                   (p_lo, -r, -r, e_lo), (p_hi, r, r, e_hi))
+
+    def reachable(self, r: Sequence[float]) -> tuple[Sequence[float], tuple[int, ...]]:
+        """r within the reachable set (each field clamped to it), and the indices of the
+        fields that were beyond it (none: r itself)."""
+        low, high = self.reach_low, self.reach_high
+        if low is None:
+            return r, ()
+        beyond = tuple(i for i in range(4) if not low[i] <= r[i] <= high[i])
+        if not beyond:
+            return r, ()
+        return tuple(min(max(r[i], low[i]), high[i]) for i in range(4)), beyond
 
     def violation(self, x: Sequence[float]) -> str | None:
         """None if x is within the bounds (and finite), else what is wrong."""
@@ -86,8 +107,9 @@ class StateBounds:
         return None
 
 
-#: The names of the six states, in order.
+#: The names of the six states, and of the four reference fields, in order.
 STATE_NAMES = ("pitch", "pitch_rate", "elevation", "elevation_rate", "travel", "travel_rate")
+REFERENCE_NAMES = ("pitch", "elevation_rate", "travel_rate", "elevation")
 
 
 class SafeLaw:
@@ -100,7 +122,8 @@ class SafeLaw:
     and reports whether it did in `law.saturated`. A non-finite state does not reach the
     law: it is not stepped, its integrators stay where they are; nor does one outside
     `bounds` (StateBounds; None: finite is enough). Good samples again: the law
-    answers them, at once.
+    answers them, at once. A reference beyond the bounds' reachable set reaches the law
+    clamped to it, so no law is asked to climb through a stop or at 1e300 rad/s.
     """
 
     def __init__(self, law: ControlLaw, v_max: float, *, law_saturates: bool = False,
@@ -120,6 +143,9 @@ class SafeLaw:
         self.failures = 0
         self.error = ""
         self.failing = False
+        #: The last reference given, and the indices of its fields flown clamped.
+        self.reference: Sequence[float] = ()
+        self.beyond: tuple[int, ...] = ()
 
     def step(self, x: Sequence[float], r: Sequence[float], t_ns: int) -> tuple[float, float]:
         if self.bounds is None:
@@ -129,6 +155,10 @@ class SafeLaw:
             wrong = self.bounds.violation(x)
             if wrong is not None:
                 return self._fail(f"{wrong}: the law not stepped")
+            self.reference = r
+            r, self.beyond = self.bounds.reachable(r)
+            if self._law_saturates:
+                self.law.frozen = bool(self.beyond)
         try:
             v_s, v_d = self.law.step(x, r, t_ns)
             v_s, v_d = float(v_s), float(v_d)
@@ -166,6 +196,25 @@ class SafeLaw:
                                               "row, 0 V on both motors until good samples resume")
         return out, Note(STILL_BAD if failing else BAD_SAMPLE, text)
 
+    def reference_notes(self, seq: int) -> list[Note]:
+        """What to say of the last step's reference, at sample seq: a
+        REFERENCE_BEYOND_STOPS note when its pitch or elevation was clamped to the stops,
+        a REFERENCE_TOO_FAST note when a rate was clamped to +-max_rate."""
+        if not self.beyond:
+            return []
+        b, r = self.bounds, self.reference
+        said = {}
+        for i in self.beyond:
+            kind = REFERENCE_TOO_FAST if i in (1, 2) else REFERENCE_BEYOND_STOPS
+            flown = min(max(r[i], b.reach_low[i]), b.reach_high[i])
+            said.setdefault(kind, []).append(
+                f"{REFERENCE_NAMES[i]}={r[i]:g} flown as {flown:g} "
+                f"(reachable [{b.reach_low[i]:g}, {b.reach_high[i]:g}])")
+        why = {REFERENCE_BEYOND_STOPS: "beyond the rig's stops",
+               REFERENCE_TOO_FAST: "faster than max_rate"}
+        return [Note(kind, f"sample {seq}: a reference {why[kind]}: " + ", ".join(parts))
+                for kind, parts in said.items()]
+
     def reset(self) -> bool:
         """law.reset(); False (and counted) when it raised. No output to hold after."""
         self.last_good, self.bad_in_a_row = SAFE_OUTPUT, 0
@@ -181,6 +230,7 @@ class SafeLaw:
         self.error = why
         self.failing = True
         self.saturated = False
+        self.beyond = ()
         self.bad_in_a_row += 1
         return self.last_good if self.bad_in_a_row <= self.hold else SAFE_OUTPUT
 
@@ -191,33 +241,47 @@ class SafeLaw:
 
 
 class ReferenceAge:
-    """The reference a law gets: the one in force, or the neutral one (all 0: head
-    level, no climb, no travel) while the one in force is stamped more than timeout_ns
-    before the sample (0: never). So a reference node or teleop that died does not fly
-    the rig on its last command. `changed`: the last check started or ended a spell."""
+    """The reference a law gets: the one in force, or, while the one in force is stamped
+    more than timeout_ns before the sample (0: never), the hold: rates zero, pitch and
+    elevation at the state's when the reference grew old. So a reference node or teleop
+    that died neither flies the rig on its last command nor moves it anywhere (in pd and
+    travel_rate modes the elevation reference is absolute: a neutral 0 would lift a rig
+    held low). `changed`: the last check started or ended a spell."""
 
     def __init__(self, timeout_ns: int):
         self.timeout_ns = int(timeout_ns)
         self.too_old = False
         self.changed = False
         self.message = ""
+        #: The hold of this spell; None: not holding, or no finite state seen yet.
+        self.held: tuple[float, float, float, float] | None = None
 
-    def check(self, r: Sequence[float], since_ns: int | None, t_ns: int) -> Sequence[float]:
+    def check(self, r: Sequence[float], since_ns: int | None, t_ns: int,
+              x: Sequence[float]) -> Sequence[float]:
+        """The reference for the sample at t_ns with state x, r being the one in force
+        (stamped since_ns; None: none yet)."""
         old = bool(self.timeout_ns) and since_ns is not None and (
             t_ns - since_ns > self.timeout_ns)
         self.changed = old != self.too_old
         self.too_old = old
         if not old:
+            self.held = None
             return r
+        if self.held is None and math.isfinite(x[0]) and math.isfinite(x[2]):
+            self.held = (float(x[0]), 0.0, 0.0, float(x[2]))
         if self.changed:
+            where = (f"pitch {self.held[0]:.3f} rad and elevation {self.held[3]:.3f} rad"
+                     if self.held is not None else "pitch and elevation of the next finite "
+                     "state")
             self.message = (f"the reference in force is {(t_ns - since_ns) * 1e-9:.3f} s old "
-                            f"(> reference_timeout {self.timeout_ns * 1e-9:g} s): the neutral "
-                            "reference until a fresh one comes")
-        return NEUTRAL_REFERENCE
+                            f"(> reference_timeout {self.timeout_ns * 1e-9:g} s): holding "
+                            f"{where} where they are, rates 0, until a fresh one comes")
+        # A state not finite is not stepped anyway: the next finite one is held.
+        return self.held if self.held is not None else (r[0], 0.0, 0.0, r[3])
 
     def note(self, seq: int) -> Note | None:
         """What to say of the last check, at sample seq: REFERENCE_TOO_OLD when it started
-        a spell of the neutral reference, REFERENCE_FRESH when it ended one, else None."""
+        a spell of holding, REFERENCE_FRESH when it ended one, else None."""
         if not self.changed:
             return None
         if self.too_old:

@@ -115,7 +115,7 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
             state = x
         else:
             state = (a[0], r[0], a[1], r[1], a[2], r[2])
-        r = age.check(schedule.at(t_ns), schedule.in_force_ns, t_ns)
+        r = age.check(schedule.at(t_ns), schedule.in_force_ns, t_ns, state)
         v_s, v_d = law(state, r, t_ns)
         voltages.append((v_s, v_d))
         saturated.append(guard.saturated)
