@@ -2,7 +2,7 @@
 (measurements, estimates, references), the observer (measurements), the simulator and
 the bridge on the emulated board (voltages). No exception escapes a callback, every
 output is finite and within the motor limits, and once good samples resume the node is
-back to nominal within a bounded number of samples (docs/safety.md).
+back to nominal within a bounded number of samples, without a restart (docs/safety.md).
 
 The callbacks are called directly, as the executor would, with the publishers replaced
 by lists: what is tested is the node's handling of a message, not the transport.
@@ -21,7 +21,6 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces as io
 from heli_control.controller_node import Controller
 from heli_control.safety import HOLD_SAMPLES
-from heli_control.schedule import ReferenceSchedule
 from heli_estimator.estimator_node import Estimator
 from heli_hardware.bridge import Bridge
 from heli_msgs.msg import Measurement, Reference, State, Voltages
@@ -135,7 +134,7 @@ def test_the_controller_survives_any_measurement_and_reference_and_recovers(cont
         @SETTINGS
         @given(st.lists(st.one_of(measurements(), references()), min_size=1, max_size=8))
         def check(messages):
-            c.restart()
+            c.restart()  # each example starts flying afresh
             base = 10_000
             for k in range(3):  # flying
                 c._on_sample(good_measurement(base + k, 7))
@@ -146,17 +145,23 @@ def test_the_controller_survives_any_measurement_and_reference_and_recovers(cont
                     c._on_sample(msg)
             assert all(within_motor_limits(v_s, v_d) for _, v_s, v_d, _ in out.messages)
             assert all(run_id == 7 for *_, run_id in out.messages)  # its run's only
-            # Good samples again, as a new run's (the fuzz may have sent any seq and any
-            # reference): the count and the references start over.
-            c.restart()
-            c.loop.references = ReferenceSchedule()
+            # Good samples again, a good reference in force from the first, and no
+            # restart(): whatever references came (absurd ones clamped, the integrators
+            # bounded), the law answers them as a controller. Their count follows on
+            # from any the fuzz sent (a jump is the node's own resync).
             del out.messages[:]
+            first = base + 1000
+            good = Reference(run_id=7)
+            good.header.stamp = io.stamp_from_seconds(first * DT)
+            c._on_reference(good)
             for k in range(HOLD_SAMPLES + 2):
-                c._on_sample(good_measurement(k, 7))
+                c._on_sample(good_measurement(first + k, 7))
             assert len(out.messages) == HOLD_SAMPLES + 2
             seq, v_s, v_d, _ = out.messages[-1]
-            assert seq == HOLD_SAMPLES + 1 and within_motor_limits(v_s, v_d)
-            assert not c.guard.failing and v_s > 1.0  # controlling, not the safe output
+            assert seq == first + HOLD_SAMPLES + 1 and within_motor_limits(v_s, v_d)
+            assert not c.guard.failing and not c.guard.beyond and v_s > 1.0
+            law = c.law
+            assert all(abs(z) <= m for z, m in zip(law.z, law.gains.z_max))
         check()
     finally:
         c.destroy_node()
