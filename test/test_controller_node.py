@@ -177,18 +177,24 @@ def test_references_hold_from_their_stamp(bench):
 
 
 @pytest.mark.parametrize("bench", [{"reference_timeout": 0.1}], indirect=True)
-def test_a_reference_older_than_reference_timeout_falls_back_to_neutral(bench):
-    """Pinned by the samples' stamps: followed while at most reference_timeout old, the
-    neutral reference from the first sample after, followed again when a fresh one
-    comes."""
-    P = bench.controller.design.lqr.P
-    bench.reference(0.0, pitch=0.2)
-    assert bench.sample(0, 0.0).v_d == pytest.approx(P[1, 0] * 0.2)
-    assert bench.sample(50, 0.100).v_d == pytest.approx(P[1, 0] * 0.2)  # 0.1 s: in force
-    assert bench.sample(51, 0.102).v_d == 0.0  # 0.102 s old: neutral
-    assert bench.sample(60, 0.120).v_d == 0.0
+def test_a_reference_older_than_reference_timeout_holds_the_rig_where_it_is(bench):
+    """Pinned by the samples' stamps: followed while at most reference_timeout old; from
+    the first sample after, the pitch and elevation of that sample are held (rates 0),
+    however the rig moves then; followed again when a fresh one comes."""
+    K, P = bench.controller.design.lqr.K, bench.controller.design.lqr.P
+    bench.reference(0.0, pitch=0.2, elevation_rate=0.1)
+    climb = bench.controller.design.V_s_star + P[0, 1] * 0.1
+    v = bench.sample(0, 0.0)
+    assert (v.v_s, v.v_d) == pytest.approx((climb, P[1, 0] * 0.2))
+    assert bench.sample(50, 0.100).v_s == pytest.approx(climb)  # 0.1 s: in force
+    held = bench.sample(51, 0.102, pitch=0.05)  # 0.102 s old: held at pitch 0.05
+    assert held.v_s == pytest.approx(bench.controller.design.V_s_star)  # no climb
+    assert held.v_d == pytest.approx((P[1, 0] - K[1, 0]) * 0.05, abs=1e-12)
+    assert bench.sample(60, 0.120, pitch=0.1).v_d == pytest.approx(
+        P[1, 0] * 0.05 - K[1, 0] * 0.1)
     bench.reference(0.121, pitch=0.2)  # a fresh one
-    assert bench.sample(61, 0.122).v_d == pytest.approx(P[1, 0] * 0.2)
+    assert bench.sample(61, 0.122, pitch=0.1).v_d == pytest.approx(
+        P[1, 0] * 0.2 - K[1, 0] * 0.1)
 
 
 def test_a_reference_that_is_not_finite_is_dropped_and_the_one_in_force_stays(bench):
