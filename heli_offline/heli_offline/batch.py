@@ -4,8 +4,9 @@ nodes' own objects) stays the reference: the rig's RK4 and stops are its functio
 (heli_plant.plant.rk4, apply_stops, broadcast over the designs), and the rest repeats
 its arithmetic per sample operation for operation (the zero-order hold, the encoders,
 the seeded noise drawn from the same stream, the rate filter; the observer's M [x; u;
-y]; the affine law with its integrators and back-calculation), and test_offline holds
-the metrics of both equal within 1e-9.
+y]; the reference clamped to the reachable set; the affine law with its bounded
+integrators, frozen under an unreachable reference, and back-calculation), and
+test_offline holds the metrics of both equal within 1e-9.
 
 A batch is designs of one scenario whose graphs differ only in numbers: the built-in
 law (one mode), the built-in observer with a constant gain (Luenberger, steady-state
@@ -59,7 +60,7 @@ def batch_key(graph: Graph) -> tuple:
     g: Gains = graph.controller.guard.law.gains
     return (rig.dt, rig.substeps, rig.quantize, graph.plant.last_seq, rig.noise_std,
             _seed(rig), measured, graph.controller.state_source, g.n_integrators,
-            g.aw is not None)
+            g.aw is not None, graph.controller.guard.bounds)
 
 
 def _seed(rig: SimulatedRig):
@@ -87,6 +88,7 @@ class _Laws:
         self.Hr = np.array([[_dense(r, 4) for r in g.z_r] for g in gains]).reshape(-1, nz, 4)
         self.aw = (np.array([list(g.aw) for g in gains]).reshape(-1, nz, 2)
                    if gains[0].aw is not None else None)
+        self.z_max = np.array([g.z_max for g in gains]).reshape(-1, nz)
         self.V_s_star = np.array([g.V_s_star for g in gains])
         self.v_max = np.array([g.v_max for g in gains])
         self.dt = gains[0].dt
@@ -171,6 +173,7 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
     Fx, Fr, G = laws.Fx.transpose(1, 2, 0), laws.Fr.transpose(1, 2, 0), laws.G
     Hx, Hr = laws.Hx.transpose(1, 2, 0), laws.Hr.transpose(1, 2, 0)
     aw = laws.aw
+    bounds = g0.controller.guard.bounds  # one per batch (batch_key)
     t_ns_all = []
     for k in range(samples):
         t_ns = seconds_to_ns(k * dt_plant)
@@ -187,7 +190,7 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
                        values["elevation"])
                 references.append((t_ns, stamp, ref))
                 schedule.add(stamp, ref)
-        r = schedule.at(t_ns)
+        r, beyond = bounds.reachable(schedule.at(t_ns))
         # -- the estimator
         if est is not None:
             y = np.stack([last[i] for i in est.pick], axis=1)
@@ -208,7 +211,7 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
                 dt = laws.dt
             elif dt > MAX_HOLD_SAMPLES * laws.dt:
                 dt = MAX_HOLD_SAMPLES * laws.dt
-            z = z + dt * zrate
+            z = np.clip(z + dt * zrate, -laws.z_max, laws.z_max)
         t_prev = t_ns
         u = [sum(Fx[j, i] * state[i] for i in range(6)) + sum(Fr[j, i] * r[i] for i in range(4)
                                                             if r[i] != 0.0)
@@ -232,7 +235,7 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
                 if aw is not None:
                     wj = wj + (aw[:, j, 0] * ex_s + aw[:, j, 1] * ex_d)
                 w.append(wj)
-            zrate = np.column_stack(w)
+            zrate = np.zeros((n, nz)) if beyond else np.column_stack(w)
         if k == samples - 1:
             break  # the last sample is answered; the simulator holds there
         # -- the plant: hold the answer over one sample
