@@ -410,3 +410,21 @@ def test_a_law_that_cannot_be_used_is_refused_saying_what_is_wrong(laws, spec, w
     with pytest.raises(PluginError) as err:
         load_law(spec, RIG)
     assert words in str(err.value), str(err.value)
+
+
+def test_of_two_controllers_of_one_run_the_later_refuses_naming_the_earlier():
+    """Statuses say which run each controller answers and since when: the one that
+    began later refuses (said with the other's name), the earlier flies on; a status of
+    its own name, of another run, or of a controller not answering yet is no rival."""
+    first, second = safety.OneController("/controller"), safety.OneController("/controller2")
+    assert first.follow(7, 100) is None
+    assert second.heard("/controller", 7, 100) is None  # not answering a run yet
+    assert second.heard("/controller2", 7, 50) is None  # its own status
+    why = second.follow(7, 200)
+    assert why.startswith("another controller, /controller, answers run 00000007: "
+                          "/controller2 refuses to answer it too")
+    assert first.heard("/controller2", 7, 200) is None  # the earlier flies on
+    assert first.heard("/other", 8, 0) is None  # another run's
+    late = safety.OneController("/late")
+    assert late.follow(7, 300) is None  # heard nobody yet
+    assert "/controller" in late.heard("/controller", 7, 100)

@@ -362,12 +362,15 @@ def test_a_refused_change_leaves_the_gains_untouched_and_says_why(bench, name, v
     old_K = bench.controller.design.lqr.K.copy()
     old_value = bench.get(name)
     n_status = len(bench.status)
+    bench.sample(0, 0.0)  # following the run: its status says so
+    assert spin_until(bench.executor, lambda: len(bench.status) > n_status, TIMEOUT)
+    n_status = len(bench.status)
     [result] = bench.set(**{name: value})
     assert not result.successful
     assert words in result.reason and name in result.reason, result.reason
     assert np.array_equal(bench.controller.design.lqr.K, old_K)
     assert bench.get(name) == old_value
-    assert bench.sample(0, 0.0, pitch=0.1).v_d == pytest.approx(-old_K[1, 0] * 0.1)
+    assert bench.sample(1, 0.002, pitch=0.1).v_d == pytest.approx(-old_K[1, 0] * 0.1)
     assert len(bench.status) == n_status
 
 

@@ -271,6 +271,25 @@ def test_it_follows_the_controllers_poles_and_waits_until_it_has_them(context, e
     obs.destroy_node()
 
 
+def test_it_follows_only_the_poles_of_its_own_runs_controller(context):
+    """A controller of another run, or one not answering a run yet (started beside the
+    graph by hand), does not place the observer; its own run's does. The callback is
+    called as the executor would."""
+    obs = observer_node(context, run_id=7)
+    try:
+        status = ControllerStatus(mode="lqr_integral", state_source="estimate")
+        status.poles_real, status.poles_imag = io.poles_to_lists(CONTROLLER_POLES)
+        for foreign in (9, 0):
+            status.run_id = foreign
+            obs._on_controller_status(status)
+            assert obs.observer is None, f"placed on run {foreign}'s poles"
+        status.run_id = 7
+        obs._on_controller_status(status)
+        assert obs.observer is not None
+    finally:
+        obs.destroy_node()
+
+
 def test_an_unobservable_set_at_start_is_refused_naming_travel(context):
     with pytest.raises(NodeExit) as err:
         observer_node(context, measured=["pitch", "elevation"])

@@ -15,6 +15,7 @@ import statistics
 import time
 from pathlib import Path
 
+import pytest
 import rclpy
 
 from heli_bench import flood
@@ -177,6 +178,37 @@ def test_a_second_graph_on_the_same_domain_never_drives_the_rig(processes, conte
     assert watch.voltages and {v.run_id for _, v in watch.voltages} == {run_b}
     print(f"\ntwo graphs: {len(a)} samples of run A at 0 V, {len(of(run_b))} of run B, "
           f"{len(watch.voltages)} voltages all of run B")
+
+
+@pytest.mark.parametrize("given_run", [False, True])
+def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
+        processes, context, executor, given_run):
+    """A controller started by hand beside a realtime graph, following the run it hears
+    first (as `heli run` starts one) or given the graph's run id: it ends with status 1
+    naming the graph's controller, which flies on; the controllers' statuses carry
+    their run."""
+    run = 0x3333
+    env = dict(os.environ, HELI_RUN_ID=str(run))
+    watch = Watch(context, executor)
+    ctrl = start_node("heli_control", "controller", params={"mode": "pd"}, env=env)
+    sim = start_node("heli_plant", "sim", params={"mode": "realtime"}, env=env)
+    processes += [ctrl, sim]
+    t_start = time.monotonic()
+    watch.until(lambda: held(watch, t_start), START, "the rig held level", [ctrl, sim])
+    assert watch.status[io.CONTROLLER_STATUS].run_id == run
+    assert watch.status[io.CONTROLLER_STATUS].node == "/controller"
+    second = start_node("heli_control", "controller", name="controller2",
+                        params={"mode": "lqr"},
+                        env=dict(os.environ, HELI_RUN_ID=str(run if given_run else 0)))
+    processes.append(second)
+    watch.until(lambda: second.poll() is not None, START, "the second controller ending",
+                [ctrl, sim])
+    assert second.poll() == 1, second.output()
+    assert ("another controller, /controller, answers run 00003333: /controller2 refuses "
+            "to answer it too") in second.output()
+    t_after = time.monotonic()
+    watch.until(lambda: held(watch, t_after), START, "the rig held level after", [ctrl, sim])
+    assert ctrl.poll() is None
 
 
 # -- the observer killed and restarted ------------------------------------------------------

@@ -35,7 +35,7 @@ from heli_control.parameters import (
     declare_controller_parameters,
     declare_gain_parameters,
 )
-from heli_control.safety import SAFE_OUTPUT
+from heli_control.safety import SAFE_OUTPUT, OneController
 from heli_control.status import controller_status
 from heli_msgs.msg import ControllerStatus, Measurement, Reference, State, Voltages
 from heli_plant.rig_parameter import declare_rig
@@ -82,6 +82,13 @@ class Controller(Node):
         self.status_pub = self.create_publisher(ControllerStatus, io.CONTROLLER_STATUS,
                                                 io.STATUS_QOS)
         self.create_subscription(Reference, io.REFERENCE, self._on_reference, io.REFERENCE_QOS)
+        self._rivals = OneController(self.get_fully_qualified_name())
+        self._refused = False
+        self._run_since = self.get_clock().now()
+        if self.run.run:
+            self._rivals.follow(self.run.run, self._run_since.nanoseconds)
+        self.create_subscription(ControllerStatus, io.CONTROLLER_STATUS,
+                                 self._on_controller_status, io.STATUS_QOS)
         if self.state_source == "measurement":
             self.create_subscription(Measurement, io.MEASUREMENT, self._on_sample,
                                      io.CONTROL_QOS)
@@ -175,7 +182,8 @@ class Controller(Node):
 
     def status_message(self) -> ControllerStatus:
         return controller_status(self.law.report(), self.state_source,
-                                 self.get_clock().now().to_msg())
+                                 self.get_clock().now().to_msg(), self.run.run or 0,
+                                 self.get_fully_qualified_name(), self._run_since.to_msg())
 
     def publish_status(self) -> None:
         self.status_pub.publish(self.status_message())
@@ -200,10 +208,27 @@ class Controller(Node):
         self._reply(msg, *self.loop.measurement(
             msg.run_id, msg.seq, io.stamp_to_nanoseconds(msg.header.stamp), time.monotonic()))
 
+    def _on_controller_status(self, msg: ControllerStatus) -> None:
+        """Another controller's status: one controller per run (OneController)."""
+        self._refuse(self._rivals.heard(msg.node, msg.run_id,
+                                        io.stamp_to_nanoseconds(msg.run_since)))
+
+    def _refuse(self, why: str | None) -> None:
+        """Never answer again, and end the process with status 1 saying why."""
+        if why is None or self._refused:
+            return
+        self._refused = True
+        self.get_logger().error(why)
+        self._stop.fail(1, why)
+
     def _reply(self, msg, reply: Reply, notes) -> None:
         for note in notes:
             self._say[note.kind](note.text)
-        if reply is Reply.NONE:
+            if note.kind == runs.NEW_RUN:
+                self._run_since = self.get_clock().now()
+                self.publish_status()
+                self._refuse(self._rivals.follow(self.run.run, self._run_since.nanoseconds))
+        if reply is Reply.NONE or self._refused:
             return
         if reply is Reply.REPEAT:
             self.voltage_pub.publish(self._out)

@@ -17,6 +17,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from heli_common.notes import Note
+from heli_common.runs import run_text
 from heli_common.sequence import Arrival, SeqRule
 from heli_control.interface import ControlLaw
 from heli_plant.model import Rig
@@ -352,3 +353,42 @@ class EstimateWatch:
                 f"estimate seq {estimate_seq}: commanding 0 V on both motors until "
                 f"estimates come ({self.stale_samples} samples so far)")
         return True, Note(ESTIMATES_STALE if first else STILL_STALE, text)
+
+
+class OneController:
+    """One controller per run: of the controllers whose statuses say they answer one
+    run, the one that began to answer it first (run_since, then the name) flies it; any
+    other refuses to. node: this controller's fully qualified name (a status of its own,
+    or of a restarted controller of that name, is no rival)."""
+
+    def __init__(self, node: str):
+        self.node = node
+        self.run = 0
+        self.since_ns = 0
+        #: The other controllers heard: name -> (run, since_ns).
+        self.others: dict[str, tuple[int, int]] = {}
+
+    def follow(self, run_id: int, since_ns: int) -> str | None:
+        """This controller answers run run_id from since_ns on; why it must not (None:
+        it may)."""
+        self.run, self.since_ns = int(run_id), int(since_ns)
+        return self.refusal()
+
+    def heard(self, node: str, run_id: int, since_ns: int) -> str | None:
+        """A status of controller `node`, answering run run_id (0: none yet) since
+        since_ns; why this controller must not go on (None: it may)."""
+        if node == self.node:
+            return None
+        self.others[node] = (int(run_id), int(since_ns))
+        return self.refusal()
+
+    def refusal(self) -> str | None:
+        """Why this controller must not answer its run: another began to before it."""
+        if not self.run:
+            return None
+        for node, (run, since) in sorted(self.others.items()):
+            if run == self.run and (since, node) < (self.since_ns, self.node):
+                return (f"another controller, {node}, answers run {run_text(run)}: "
+                        f"{self.node} refuses to answer it too (one controller per run; stop "
+                        f"{node} first, or start this one on a ROS_DOMAIN_ID of its own)")
+        return None

@@ -8,10 +8,16 @@ from heli_control.interface import LawReport
 from heli_msgs.msg import ControllerStatus
 
 
-def controller_status(report: LawReport, state_source: str, stamp) -> ControllerStatus:
-    """ControllerStatus of report, stamped stamp (a builtin_interfaces Time)."""
+def controller_status(report: LawReport, state_source: str, stamp, run_id: int = 0,
+                      node: str = "", run_since=None) -> ControllerStatus:
+    """ControllerStatus of report, stamped stamp (a builtin_interfaces Time), of the
+    controller `node` answering run run_id (0: none yet) since run_since (a Time)."""
     msg = ControllerStatus()
     msg.header.stamp = stamp
+    msg.run_id = int(run_id)
+    msg.node = node
+    if run_since is not None:
+        msg.run_since = run_since
     msg.mode = report.mode
     msg.state_source = state_source
     for name in ("k", "p", "q", "r"):

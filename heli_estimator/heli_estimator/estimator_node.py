@@ -193,7 +193,9 @@ class Estimator(Node):
     # -- the controller's poles -----------------------------------------------------------
 
     def _on_controller_status(self, msg: ControllerStatus) -> None:
-        if self.estimation is None:
+        """The poles of the controller of this estimator's run (once it knows its run):
+        a controller started beside the graph does not move the observer."""
+        if self.estimation is None or (self.run.run and msg.run_id != self.run.run):
             return
         poles = [complex(re, im) for re, im in zip(msg.poles_real, msg.poles_imag)]
         self.designer.heard_poles = poles or None

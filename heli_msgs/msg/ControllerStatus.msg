@@ -26,3 +26,9 @@ float64 k_ed
 float64 v_s_star
 # Anti-windup scheme for the integral states.
 string anti_windup
+# The run this controller answers (0: none yet), its node's fully qualified name, and
+# when it began to answer that run (its clock): of two controllers of one run, the one
+# that began later refuses to go on, naming the other.
+uint32 run_id
+string node
+builtin_interfaces/Time run_since

@@ -94,9 +94,10 @@ def _header(T):
                                     frame_id="")
 
 
-def controller_status(typestore, report, state_source: str) -> bytes:
-    """/heli/controller/status as the controller node fills it (stamped 0: sim time at
-    its start)."""
+def controller_status(typestore, report, state_source: str, run_id: int = 0,
+                      node: str = "") -> bytes:
+    """/heli/controller/status as the controller node `node` of run run_id fills it
+    (stamped 0: sim time at its start, when it began to answer its run)."""
     T = typestore.types
     re, im = _poles(report.poles)
     msg = T["heli_msgs/msg/ControllerStatus"](
@@ -107,7 +108,8 @@ def controller_status(typestore, report, state_source: str) -> bytes:
         k_pp=float(report.K_pp), k_pd=float(report.K_pd), k_rp=float(report.K_rp),
         rho=float(report.rho), k_ep=float(report.K_ep), k_ei=float(report.K_ei),
         k_ed=float(report.K_ed), v_s_star=float(report.V_s_star),
-        anti_windup=report.anti_windup)
+        anti_windup=report.anti_windup, run_id=int(run_id), node=node,
+        run_since=T["builtin_interfaces/msg/Time"](sec=0, nanosec=0))
     return _padded(typestore.serialize_cdr(msg, "heli_msgs/msg/ControllerStatus"))
 
 
@@ -150,7 +152,8 @@ def _write(rec: Recording, flight: Flight) -> None:
     ref_bytes = pack(REFERENCE, [stamp for _, stamp, _ in refs], [r for _, _, r in refs])
     write, conns, counts = rec.writer.write, rec.connections, rec.counts
     statuses = [(topics.CONTROLLER_STATUS, controller_status(
-        rec.typestore, flight.controller_status, flight.graph.controller.state_source))]
+        rec.typestore, flight.controller_status, flight.graph.controller.state_source,
+        OFFLINE_RUN_ID, "/" + flight.graph.controller.name))]
     if flight.estimator_status is not None:
         statuses.append((topics.ESTIMATOR_STATUS,
                          estimator_status(rec.typestore, flight.estimator_status)))
