@@ -201,8 +201,11 @@ def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
                         params={"mode": "lqr"},
                         env=dict(os.environ, HELI_RUN_ID=str(run if given_run else 0)))
     processes.append(second)
-    watch.until(lambda: second.poll() is not None, START, "the second controller ending",
-                [ctrl, sim])
+    try:
+        watch.until(lambda: second.poll() is not None, START, "the second controller ending",
+                    [ctrl, sim])
+    except AssertionError as err:
+        raise AssertionError(f"{err}; it said:\n{second.output()}") from None
     assert second.poll() == 1, second.output()
     assert ("another controller, /controller, answers run 00003333: /controller2 refuses "
             "to answer it too") in second.output()
