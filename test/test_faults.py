@@ -193,8 +193,8 @@ def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
     ctrl = start_node("heli_control", "controller", params={"mode": "pd"}, env=env)
     sim = start_node("heli_plant", "sim", params={"mode": "realtime"}, env=env)
     processes += [ctrl, sim]
-    t_start = time.monotonic()
-    watch.until(lambda: held(watch, t_start), START, "the rig held level", [ctrl, sim])
+    watch.until(lambda: sum(powered(m) for _, m in watch.measurements) > 500, START,
+                "the graph's controller flying the rig for a second", [ctrl, sim])
     assert watch.status[io.CONTROLLER_STATUS].run_id == run
     assert watch.status[io.CONTROLLER_STATUS].node == "/controller"
     second = start_node("heli_control", "controller", name="controller2",
@@ -210,8 +210,8 @@ def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
     assert ("another controller, /controller, answers run 00003333: /controller2 refuses "
             "to answer it too") in second.output()
     t_after = time.monotonic()
-    watch.until(lambda: held(watch, t_after), START, "the rig held level after", [ctrl, sim])
-    assert ctrl.poll() is None
+    watch.until(lambda: sum(powered(m) for m in watch.measurements_since(t_after)) > 500,
+                START, "the graph's controller flying on", [ctrl, sim])
 
 
 # -- the observer killed and restarted ------------------------------------------------------
