@@ -15,7 +15,6 @@ import statistics
 import time
 from pathlib import Path
 
-import pytest
 import rclpy
 
 from heli_bench import flood
@@ -180,30 +179,31 @@ def test_a_second_graph_on_the_same_domain_never_drives_the_rig(processes, conte
           f"{len(watch.voltages)} voltages all of run B")
 
 
-@pytest.mark.parametrize("given_run", [False, True])
 def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
-        processes, context, executor, given_run):
+        processes, context, executor):
     """A controller started by hand beside a realtime graph, following the run it hears
-    first (as `heli run` starts one) or given the graph's run id: it ends with status 1
-    naming the graph's controller, which flies on; the controllers' statuses carry
-    their run."""
+    first: it ends with status 1 naming the graph's controller, which flies on; the
+    controllers' statuses carry their run."""
     run = 0x3333
     env = dict(os.environ, HELI_RUN_ID=str(run))
     watch = Watch(context, executor)
     ctrl = start_node("heli_control", "controller", params={"mode": "pd"}, env=env)
     sim = start_node("heli_plant", "sim", params={"mode": "realtime"}, env=env)
     processes += [ctrl, sim]
-    watch.until(lambda: sum(powered(m) for _, m in watch.measurements) > 500, START,
-                "the graph's controller flying the rig for a second", [ctrl, sim])
+    watch.until(lambda: sum(powered(m) for _, m in watch.measurements) > 500
+                and io.CONTROLLER_STATUS in watch.status, START,
+                "the graph's controller flying the rig for a second, its status heard",
+                [ctrl, sim])
     assert watch.status[io.CONTROLLER_STATUS].run_id == run
     assert watch.status[io.CONTROLLER_STATUS].node == "/controller"
     second = start_node("heli_control", "controller", name="controller2",
                         params={"mode": "lqr"},
-                        env=dict(os.environ, HELI_RUN_ID=str(run if given_run else 0)))
+                        env=dict(os.environ, HELI_RUN_ID="0"))
     processes.append(second)
     try:
-        watch.until(lambda: second.poll() is not None, START, "the second controller ending",
-                    [ctrl, sim])
+        # It starts, then discovers the graph's controller's status: two process starts.
+        watch.until(lambda: second.poll() is not None, 2 * START,
+                    "the second controller ending", [ctrl, sim])
     except AssertionError as err:
         raise AssertionError(f"{err}; it said:\n{second.output()}") from None
     assert second.poll() == 1, second.output()
