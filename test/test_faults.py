@@ -179,6 +179,41 @@ def test_a_second_graph_on_the_same_domain_never_drives_the_rig(processes, conte
           f"{len(watch.voltages)} voltages all of run B")
 
 
+def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
+        processes, context, executor):
+    """A controller started by hand beside a realtime graph, following the run it hears
+    first: it ends with status 1 naming the graph's controller, which flies on; the
+    controllers' statuses carry their run."""
+    run = 0x3333
+    env = dict(os.environ, HELI_RUN_ID=str(run))
+    watch = Watch(context, executor)
+    ctrl = start_node("heli_control", "controller", params={"mode": "pd"}, env=env)
+    sim = start_node("heli_plant", "sim", params={"mode": "realtime"}, env=env)
+    processes += [ctrl, sim]
+    watch.until(lambda: sum(powered(m) for _, m in watch.measurements) > 500
+                and io.CONTROLLER_STATUS in watch.status, START,
+                "the graph's controller flying the rig for a second, its status heard",
+                [ctrl, sim])
+    assert watch.status[io.CONTROLLER_STATUS].run_id == run
+    assert watch.status[io.CONTROLLER_STATUS].node == "/controller"
+    second = start_node("heli_control", "controller", name="controller2",
+                        params={"mode": "lqr"},
+                        env=dict(os.environ, HELI_RUN_ID="0"))
+    processes.append(second)
+    try:
+        # It starts, then discovers the graph's controller's status: two process starts.
+        watch.until(lambda: second.poll() is not None, 2 * START,
+                    "the second controller ending", [ctrl, sim])
+    except AssertionError as err:
+        raise AssertionError(f"{err}; it said:\n{second.output()}") from None
+    assert second.poll() == 1, second.output()
+    assert ("another controller, /controller, answers run 00003333: /controller2 refuses "
+            "to answer it too") in second.output()
+    t_after = time.monotonic()
+    watch.until(lambda: sum(powered(m) for m in watch.measurements_since(t_after)) > 500,
+                START, "the graph's controller flying on", [ctrl, sim])
+
+
 # -- the observer killed and restarted ------------------------------------------------------
 
 PART4 = {"mode": "lqr_integral", "state_source": "estimate",
