@@ -2,7 +2,8 @@
 package READMEs and docs/*.md resolves to a file (and an #anchor to a heading of it,
 as GitHub makes anchors); no tracked file points a reader at documents this
 repository does not have; no README.md grows to 15 KB or more; every package has a
-README.md with the sections a ROS user looks for (Executables, Topics, Parameters).
+README.md with the sections a ROS user looks for (Executables, Topics, Parameters);
+every test docs/safety.md names as keeping a promise exists.
 
 Plain pytest and the standard library: no ROS, no build needed. Each checker is a
 function of file contents, tried first on small broken examples (so that each check
@@ -355,3 +356,32 @@ def test_readmes_stay_short():
 def test_each_package_has_a_readme_with_its_sections(package):
     problems = package_readme_problems(ROOT / package, ROOT)
     assert not problems, "\n".join(problems)
+
+
+#: A test named in a document: `test_file.py::test_name` (a parametrization left out).
+TEST_REFERENCE = re.compile(r"`(test_[\w]+\.py)(?:::(test_\w+))?")
+
+
+def missing_tests(text: str, tests_dir: Path) -> list[str]:
+    """The `file::test` references of text whose file or test function does not exist."""
+    missing = []
+    for file, name in TEST_REFERENCE.findall(text):
+        path = tests_dir / file
+        if not path.is_file():
+            missing.append(file)
+        elif name and not re.search(rf"^def {re.escape(name)}\(", path.read_text(), re.M):
+            missing.append(f"{file}::{name}")
+    return missing
+
+
+def test_a_promise_naming_a_test_that_is_not_there_is_found(tmp_path):
+    (tmp_path / "test_a.py").write_text("def test_kept():\n    pass\n")
+    text = "| kept | `test_a.py::test_kept` |\n| gone | `test_a.py::test_gone`, `test_b.py` |"
+    assert missing_tests(text, tmp_path) == ["test_a.py::test_gone", "test_b.py"]
+
+
+def test_every_safety_promise_names_tests_that_exist():
+    text = (ROOT / "docs" / "safety.md").read_text()
+    table = text.split("## Promises and the tests that keep them", 1)[1]
+    assert TEST_REFERENCE.search(table), "the promises table names no test"
+    assert missing_tests(table, ROOT / "test") == []
