@@ -113,7 +113,7 @@ def write_bag(path: Path, flight: Flight, *, truth: bool = True, estimator: bool
         hdr(0.0), "pd", "measurement", mat(np.zeros((0, 0))), mat(np.zeros((0, 0))),
         mat(np.zeros((0, 0))), mat(np.zeros((0, 0))), np.array([-wn, -wn]), np.zeros(2), 2,
         g["k_pp"], g["k_pd"], math.nan, math.nan, g["k_ep"], g["k_ei"], g["k_ed"],
-        g["v_s_star"], "none"))
+        g["v_s_star"], "none", RUN, "controller", T["builtin_interfaces/msg/Time"](0, 0)))
     if estimator:
         put("/heli/estimator/status", 0.0, T["heli_msgs/msg/EstimatorStatus"](
             hdr(0.0), "luenberger", ["pitch", "elevation", "travel"],

@@ -113,7 +113,7 @@ def write_bag(path: Path, *, observer=True, truth=True, tau=0.25, gain=1.0,
     put("/heli/controller/status", 0.0, T["heli_msgs/msg/ControllerStatus"](
         hdr(0.0), "lqr", "measurement", empty, empty, empty, empty,
         np.array([-2.0, -3.0, -3.0]), np.array([0.0, 1.0, -1.0]), 3,
-        *[math.nan] * 7, 6.6, "none"))
+        *[math.nan] * 7, 6.6, "none", RUN, "controller", T["builtin_interfaces/msg/Time"](0, 0)))
     for t_ref, value in ((0.0, 0.0), (7.0, 0.5), (9.0, 0.0)):
         put("/heli/reference", 0.0,
             T["heli_msgs/msg/Reference"](hdr(t_ref), 0.0, value, 0.0, 0.0, RUN))
