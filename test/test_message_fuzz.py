@@ -127,14 +127,15 @@ def good_measurement(seq: int, run_id: int) -> Measurement:
 
 @pytest.mark.parametrize("mode", ["lqr", "lqr_integral", "pd"])
 def test_the_controller_survives_any_measurement_and_reference_and_recovers(context, mode):
-    c = Controller(context=context, parameter_overrides=[
-        Parameter("mode", value=mode), Parameter("run_id", value=7)])
-    out = c.voltage_pub = Kept(("seq", "v_s", "v_d", "run_id"))
-    try:
-        @SETTINGS
-        @given(st.lists(st.one_of(measurements(), references()), min_size=1, max_size=8))
-        def check(messages):
-            c.restart()  # each example starts flying afresh
+    @SETTINGS
+    @given(st.lists(st.one_of(measurements(), references()), min_size=1, max_size=8))
+    def check(messages):
+        # A controller of its own per example: references an earlier example left in
+        # its schedule would otherwise be in force here.
+        c = Controller(context=context, parameter_overrides=[
+            Parameter("mode", value=mode), Parameter("run_id", value=7)])
+        out = c.voltage_pub = Kept(("seq", "v_s", "v_d", "run_id"))
+        try:
             base = 10_000
             for k in range(3):  # flying
                 c._on_sample(good_measurement(base + k, 7))
@@ -159,12 +160,16 @@ def test_the_controller_survives_any_measurement_and_reference_and_recovers(cont
             assert len(out.messages) == HOLD_SAMPLES + 2
             seq, v_s, v_d, _ = out.messages[-1]
             assert seq == first + HOLD_SAMPLES + 1 and within_motor_limits(v_s, v_d)
-            assert not c.guard.failing and not c.guard.beyond and v_s > 1.0
+            later = any(isinstance(m, Reference) and io.stamp_to_nanoseconds(m.header.stamp)
+                        >= round(first * DT * 1e9) for m in messages)
+            assert not c.guard.failing
+            if not later:  # else a fuzzed reference is in force now, rightly
+                assert not c.guard.beyond and v_s > 1.0
             law = c.law
             assert all(abs(z) <= m for z, m in zip(law.z, law.gains.z_max))
-        check()
-    finally:
-        c.destroy_node()
+        finally:
+            c.destroy_node()
+    check()
 
 
 def test_the_controller_on_estimates_survives_any_estimate(context):
