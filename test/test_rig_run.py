@@ -269,7 +269,7 @@ def test_heli_sim_takes_the_same_overrides_typed_and_refused_as_the_node_would(c
     from heli_bringup.cli import main
 
     assert main(["sim", "part3_lqr", "--duration", "0.5", "-p", "sim.v_s0:=7"]) == 1
-    assert "sim.v_s0=7: must be a double" in capsys.readouterr().err
+    assert "sim: v_s0=7 must be a double" in capsys.readouterr().err
     assert main(["sim", "part3_lqr", "--duration", "0.5", "-p", "simm.v_s0:=7.0"]) == 2
     assert "runs the nodes ['sim', 'controller', 'reference']" in capsys.readouterr().err
     assert main(["sim", "part3_lqr", "--duration", "0.5", "-p", "sim.v_s0:=7.4"]) == 0
