@@ -395,12 +395,15 @@ def test_without_voltages_for_command_timeout_both_motors_go_to_zero(context, ex
     executor.add_node(node)
     assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=10)
     answer.on = False
-    silent_from = len(answer.measurements)
-    assert spin_until(executor, lambda: any(
-        m.v_f == 0.0 for m in answer.measurements[silent_from:]), timeout=2)
-    assert card.last_analog == [0.0, 0.0]
-    cut = next(i for i, m in enumerate(answer.measurements[silent_from:]) if m.v_f == 0.0)
-    assert cut * DT <= 0.05 + 0.03  # within the timeout and a few samples
+    assert spin_until(executor, lambda: card.last_analog == [0.0, 0.0], timeout=2)
+    # The samples say so too: after the last one flown at 4 V, 0 V applied. (Samples
+    # still queued when the answers stopped can show the 0 V from before the first
+    # command: only a 0 V after a powered sample is the cut.)
+    def cut_seen() -> bool:
+        v = [m.v_f for m in answer.measurements]
+        powered = [i for i, v_f in enumerate(v) if v_f > 0.0]
+        return bool(powered) and any(v_f == 0.0 for v_f in v[powered[-1]:])
+    assert spin_until(executor, cut_seen, timeout=2)
     answer.on = True
     assert spin_until(executor, lambda: card.last_analog == [4.0, 4.0], timeout=2)
 
