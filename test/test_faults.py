@@ -167,8 +167,9 @@ def test_a_second_graph_on_the_same_domain_never_drives_the_rig(processes, conte
 
     def of(run):
         return [m for _, m in watch.measurements if m.run_id == run]
-    watch.until(lambda: sum(powered(m) for m in of(run_b)) > 500, START,
-                "B's controller flying B's rig for a second", [sim_a, ctrl_b, sim_b])
+    watch.until(lambda: sum(powered(m) for m in of(run_b)) > 500 and len(of(run_a)) > 500,
+                START, "B's controller flying B's rig for a second, A's samples seen",
+                [sim_a, ctrl_b, sim_b])
     watch.until(lambda: "dropped Voltages of run 00002222" in sim_a.output(), 5.0,
                 "A's simulator saying it dropped B's voltages", [sim_a])
     a = of(run_a)
