@@ -11,7 +11,6 @@
   <exec_depend>heli_plant</exec_depend>
   <exec_depend>heli_control</exec_depend>
   <exec_depend>heli_estimator</exec_depend>
-  <exec_depend>heli_joystick</exec_depend>
   <exec_depend>heli_bag</exec_depend>
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>python3-control</exec_depend>

@@ -1,6 +1,6 @@
 """The anti-windup chosen by measurement (docs/control.md, "Anti-windup"): each claim the
 docs and the scenario files make about the lab's saturated elevation-rate step, flown
-offline with the nodes' own classes (heli_analysis.anti_windup), as an assertion.
+offline with the nodes' own classes (heli_offline.anti_windup), as an assertion.
 
 The step: 0.5 rad/s for 7-9 s from the lower stop, which asks more than the +-5 V per
 motor; then a pitch step of 0.2 rad for 16-19 s."""
@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import pytest
 
-from heli_analysis import anti_windup as aw
+from heli_common.scenario import load_scenario, node_params
 from heli_control.design import ANTI_WINDUP_TIME
+from heli_offline import anti_windup as aw
 
 #: The criteria the default was chosen by, on part3_lqr_integral's step.
 LEAST_RATE = 0.47   # rad/s at the step's last sample
@@ -92,8 +93,7 @@ def test_the_part4_scenarios_tracking_times_keep_their_climb_off_the_stop(
     upper stop; each part4 file's own T_t keeps it at least `margin` rad below."""
     # (part4_two_sensors_kalman's pitch step is its reason to stay at 0.05 s:
     # test_kalman's hold test asserts the pitch step it flies.)
-    assert aw.node_params(aw.read_params_file(aw.config_path(scenario)),
-                          "controller")["anti_windup_time"] == T_t
+    assert node_params(load_scenario(scenario).params, "controller")["anti_windup_time"] == T_t
     own = figures(scenario)
     assert own.rate_at_end >= least_rate
     assert own.on_upper_stop == 0.0 and own.below_upper_stop > margin

@@ -8,7 +8,7 @@ import math
 
 import pytest
 
-from heli_analysis import unmodeled
+from heli_offline import unmodeled
 from heli_plant.model import RigConfigError, RigParameters, load_rig
 from heli_plant.plant import SimulatedRig
 

@@ -39,7 +39,7 @@ LAB_ZETA = 1.0
 LAB_K_RP = -0.5
 LAB_ELEVATION_PID = (15.0, 5.0, 12.0)  # K_ep, K_ei, K_ed: the course's elevation PID
 #: Back-calculation tracking time T_t, s: chosen by measurement on the lab's step
-#: (docs/control.md, "Anti-windup"; heli_analysis.anti_windup prints the comparison).
+#: (docs/control.md, "Anti-windup"; heli_offline.anti_windup prints the comparison).
 ANTI_WINDUP_TIME = 2.0
 
 #: How far the controller's belief of V_s0 may stray from the rig file's, as a fraction:

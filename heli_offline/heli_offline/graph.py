@@ -11,15 +11,16 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from typing import Any
 
 from heli_common.scenario import NodeSpec, Scenario, node_params
 from heli_control.build import BuildError as ControllerRefused
 from heli_control.build import build_controller
-from heli_control.design import ControllerConfig
+from heli_control.design import ControllerConfig, ControllerDesign
 from heli_control.interface import LawReport
+from heli_control.laws import Gains, Law, gains_for
 from heli_control.safety import EstimateWatch, ReferenceAge, SafeLaw
 from heli_control.schedule import ReferenceSchedule
 from heli_estimator.build import BuildError as EstimatorRefused
@@ -42,6 +43,9 @@ LIVE = {("heli_joystick", "joy"): "a gamepad, read live",
         ("heli_joystick", "teleop"): "a gamepad's axes, read live",
         ("heli_joystick", "keyboard"): "a person at the keyboard",
         ("heli_hardware", "bridge"): "the real rig (the Q8-USB board)"}
+
+#: A law made from the controller's gains and design (graph.build's `law`).
+LawFactory = Callable[[Gains, ControllerDesign], Law]
 
 #: The run id of an offline run's messages (heli_common.runs): one graph, nobody else's.
 OFFLINE_RUN_ID = 0
@@ -170,9 +174,15 @@ def _load_rig(path: str | None) -> Rig:
 
 
 def build(scenario: Scenario, duration: float | None = None,
-          changes: Mapping[str, Mapping[str, Any]] | None = None) -> Graph:
+          changes: Mapping[str, Mapping[str, Any]] | None = None, *,
+          plant_rig: Mapping[str, Any] | None = None, law: LawFactory | None = None) -> Graph:
     """The run of a scenario for `duration` s of sim time (default: the scenario's), with
-    `changes` {node: {parameter: value}} over its params file (a design of a sweep)."""
+    `changes` {node: {parameter: value}} over its params file (a design of a sweep).
+
+    plant_rig: rig parameters of the simulated rig alone (RigParameters fields: an
+    unmodeled motor lag, say), which the controller and the estimator do not know.
+    law: a law made from the controller's design (law(gains, design)) in place of the
+    built-in one, inside the same safety wrapper (an anti-windup scheme to compare)."""
     _refuse_live(scenario)
     duration = scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -187,13 +197,13 @@ def build(scenario: Scenario, duration: float | None = None,
     sim_spec = _one(scenario, SIM)
     if sim_spec is None:
         raise NotOffline(f"{scenario.path.name}: no heli_plant/sim node: nothing to fly")
-    plant = _plant(section(sim_spec), duration)
+    plant = _plant(section(sim_spec), duration, plant_rig)
     estimator = stream = None
     spec = _one(scenario, CONTROLLER)
     if spec is None:
         raise NotOffline(f"{scenario.path.name}: no heli_control/controller node: the "
                            "lockstep simulator would wait for voltages before sample 0")
-    controller = _controller(section(spec), plant.rig.dt)
+    controller = _controller(section(spec), plant.rig.dt, law)
     spec = _one(scenario, ESTIMATOR)
     if spec is not None:
         estimator = _estimator(section(spec), controller)
@@ -210,22 +220,29 @@ def build(scenario: Scenario, duration: float | None = None,
                  reference.name if reference is not None else None)
 
 
-def _plant(s: _Section, duration: float) -> Plant:
+def _plant(s: _Section, duration: float, plant_rig: Mapping[str, Any] | None) -> Plant:
     """The simulator's plant (heli_plant.build), in lockstep to the run's duration."""
     try:
-        parts = build_plant(s.values, _rig(s))
+        parts = build_plant(s.values, _rig(s).with_params(**(plant_rig or {})))
+    except RigConfigError as err:
+        raise OfflineError(f"{s.node}: {err}") from None
     except PlantRefused as err:
         raise OfflineError(f"{s.node}: {err}") from None
     return Plant(s.node, parts.plant, int(round(duration / parts.dt)))
 
 
-def _controller(s: _Section, dt: float) -> Controller:
+def _controller(s: _Section, dt: float, law: LawFactory | None) -> Controller:
     """The controller's law and rules (heli_control.build)."""
     rig = _rig(s)
     try:
         parts = build_controller(s.values, rig)
     except ControllerRefused as err:
         raise OfflineError(f"{s.node}: {err}") from None
+    if law is not None:
+        if parts.design is None:
+            raise s.error("law", "is a law of the user's: a law made from the design needs "
+                          "the built-in design")
+        parts.guard.law = law(gains_for(parts.design), parts.design)
     on_estimate = parts.state_source == "estimate"
     if on_estimate and parts.estimate_timeout_ns < int(round(dt * 1e9)):
         raise s.error("estimate_timeout", f"is shorter than the sample time {dt:g} s: every "

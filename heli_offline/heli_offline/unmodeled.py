@@ -1,10 +1,10 @@
-"""The unmodeled-dynamics study of docs/model.md: a scenario flown offline (as
-heli_analysis.anti_windup flies it) on a simulated rig with one of the rig's optional
+"""The unmodeled-dynamics study of docs/model.md: a scenario flown offline
+(heli_offline.trace) on a simulated rig with one of the rig's optional
 dynamics switched on (motor lag, viscous friction, transport delay), the controller
 and the estimator designing on the lab's model as always; per run, whether the pitch
 and the elevation stay holdable.
 
-    python -m heli_analysis.unmodeled [SCENARIO]      # default part4_two_sensors
+    python -m heli_offline.unmodeled [SCENARIO]      # default part4_two_sensors
 """
 
 from __future__ import annotations
@@ -15,7 +15,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from heli_analysis.anti_windup import Flight, fly
+from heli_offline.trace import Trace, fly
 
 #: (label, the simulated rig's parameters): the lab's model, then each option alone.
 #: The values are assumptions (the lab measured none): a motor-propeller time constant
@@ -50,7 +50,7 @@ class Holdability:
                 f"{self.on_upper_stop:.2f}", f"{self.elevation_at_end:.3f}")
 
 
-def holdability(flight: Flight) -> Holdability:
+def holdability(flight: Trace) -> Holdability:
     p = flight.rig.params
     dt = float(p.sample_time)
     k = int(round(5.0 / dt))

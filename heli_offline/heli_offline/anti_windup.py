@@ -1,54 +1,34 @@
 """The anti-windup comparison of docs/control.md: each lab scenario with integral action
-flown offline under each scheme, and the figures of its elevation-rate step.
+flown offline under each scheme (heli_offline.engine: the lockstep graph's run), and
+the figures of its elevation-rate step.
 
-A flight runs the nodes' own classes sample by sample, as a lockstep run does:
-heli_plant.plant.SimulatedRig (the scenario's sim section), heli_control.laws.Law (its
-controller section, on the measurement or on the estimate of
-heli_estimator.estimation.Estimation with the estimator the file designs) and its
-reference profile, each sample's reference the profile's value at its stamp. Plain
-numpy, no ROS.
-
-    python -m heli_analysis.anti_windup [SCENARIO ...]      # the tables of docs/control.md
+    python -m heli_offline.anti_windup [SCENARIO ...]      # the tables of docs/control.md
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
-from heli_analysis.design import estimator_parts
-from heli_common.params_file import node_params, read_params_file
-from heli_control.build import build_controller
 from heli_control.design import ANTI_WINDUP_TIME, ControllerDesign
-from heli_control.laws import Gains, Law, affine_matrices, gains_for
+from heli_control.laws import Gains, Law, affine_matrices
 from heli_estimator.observer import zoh
-from heli_joystick.profile import parse_profile
-from heli_plant.build import build_plant
-from heli_plant.model import PART3_STATES, Rig, load_rig, part3_model
+from heli_offline.trace import REFERENCE_FIELDS, LawFactory, Trace, fly
+from heli_plant.model import PART3_STATES, part3_model
 from heli_plant.plant import saturate_motors
+
+__all__ = ["REFERENCE_FIELDS", "SCENARIOS", "SCHEMES", "UNSATURATED", "Scheme", "Trace",
+           "fly", "rows", "step_figures"]
 
 #: The scenarios whose elevation-rate step saturates the motors (the others never do).
 SCENARIOS = ("part3_lqr_integral", "part4_observer", "part4_two_sensors_kalman")
 #: The scenarios with integral action whose motors never saturate: every scheme flies
 #: them alike (the anti-windup acts only while the motors saturate).
 UNSATURATED = ("part2_pd", "part2_travel_rate", "part4_two_sensors")
-#: The reference fields in Law's order r = (p_c, e_dot_c, lam_dot_c, e_c).
-REFERENCE_FIELDS = ("pitch", "elevation_rate", "travel_rate", "elevation")
-
-LawFactory = Callable[[Gains, ControllerDesign], Law]
-
-
-def config_path(name: str) -> Path:
-    """The repository's config/<name>.yaml (a path is taken as it is)."""
-    p = Path(name)
-    if p.suffix in (".yaml", ".yml"):
-        return p
-    return Path(__file__).resolve().parents[2] / "config" / f"{name}.yaml"
 
 
 # -- schemes ------------------------------------------------------------------------------
@@ -121,60 +101,6 @@ SCHEMES = (
 )
 
 
-# -- a flight -----------------------------------------------------------------------------
-
-@dataclass
-class Flight:
-    """One offline run: per sample k (t = k T) the true state, the state the law was given,
-    the reference, whether the motors saturated, and the rig."""
-
-    rig: Rig
-    t: np.ndarray
-    x: np.ndarray          # true states, (samples, 6)
-    x_law: np.ndarray      # what the law was given (measurement or estimate)
-    r: np.ndarray          # (samples, 4), REFERENCE_FIELDS
-    saturated: np.ndarray  # bool per sample
-
-    def index(self, t: float) -> int:
-        return int(round(t / float(self.rig.params.sample_time)))
-
-
-def fly(scenario: str, controller: dict | None = None, law: LawFactory | None = None,
-        duration: float | None = None, plant_rig: dict | None = None) -> Flight:
-    """The scenario flown offline, with controller parameters over its own and the law
-    made by `law` (default: heli_control.laws.Law) from the gains; plant_rig: rig
-    parameters of the simulated rig only (e.g. motor_time_constant), which the
-    controller and the estimator do not know."""
-    params = read_params_file(config_path(scenario))
-    sim = node_params(params, "sim")
-    section = dict(node_params(params, "controller"), **(controller or {}))
-    rig = load_rig(sim.get("rig_file") or None)
-    parts = build_controller(section, rig)
-    design = parts.design
-    running = law(gains_for(design), design) if law is not None else parts.law
-    estimation = None
-    if parts.state_source == "estimate":
-        estimation = estimator_parts(rig, params).estimation
-    profile = parse_profile(node_params(params, "reference")["profile"])
-    plant = build_plant(sim, rig.with_params(**(plant_rig or {}))).plant
-    period_ns = int(round(plant.dt * 1e9))
-    n = int(round((duration or params["heli_scenario"]["duration"]) / plant.dt)) + 1
-    x, x_law = np.empty((n, 6)), np.empty((n, 6))
-    r, saturated = np.empty((n, 4)), np.zeros(n, dtype=bool)
-    for k in range(n):
-        s = plant.sample()
-        state = (s.angles[0], s.rates[0], s.angles[1], s.rates[1], s.angles[2], s.rates[2])
-        if estimation is not None:
-            state = tuple(float(v) for v in estimation.step(k, s.angles, s.v_f, s.v_b))
-        values = profile.sample_ns(k * period_ns)
-        r[k] = [values[f] for f in REFERENCE_FIELDS]
-        v_s, v_d = running.step(state, r[k], k * period_ns)
-        x[k], x_law[k], saturated[k] = s.state, state, running.saturated
-        if k < n - 1:
-            plant.step(v_s, v_d)
-    return Flight(rig, np.arange(n) * plant.dt, x, x_law, r, saturated)
-
-
 # -- the step's figures -------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -208,7 +134,7 @@ def _changes(values: np.ndarray) -> np.ndarray:
     return np.flatnonzero(np.diff(values) != 0.0) + 1
 
 
-def step_figures(flight: Flight) -> StepFigures:
+def step_figures(flight: Trace) -> StepFigures:
     """The figures of the flight's first elevation-rate step (ValueError if none)."""
     rate_ref = flight.r[:, 1]
     edges = _changes(rate_ref)
