@@ -1,39 +1,36 @@
-"""The controllers on the nonlinear simulator, in lockstep, in one process: the Simulator
-node, the Controller node and a test node that publishes the references (stamped ahead,
-as the scripted reference node does) and records the true state and the measurements.
-The lab's findings are the assertions: PD pitch steps follow the second-order response,
-the LQRs track, integral action removes the stationary error a V_s0 mismatch leaves,
-and anti-windup keeps saturation from flying the rig into its stop."""
+"""The controllers on the nonlinear simulator, in lockstep: the scenario's nodes flown
+by the offline engine (the plain objects the Simulator and Controller nodes run, in
+the lockstep graph's order, with a scripted reference). The lab's findings are the
+assertions: PD pitch steps follow the second-order response, the LQRs track, integral
+action removes the stationary error a V_s0 mismatch leaves, and anti-windup keeps
+saturation from flying the rig into its stop."""
 
 from __future__ import annotations
 
 import math
-import time
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import pytest
-import rclpy
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
-from rclpy.node import Node
-from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
-from heli_control.controller_node import Controller
-from heli_msgs.msg import Measurement, Reference, State
+from heli_common.scenario import NodeSpec, Scenario
+from heli_control.design import design_controller
+from heli_offline import engine, graph
 from heli_plant.encoder import Encoders
 from heli_plant.model import load_rig
-from heli_plant.simulator import Simulator
-
-from graph import spin_until
 
 DT = 0.002
 #: The rig resting on its lower stop before take-off (clamped onto the stop).
 ON_LOWER_STOP = [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]
 LEVEL = [0.0] * 6
 #: The lab's elevation-rate step (Part III.3).
-PART3_STEP = [(0.0, {}), (7.0, {"elevation_rate": 0.5}), (9.0, {})]
+PART3_STEP = ["elevation_rate step 7.0 9.0 0.5"]
+#: A reference of all zeros for the whole run.
+NO_STEP = ["pitch hold 0.0 inf 0.0"]
+NODES = [NodeSpec("heli_plant", "sim", "sim"),
+         NodeSpec("heli_control", "controller", "controller"),
+         NodeSpec("heli_joystick", "reference", "reference")]
 
 
 @dataclass
@@ -51,67 +48,24 @@ class Flight:
         return self.x[int(np.searchsorted(self.t, t - 1e-9))]
 
 
-def fly(mode: str, references, duration: float, x0=LEVEL, true_v_s0: float | None = None,
-        wall_timeout: float = 45.0, **controller_params) -> Flight:
-    """Run the loop for `duration` s of sim time, in a Context and executor of its own;
-    references = [(t_from, {field: value})], published ahead with their stamps."""
-    context = Context()
-    rclpy.init(context=context)
-    executor = EventsExecutor(context=context)
-    nodes = []
-    try:
-        # Step references published once each hold until the next (reference_timeout 0),
-        # as the lab's step responses need.
-        controller_params.setdefault("reference_timeout", 0.0)
-        overrides = [Parameter("mode", value=mode)]
-        overrides += [Parameter(k, value=v) for k, v in controller_params.items()]
-        controller = Controller(context=context, parameter_overrides=overrides)
-        test = Node("closed_loop_test", context=context)
-        nodes += [controller, test]
-        states: list = []
-        measurements: list = []
-        test.create_subscription(State, io.STATE_TRUE, states.append, io.RECORD_QOS)
-        test.create_subscription(Measurement, io.MEASUREMENT, measurements.append,
-                                 io.RECORD_QOS)
-        ref_pub = test.create_publisher(Reference, io.REFERENCE, io.CONTROL_QOS)
-        executor.add_node(controller)
-        executor.add_node(test)
-        assert spin_until(executor, lambda: ref_pub.get_subscription_count() >= 1, 10.0)
-        for t_from, fields in references:
-            msg = Reference()
-            msg.header.stamp = io.stamp_from_seconds(t_from)
-            for name, value in fields.items():
-                setattr(msg, name, float(value))
-            ref_pub.publish(msg)
-        assert spin_until(executor,
-                          lambda: controller.references.received == len(references), 10.0)
-        # The simulator last: sample 0 goes out once every reference is in.
-        sim_params = [Parameter("mode", value="lockstep"),
-                      Parameter("initial_state", value=[float(v) for v in x0]),
-                      Parameter("lockstep_min_subscribers", value=2)]
-        if true_v_s0 is not None:
-            sim_params.append(Parameter("v_s0", value=float(true_v_s0)))
-        sim = Simulator(context=context, parameter_overrides=sim_params)
-        nodes.append(sim)
-        executor.add_node(sim)
-        n = int(round(duration / DT))
-        t_start = time.monotonic()
-        done = spin_until(executor, lambda: len(states) > n, wall_timeout)
-        assert done, (f"lockstep reached {len(states)} of {n + 1} samples in "
-                      f"{time.monotonic() - t_start:.1f} s")
-        info = {"design": controller.design, "saturated_samples": controller.saturated_samples,
-                "z": list(controller.law.z), "repeats": controller.seq.repeats}
-    finally:
-        for node in reversed(nodes):
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=context)
-    states = sorted({s.seq: s for s in states}.values(), key=lambda s: s.seq)[:n + 1]
-    meas = sorted({m.seq: m for m in measurements}.values(), key=lambda m: m.seq)[:n + 1]
-    return Flight(t=np.array([s.seq * DT for s in states]),
-                  x=np.array([io.state_from_msg(s) for s in states]),
-                  v_f=np.array([m.v_f for m in meas]), v_b=np.array([m.v_b for m in meas]),
+def fly(mode: str, profile: list[str], duration: float, x0=LEVEL,
+        true_v_s0: float | None = None, **controller_params) -> Flight:
+    """The loop for `duration` s of sim time from x0, the scripted reference flying
+    `profile` (the reference node's segments); true_v_s0: the simulated rig's hover
+    voltage, where the controller believes its own (v_s0 among controller_params)."""
+    sim = {"mode": "lockstep", "initial_state": [float(v) for v in x0]}
+    if true_v_s0 is not None:
+        sim["v_s0"] = float(true_v_s0)
+    scenario = Scenario(Path(f"closed_loop_{mode}.yaml"), NODES, "lockstep", duration,
+                        params={"sim": sim, "controller": {"mode": mode, **controller_params},
+                                "reference": {"profile": profile}})
+    flight = engine.fly(graph.build(scenario))
+    ctl = flight.graph.controller
+    measured = np.asarray(flight.measured)
+    info = {"design": design_controller(ctl.rig, ctl.config),
+            "saturated_samples": int(np.count_nonzero(flight.saturated))}
+    t = (np.asarray(flight.t_ns) - flight.t_ns[0]) * 1e-9
+    return Flight(t=t, x=np.asarray(flight.truth), v_f=measured[:, 6], v_b=measured[:, 7],
                   controller=info)
 
 
@@ -138,8 +92,8 @@ def test_pd_pitch_steps_follow_the_second_order_response():
     linear (J_p p'' = L1 V_d) and the 1 V asked stays far from the +-5 V saturation."""
     rig = load_rig()
     omega0, zeta, step = 2.5, 1.0, 0.1
-    refs = [(0.0, {}), (0.5, {"pitch": step}), (4.0, {})]
-    flight = fly("pd", refs, duration=7.5, omega0=omega0, zeta=zeta)
+    flight = fly("pd", [f"pitch step 0.5 4.0 {step}"], duration=7.5, omega0=omega0,
+                 zeta=zeta)
     t = flight.t
     ideal = step * (second_order_step(t - 0.5, omega0, zeta) * (t >= 0.5)
                     - second_order_step(t - 4.0, omega0, zeta) * (t >= 4.0))
@@ -179,8 +133,7 @@ def test_travel_rate_cascade_reaches_the_commanded_rate():
     import control
     rig = load_rig()
     step = 0.3
-    flight = fly("travel_rate", [(0.0, {}), (1.0, {"travel_rate": step})],
-                 duration=14.0)
+    flight = fly("travel_rate", [f"travel_rate hold 1.0 inf {step}"], duration=14.0)
     design = flight.controller["design"]
     rho, w0, z = design.travel_rate.rho, design.pd.omega0, design.pd.zeta
     assert rho == pytest.approx(rig.K3 * -0.5)
@@ -197,8 +150,7 @@ def test_travel_rate_cascade_reaches_the_commanded_rate():
 def test_lqr_tracks_pitch_and_elevation_rate_references():
     """LQR (lab III.2) from level: a pitch step is reached, an elevation-rate step is
     followed while the motors can give it."""
-    refs = [(0.0, {}), (1.0, {"pitch": 0.15}), (5.0, {}), (7.0, {"elevation_rate": 0.2}),
-            (10.0, {})]
+    refs = ["pitch step 1.0 5.0 0.15", "elevation_rate step 7.0 10.0 0.2"]
     flight = fly("lqr", refs, duration=11.0)
     x = flight.x
     assert flight.at(4.9)[0] == pytest.approx(0.15, abs=0.01)
@@ -215,7 +167,7 @@ def test_lqr_integral_tracks_the_lab_elevation_rate_step():
     back short of the upper stop and holds an attitude again, sinking back at most
     0.05 rad (the integral poles near -0.8 rad/s settle within the 7 s hold), then
     follows a pitch step."""
-    refs = PART3_STEP + [(16.0, {"pitch": 0.2}), (19.0, {})]
+    refs = PART3_STEP + ["pitch step 16.0 19.0 0.2"]
     flight = fly("lqr_integral", refs, duration=25.0, x0=ON_LOWER_STOP)
     x = flight.x
     lo, hi = load_rig().params.elevation_limits
@@ -242,7 +194,7 @@ def test_integral_action_removes_the_stationary_elevation_rate_error():
     stationary elevation rate; LQR with integral action holds the rig (e_dot -> 0)."""
     runs = {}
     for mode in ("lqr", "lqr_integral"):
-        runs[mode] = fly(mode, [(0.0, {})], duration=10.0, x0=LEVEL, true_v_s0=7.0, v_s0=6.6)
+        runs[mode] = fly(mode, NO_STEP, duration=10.0, x0=LEVEL, true_v_s0=7.0, v_s0=6.6)
     lqr, integral = runs["lqr"], runs["lqr_integral"]
     window = lqr.window(4.0, 6.0)
     e_dot = lqr.x[window, 3].mean()
