@@ -23,7 +23,7 @@ from typing import Any
 from heli_common.params_file import ParamsFileError, node_params, read_params_file
 
 __all__ = ["ScenarioError", "node_params", "read_params_file", "NodeSpec", "Scenario",
-           "find_scenario", "load_scenario", "config_dirs", "run_overrides"]
+           "find_named_file", "find_scenario", "load_scenario", "config_dirs", "run_overrides"]
 
 SCENARIO_SECTION = "heli_scenario"
 
@@ -62,19 +62,27 @@ def config_dirs() -> list[Path]:
     return dirs
 
 
-def find_scenario(name_or_path: str) -> Path:
+def find_named_file(name_or_path: str, dirs: list[Path], what: str, error=None,
+                    keep=lambda path: True) -> Path:
+    """A file named like a path (a .yaml suffix or a separator: taken as it is) or by its
+    stem, looked up in dirs in order; `error` (default ScenarioError) names the file or
+    the known stems (those `keep` accepts)."""
+    error = error or ScenarioError
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or os.sep in name_or_path:
         if p.is_file():
             return p
-        raise ScenarioError(f"{name_or_path}: no such scenario file")
-    for d in config_dirs():
+        raise error(f"{name_or_path}: no such {what} file")
+    for d in dirs:
         candidate = d / f"{name_or_path}.yaml"
         if candidate.is_file():
             return candidate
-    known = sorted({f.stem for d in config_dirs() if d.is_dir() for f in d.glob("*.yaml")
-                    if _has_scenario(f)})
-    raise ScenarioError(f"no scenario named {name_or_path!r}; known: {known}")
+    known = sorted({f.stem for d in dirs if d.is_dir() for f in d.glob("*.yaml") if keep(f)})
+    raise error(f"no {what} named {name_or_path!r}; known: {known}")
+
+
+def find_scenario(name_or_path: str) -> Path:
+    return find_named_file(name_or_path, config_dirs(), "scenario", keep=_has_scenario)
 
 
 def _has_scenario(path: Path) -> bool:

@@ -17,7 +17,6 @@ Every bound is an upper bound ("at most"), in the metric's unit:
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -88,16 +87,9 @@ def spec_dirs() -> list[Path]:
 
 def find_spec(name_or_path: str) -> Path:
     """The spec file of a name (part3_lqr_integral) or a path."""
-    p = Path(name_or_path)
-    if p.suffix in (".yaml", ".yml") or os.sep in name_or_path:
-        if p.is_file():
-            return p
-        raise SpecError(f"{name_or_path}: no such spec file")
-    for d in spec_dirs():
-        if (d / f"{name_or_path}.yaml").is_file():
-            return d / f"{name_or_path}.yaml"
-    known = sorted({f.stem for d in spec_dirs() if d.is_dir() for f in d.glob("*.yaml")})
-    raise SpecError(f"no spec named {name_or_path!r}; known: {known}")
+    from heli_common.scenario import find_named_file
+
+    return find_named_file(name_or_path, spec_dirs(), "spec", SpecError)
 
 
 def load_spec(name_or_path: str) -> Spec:
