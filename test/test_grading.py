@@ -274,7 +274,8 @@ def test_a_family_without_spread_is_the_rig_file_flown_again(lab, capsys):
     assert status == 0 and report["rigs"] == [{"v_s0": 6.6}, {"v_s0": 6.6}]
     assert [b["name"] for b in report["bounds"]] == [v.name for v in lab["part2_pd"]]
     for b, v in zip(report["bounds"], lab["part2_pd"]):
-        assert b["passing_fraction"] == 1.0 and b["worst"]["measured"] == v.measured
+        assert b["passing_fraction"] == 1.0
+        assert b["worst"]["measured"] == pytest.approx(v.measured, rel=1e-9, abs=1e-12)
 
 
 def test_the_familys_fractions_are_its_rigs_flown_one_by_one(tmp_path, capsys):
@@ -301,6 +302,49 @@ def test_the_familys_fractions_are_its_rigs_flown_one_by_one(tmp_path, capsys):
                if b["name"] == "elevation_rate step at 7 s (0 -> 0.5): steady_state_error")
     assert sse["passing_fraction"] < 1.0
     assert status == 1 and not report["passed"]
+
+
+def family_graphs(tmp_path: Path, name: str, v_s0s, config: str | None = None):
+    s = spec.load_spec(name)
+    graphs = []
+    for i, v in enumerate(v_s0s):
+        rig = tmp_path / f"rig{i}.yaml"
+        rig.write_text(f"base: {ROOT / 'config' / 'helicopter.yaml'}\nrig:\n  v_s0: {v!r}\n")
+        d = design.Design(Path(config) if config else None)
+        graphs.append(design.build(s, d, {"rig_file": str(rig), "v_s0": v}))
+    return s, graphs
+
+
+def test_a_family_flown_at_once_is_each_rig_flown_alone(tmp_path):
+    """The batch engine's runs of three rigs (an observer's estimates, integrators, the
+    motors saturating) are the scalar engine's, sample for sample, within 1e-9."""
+    from heli_offline import batch
+
+    s, graphs = family_graphs(tmp_path, "part4_observer", (6.1, 6.6, 7.1))
+    assert {batch.reason_not_batched(g) for g in graphs} == {None}
+    at_once = judge.runs_of_batch(graphs)
+    _, again = family_graphs(tmp_path, "part4_observer", (6.1, 6.6, 7.1))
+    for run, g in zip(at_once, again):
+        alone = design.fly(g)[1]
+        assert run is not None and run.t.shape == alone.t.shape
+        assert np.abs(run.truth - alone.truth).max() < 1e-9
+        assert np.abs(run.estimates - alone.estimates).max() < 1e-9
+        assert (run.saturated == alone.saturated).all() and run.saturated.any()
+        assert not alone.fallback.any()
+        for field in spec.REFERENCE_FIELDS:
+            assert (run.references[field] == alone.references[field]).all()
+
+
+def test_a_rig_whose_state_leaves_the_bounds_is_flown_by_the_nodes_rules(tmp_path):
+    """A design whose rates exceed its own max_rate: the safety wrapper answers 0 V in
+    the scalar engine; the batch does not model that, so it hands the design back and
+    the family's verdicts are the scalar engine's (the fallback bound fails)."""
+    config = params_file(tmp_path, "controller", "max_rate: 0.3\n")
+    s, graphs = family_graphs(tmp_path, "part3_lqr_integral", (6.4, 6.8), config)
+    assert judge.runs_of_batch(graphs) == [None, None]
+    verdicts = [judge.judge(s, design.fly(g)[1]) for g in
+                family_graphs(tmp_path, "part3_lqr_integral", (6.4, 6.8), config)[1]]
+    assert all(any(not v.passed and "fallback" in v.name for v in vs) for vs in verdicts)
 
 
 @pytest.mark.parametrize("args, says", [

@@ -214,21 +214,31 @@ def _class(args, s) -> int:
 
 def on_rigs(s, d, n: int, spread: dict[str, float], seed: int):
     """(the rigs drawn, per bound the rigs passing and the worst): the design flown on n
-    rigs of the family, one by one in the scalar engine."""
+    rigs of the family, at once on the batch engine where the design allows it
+    (heli_offline.batch), else one by one in the scalar engine."""
     from heli_grade import design, family, judge
+    from heli_offline import batch
 
     g = design.build(s, d)
     draws = family.draw(g.plant.rig.rig.params, n, spread, seed)
-    per_rig = []
     with tempfile.TemporaryDirectory(prefix="heli-check-rigs-") as tmp:
-        for i, values in enumerate(draws):
+        def sim_params(i: int, values: dict) -> dict:
             path = family.overlay(_rig_file(g), values, Path(tmp) / f"rig{i}.yaml")
-            sim_params = {"rig_file": str(path)}
+            out = {"rig_file": str(path)}
             if "v_s0" in values:
-                sim_params["v_s0"] = float(values["v_s0"])
-            _, r = design.fly(design.build(s, d, sim_params))
-            per_rig.append(judge.judge(s, r))
-    return draws, family.over_rigs(per_rig)
+                out["v_s0"] = float(values["v_s0"])
+            return out
+
+        params = [sim_params(i, values) for i, values in enumerate(draws)]
+        graphs = [design.build(s, d, p) for p in params]
+        runs: list = [None] * n
+        if all(batch.reason_not_batched(x) is None for x in graphs) and len(
+                {batch.batch_key(x) for x in graphs}) == 1:
+            runs = judge.runs_of_batch(graphs)
+        for i, run in enumerate(runs):
+            if run is None:
+                runs[i] = design.fly(design.build(s, d, params[i]))[1]
+    return draws, family.over_rigs([judge.judge(s, r) for r in runs])
 
 
 def _rig_file(g) -> Path:

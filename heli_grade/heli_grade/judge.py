@@ -80,6 +80,24 @@ def run_of_flight(flight, fallback: Sequence[bool]) -> Run:
                flight.graph.plant.rig.rig, flight.graph.plant.rig.dt)
 
 
+def runs_of_batch(graphs) -> list[Run | None]:
+    """The Runs of designs of one batch (heli_offline.batch.batch_key), flown at once;
+    None for a design whose state left the controller's bounds (the node's safety
+    wrapper would have answered: fly it in the scalar engine, design.fly)."""
+    from heli_offline import batch
+
+    f = batch.fly_arrays(graphs, truth=True)
+    runs: list[Run | None] = []
+    for i, g in enumerate(graphs):
+        if f.escaped[i]:
+            runs.append(None)
+            continue
+        est = f.estimates[:, :, i] if f.estimates is not None else None
+        runs.append(Run(f.t, f.truth[:, :, i], est, f.held, f.saturated[:, i],
+                        np.zeros(f.t.size, dtype=bool), g.plant.rig.rig, g.plant.rig.dt))
+    return runs
+
+
 def run_of_bag(bag, rig: Rig) -> Run:
     """The Run of a recorded bag (heli_analysis.tables, on heli_bag). Saturation is an
     answer at +-v_max on a motor; a fallback an answer of exactly 0 V on both motors or

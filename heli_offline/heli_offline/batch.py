@@ -20,6 +20,7 @@ from __future__ import annotations
 import random
 import time
 from collections.abc import Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -60,7 +61,9 @@ def batch_key(graph: Graph) -> tuple:
     g: Gains = graph.controller.guard.law.gains
     return (rig.dt, rig.substeps, rig.quantize, graph.plant.last_seq, rig.noise_std,
             _seed(rig), measured, graph.controller.state_source, g.n_integrators,
-            g.aw is not None, graph.controller.guard.bounds)
+            g.aw is not None, graph.controller.guard.bounds, rig.pitch_limits,
+            rig.elevation_limits, tuple((e.zero, e.resolution) for e in rig.encoders),
+            (rig._rate_filter.a, rig._rate_filter.b))
 
 
 def _seed(rig: SimulatedRig):
@@ -81,14 +84,15 @@ class _Laws:
     def __init__(self, gains: Sequence[Gains]):
         nz = gains[0].n_integrators
         self.nz = nz
+        n = len(gains)
         self.Fx = np.array([[_dense(g.us_x, 6), _dense(g.ud_x, 6)] for g in gains])
         self.Fr = np.array([[_dense(g.us_r, 4), _dense(g.ud_r, 4)] for g in gains])
         self.G = np.array([[_dense(g.us_z, nz), _dense(g.ud_z, nz)] for g in gains])
-        self.Hx = np.array([[_dense(r, 6) for r in g.z_x] for g in gains]).reshape(-1, nz, 6)
-        self.Hr = np.array([[_dense(r, 4) for r in g.z_r] for g in gains]).reshape(-1, nz, 4)
-        self.aw = (np.array([list(g.aw) for g in gains]).reshape(-1, nz, 2)
+        self.Hx = np.array([[_dense(r, 6) for r in g.z_x] for g in gains]).reshape(n, nz, 6)
+        self.Hr = np.array([[_dense(r, 4) for r in g.z_r] for g in gains]).reshape(n, nz, 4)
+        self.aw = (np.array([list(g.aw) for g in gains]).reshape(n, nz, 2)
                    if gains[0].aw is not None else None)
-        self.z_max = np.array([g.z_max for g in gains]).reshape(-1, nz)
+        self.z_max = np.array([g.z_max for g in gains]).reshape(n, nz)
         self.V_s_star = np.array([g.V_s_star for g in gains])
         self.v_max = np.array([g.v_max for g in gains])
         self.dt = gains[0].dt
@@ -123,8 +127,53 @@ def noise_draws(rig: SimulatedRig, reads: int) -> np.ndarray:
     return out
 
 
-def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
-    """The rows (heli_offline.outcome.summarize) of designs of one batch_key."""
+@dataclass
+class BatchFlight:
+    """What designs of one batch did, per sample k and design i: the stamps (s), the
+    references in force, the measured responses (outcome.RESPONSES' fields), whether
+    the rig sat on a stop and the answer was clipped, each design's peak demand and
+    summed squared estimation errors; the true states and the estimates (samples, 6,
+    n) if asked; whether a design's state ever left the controller's bounds (the node's
+    SafeLaw would then have answered in the law's place: such a design is flown again
+    in the scalar engine)."""
+
+    t: np.ndarray
+    held: dict[str, np.ndarray]
+    response: dict[str, np.ndarray]
+    on_stop: np.ndarray
+    saturated: np.ndarray
+    peak: np.ndarray
+    sq: np.ndarray | None
+    truth: np.ndarray | None
+    estimates: np.ndarray | None
+    escaped: np.ndarray
+    wall_s: float
+
+
+def fly_batch(graphs: Sequence[Graph]) -> list[dict | None]:
+    """The rows (heli_offline.outcome.summarize) of designs of one batch_key; None for a
+    design whose state left the controller's bounds (fly it in the scalar engine)."""
+    f = fly_arrays(graphs)
+    n = len(graphs)
+    dt = graphs[0].plant.rig.dt
+    rows: list[dict | None] = []
+    for i in range(n):
+        if f.escaped[i]:
+            rows.append(None)
+            continue
+        ms = None
+        if f.sq is not None:
+            ms = {name: float(f.sq[j, i] / f.t.size) for j, name in enumerate(STATE_NAMES)}
+        row = outcome.summarize(f.t, f.held, {k: v[:, i] for k, v in f.response.items()},
+                                f.on_stop[:, i], f.saturated[:, i], float(f.peak[i]), ms, dt)
+        row["wall_s"] = f.wall_s / n
+        rows.append(row)
+    return rows
+
+
+def fly_arrays(graphs: Sequence[Graph], truth: bool = False) -> BatchFlight:
+    """The flight of designs of one batch_key as arrays (truth: keep the true states and
+    the estimates of every sample)."""
     t0 = time.perf_counter()
     g0 = graphs[0]
     n = len(graphs)
@@ -174,6 +223,10 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
     Hx, Hr = laws.Hx.transpose(1, 2, 0), laws.Hr.transpose(1, 2, 0)
     aw = laws.aw
     bounds = g0.controller.guard.bounds  # one per batch (batch_key)
+    s_lo, s_hi = bounds.low, bounds.high
+    escaped = np.zeros(n, dtype=bool)
+    truths = np.empty((samples, 6, n)) if truth else None
+    estimates = np.empty((samples, 6, n)) if truth and est is not None else None
     t_ns_all = []
     for k in range(samples):
         t_ns = seconds_to_ns(k * dt_plant)
@@ -184,6 +237,8 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
         response["elevation_rate"][k] = rates[1]
         response["travel_rate"][k] = rates[2]
         on_stop[k] = (x[0] <= p_lo) | (x[0] >= p_hi) | (x[2] <= e_lo) | (x[2] >= e_hi)
+        if truths is not None:
+            truths[k] = x
         if stream is not None:
             for stamp, values in stream.due(t_ns):
                 ref = (values["pitch"], values["elevation_rate"], values["travel_rate"],
@@ -200,11 +255,15 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
                 u = np.column_stack((v_f + v_b - est.v_s_star, v_f - v_b))
                 xhat = np.einsum("nij,nj->ni", est.M, np.concatenate((xhat, u, y), axis=1))
             state = [xhat[:, i] for i in range(6)]
+            if estimates is not None:
+                estimates[k] = xhat.T
             for i in range(6):
                 e = state[i] - x[i]
                 sq[i] += e * e
         if not on_estimate:
             state = [last[0], rates[0], last[1], rates[1], last[2], rates[2]]
+        for i in range(6):
+            escaped |= ~((state[i] >= s_lo[i]) & (state[i] <= s_hi[i]))
         if nz and t_prev is not None:
             dt = (t_ns - t_prev) * 1e-9
             if dt <= 0.0:
@@ -257,15 +316,5 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict]:
         last = angles
     wall = time.perf_counter() - t0
     t = np.array([outcome.stamp_seconds(ns) for ns in t_ns_all])
-    held = outcome.held_references(t, references)
-    rows = []
-    for i in range(n):
-        ms = None
-        if sq is not None:
-            ms = {name: float(sq[j, i] / samples) for j, name in enumerate(STATE_NAMES)}
-        rows.append(outcome.summarize(t, held, {f: response[f][:, i] for f in fields},
-                                      on_stop[:, i], saturated[:, i], float(peak[i]), ms,
-                                      dt_plant))
-    for row in rows:
-        row["wall_s"] = wall / n
-    return rows
+    return BatchFlight(t, outcome.held_references(t, references), response, on_stop, saturated,
+                       peak, sq, truths, estimates, escaped, wall)

@@ -75,7 +75,7 @@ def fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple[
 
 def _fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple[int, dict]],
                scalar: bool) -> list[dict]:
-    from heli_offline import batch, engine, graph, outcome
+    from heli_offline import batch, engine, graph
 
     rows: dict[int, dict] = {}
     batches: dict[tuple, list[tuple[int, Any]]] = {}
@@ -87,15 +87,23 @@ def _fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple
             continue
         why = "the scalar engine asked for" if scalar else batch.reason_not_batched(g)
         if why is None:
-            batches.setdefault(batch.batch_key(g), []).append((i, g))
+            batches.setdefault(batch.batch_key(g), []).append((i, g, change))
         else:
-            flight = engine.fly(g)
-            rows[i] = {"status": "ok", "reason": "", "engine": "scalar",
-                       **outcome.metrics_of(flight), "wall_s": flight.wall_s}
+            rows[i] = _scalar_row(engine.fly(g))
     for members in batches.values():
-        for (i, _), row in zip(members, batch.fly_batch([g for _, g in members])):
-            rows[i] = {"status": "ok", "reason": "", "engine": "batch", **row}
+        for (i, _, change), row in zip(members, batch.fly_batch([g for _, g, _ in members])):
+            if row is None:  # its state left the controller's bounds: the node's rules
+                rows[i] = _scalar_row(engine.fly(graph.build(scenario, duration, change)))
+            else:
+                rows[i] = {"status": "ok", "reason": "", "engine": "batch", **row}
     return [{"design": i, **rows[i]} for i, _ in items]
+
+
+def _scalar_row(flight) -> dict:
+    from heli_offline import outcome
+
+    return {"status": "ok", "reason": "", "engine": "scalar", **outcome.metrics_of(flight),
+            "wall_s": flight.wall_s}
 
 
 def chunks(items: Sequence, jobs: int) -> list[list]:
