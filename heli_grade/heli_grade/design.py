@@ -111,20 +111,6 @@ def build(spec: Spec, design: Design, sim: dict[str, Any] | None = None) -> grap
 
 
 def fly(g: graph.Graph, progress=None) -> tuple[engine.Flight, Run]:
-    """The flight of a graph and its Run, with per sample whether the controller's safety
-    wrapper answered in place of the law (held or 0 V)."""
-    guard = g.controller.guard
-    stepped = guard.step
-    fallback: list[bool] = []
-
-    def step(x, r, t_ns):
-        out = stepped(x, r, t_ns)
-        fallback.append(guard.failing)
-        return out
-
-    guard.step = step  # the engine takes the controller's step from its guard
-    try:
-        flight = engine.fly(g, progress=progress)
-    finally:
-        del guard.step
-    return flight, run_of_flight(flight, fallback)
+    """The flight of a graph and its Run."""
+    flight = engine.fly(g, progress=progress)
+    return flight, run_of_flight(flight)

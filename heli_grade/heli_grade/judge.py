@@ -7,7 +7,6 @@ the same Run arrays come from an offline flight (run_of_flight) or a bag (run_of
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -69,14 +68,13 @@ class Verdict:
                 for k, v in d.items()}
 
 
-def run_of_flight(flight, fallback: Sequence[bool]) -> Run:
-    """The Run of a scalar engine's flight (heli_offline.engine.Flight); fallback per
-    sample whether the controller's safety wrapper answered in place of the law."""
+def run_of_flight(flight) -> Run:
+    """The Run of a scalar engine's flight (heli_offline.engine.Flight)."""
     t = np.array([outcome.stamp_seconds(ns) for ns in flight.t_ns])
     est = np.asarray(flight.estimates, float) if flight.estimates is not None else None
     return Run(t, np.asarray(flight.truth, float), est,
                outcome.held_references(t, flight.references),
-               np.asarray(flight.saturated, bool), np.asarray(fallback, bool),
+               np.asarray(flight.saturated, bool), np.asarray(flight.fallback, bool),
                flight.graph.plant.rig.rig, flight.graph.plant.rig.dt)
 
 

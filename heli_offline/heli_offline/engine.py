@@ -37,7 +37,8 @@ class Flight:
     measurement (pitch, elevation, travel, their rates, v_f, v_b), the true state, the
     estimate (None: no estimator) and the voltages answering k, the references as the
     scripted reference sent them ((sent at, stamp, (pitch, elevation_rate, travel_rate,
-    elevation))), whether the controller clipped its answer to k (its saturated flag)
+    elevation))), whether the controller clipped its answer to k (its saturated flag),
+    whether its safety wrapper answered k in the law's place (held or 0 V: fallback),
     and what the law asked for before the clipping (V_s, V_d: the built-in law's
     demand; None for a law that does not say), the status reports, and the wall time
     of the loop (s)."""
@@ -50,6 +51,7 @@ class Flight:
     voltages: list[tuple[float, float]]
     references: list[tuple[int, int, tuple[float, float, float, float]]]
     saturated: list[bool]
+    fallback: list[bool]
     demand: list[tuple[float, float]] | None
     controller_status: LawReport
     estimator_status: EstimatorReport | None
@@ -76,6 +78,7 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
     voltages = []
     references = []
     saturated = []
+    fallback = []
     guard = ctl.guard
     asks = hasattr(guard.law, "demand")
     demand = [] if asks else None
@@ -119,6 +122,7 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
         v_s, v_d = law(state, r, t_ns)
         voltages.append((v_s, v_d))
         saturated.append(guard.saturated)
+        fallback.append(guard.failing)
         if asks:
             demand.append(guard.law.demand)
         loop.answer(seq, OFFLINE_RUN_ID, v_s, v_d)
@@ -130,4 +134,4 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
     if progress is not None:
         progress(len(t_list), total)
     return Flight(graph, t_list, measured, truth, estimates, voltages, references,
-                  saturated, demand, controller_status, estimator_status, wall)
+                  saturated, fallback, demand, controller_status, estimator_status, wall)
