@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import builtins
 import hashlib
+import json
 import os
 import shutil
 import stat
@@ -185,6 +186,9 @@ def test_heli_bag_repair_makes_a_cut_bag_whole_where_it_is(bags, tmp_path, capsy
     assert main(["bag", "repair", str(bag)]) == 0
     assert "whole; nothing to repair" in capsys.readouterr().out
     assert snapshot(bag) == before       # a whole bag is not even opened for writing
+    assert main(["bag", "repair", str(bag), "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"bag": str(bag), "whole": True,
+                                                   "repaired": []}
 
 
 def test_heli_bag_repair_refuses_what_is_not_a_bag_by_name(tmp_path, capsys):

@@ -5,6 +5,7 @@ refused designs are rows with their reason; the figures come from the CSV alone.
 
 from __future__ import annotations
 
+import json
 import math
 import os
 import struct
@@ -247,6 +248,27 @@ def test_every_figure_is_redrawn_from_the_csv_alone(tmp_path):
     for p in out.glob("*.png"):
         p.unlink()
     assert sorted(p.name for p in figures.draw(out)) == drawn
+
+
+def test_heli_sweep_json_is_one_strict_object_with_the_csvs_rows(tmp_path, capsys):
+    import csv
+
+    from heli_bringup.cli import main
+
+    out = tmp_path / "sweep"
+    assert main(["sweep", "part3_lqr", "--vary", "Q[0]=40,80", "--duration", "4", "--jobs",
+                 "1", "-o", str(out), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out, parse_constant=pytest.fail)
+    assert report["designs"] == 3 and len(report["parameters"]) == 1
+    assert {r["engine"] for r in report["rows"]} == {"batch"}  # an LQR without integrators
+    assert str(out / "sweep.csv") in report["written"]
+    with open(out / "sweep.csv") as f:
+        table = list(csv.DictReader(f))
+    assert [r["design"] for r in report["rows"]] == [int(r["design"]) for r in table]
+    for row, line in zip(report["rows"], table):
+        for key, value in row.items():
+            if isinstance(value, float):
+                assert value == pytest.approx(float(line[key]), rel=1e-12), key
 
 
 @pytest.mark.parametrize("n, jobs", [(1001, 2), (1, 2), (3, 2), (5000, 2), (601, 1), (40, 8)])

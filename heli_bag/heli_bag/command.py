@@ -16,6 +16,8 @@ def add_arguments(parser) -> None:
     repair = sub.add_parser("repair", help="make a bag cut off mid-write whole, in place",
                             description=__doc__.splitlines()[0])
     repair.add_argument("run", metavar="RUN", help="the bag directory")
+    repair.add_argument("--json", action="store_true",
+                        help="print one JSON object: the bag, whether it was whole, what was done")
 
 
 def run(args) -> int:
@@ -28,6 +30,11 @@ def run(args) -> int:
     except (bagio.BagError, OSError) as err:
         print(f"heli bag repair: {err}", file=sys.stderr)
         return 1
+    if args.json:
+        from heli_common.jsonout import dumps
+
+        print(dumps({"bag": bag, "whole": not done, "repaired": done}))
+        return 0
     for note in done:
         print(f"{bag}: {note}")
     if not done:

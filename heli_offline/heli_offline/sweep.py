@@ -58,6 +58,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--show", type=int, default=20, metavar="N",
                         help="rows of the printed table (default 20; the lab's always)")
     parser.add_argument("--replot", metavar="DIR", help="only redraw DIR's figures from its CSV")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object (the sweep, its rows and the files "
+                        "written) in place of the table")
 
 
 # -- the work ---------------------------------------------------------------------------
@@ -243,14 +246,20 @@ def run(args) -> int:
             "vary": list(args.vary), "parameters": names, "random": args.random,
             "seed": args.seed, "pareto": pareto or figures.default_pareto(rows)}
     written = figures.save(rows, spec, out)
-    print(figures.table(rows, names, spec["pareto"], args.show))
     refused = [r for r in rows if r["status"] != "ok"]
+    wall = sum(r.get("wall_s", 0.0) for r in rows)
+    if args.json:
+        from heli_common.jsonout import dumps
+
+        print(dumps({**spec, "designs": len(rows), "refused": len(refused),
+                     "flight_time_s": wall, "written": written, "rows": rows}))
+        return 0
+    print(figures.table(rows, names, spec["pareto"], args.show))
     if refused:
         print(f"\n{len(refused)} design(s) refused:")
         for r in refused:
             print(f"  design {r['design']} ({', '.join(f'{n}={r[n]}' for n in names)}): "
                   f"{r['reason']}")
-    wall = sum(r.get("wall_s", 0.0) for r in rows)
     print(f"\nheli sweep: {len(rows)} designs ({len(refused)} refused), flight time "
           f"{wall:.1f} s over {jobs if not args.cluster else 'the cluster'} "
           f"{'job(s)' if not args.cluster else ''}; wrote {', '.join(str(p) for p in written)}")
