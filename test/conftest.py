@@ -40,33 +40,27 @@ def pytest_configure(config):
 
 
 @pytest.fixture
-def context():
-    """A fresh rclpy Context for one test, shut down after it."""
-    import rclpy
-    from rclpy.context import Context
+def ros():
+    """A PrivateContext of the test's own (heli_common.runtime), with an EventsExecutor.
+    After the test every node made there or added to the executor is destroyed: a node
+    left alive would stay matched in DDS and count as a reader or writer in the tests
+    that follow."""
+    from heli_common.runtime import PrivateContext
 
-    ctx = Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+    with PrivateContext() as private:
+        yield private
 
 
 @pytest.fixture
-def executor(context):
-    """An EventsExecutor in the test's Context. Every node added to it is destroyed
-    after the test: a node left alive would stay matched in DDS and count as a
-    reader or writer in the tests that follow."""
-    from rclpy.experimental import EventsExecutor
+def context(ros):
+    """The test's own rclpy Context (ros), shut down after it."""
+    return ros.context
 
-    ex = EventsExecutor(context=context)
-    yield ex
-    for node in list(ex.get_nodes()):
-        try:
-            ex.remove_node(node)
-        except Exception:
-            pass
-        node.destroy_node()
-    ex.shutdown(timeout_sec=1.0)
+
+@pytest.fixture
+def executor(ros):
+    """The EventsExecutor of the test's Context (ros)."""
+    return ros.executor
 
 
 @pytest.fixture

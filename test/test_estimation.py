@@ -12,11 +12,10 @@ from dataclasses import dataclass
 import numpy as np
 import pytest
 import rclpy
-from rclpy.context import Context
-from rclpy.experimental import EventsExecutor
 from rclpy.parameter import Parameter
 
 from heli_common import interfaces as io
+from heli_common.runtime import PrivateContext
 from heli_estimator.estimator_node import Estimator
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant.simulator import Simulator
@@ -72,18 +71,14 @@ def run_lockstep(samples: int, observer_params: dict, seed: int = 4,
                  x0: list[float] = X0_TRUE) -> Run:
     """Simulator (lockstep, noise on), observer and the wobble pilot in one process,
     in a Context of their own, for `samples` samples."""
-    context = Context()
-    rclpy.init(context=context)
-    executor = EventsExecutor(context=context)
-    nodes = []
-    try:
+    with PrivateContext() as ros:
+        context, executor = ros.context, ros.executor
         sim = Simulator(context=context, parameter_overrides=[
             Parameter("mode", value="lockstep"), Parameter("noise_std", value=NOISE),
             Parameter("noise_seed", value=seed), Parameter("initial_state", value=x0)])
         obs = Estimator(context=context, parameter_overrides=[
             Parameter(k, value=v) for k, v in observer_params.items()])
         pilot = rclpy.create_node("pilot", context=context)
-        nodes = [sim, obs, pilot]
         pub = pilot.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
 
         def answer(m):
@@ -95,19 +90,13 @@ def run_lockstep(samples: int, observer_params: dict, seed: int = 4,
         pilot.create_subscription(Measurement, io.MEASUREMENT, answer, io.CONTROL_QOS)
         truth = Collector(pilot, State, io.STATE_TRUE, io.CONTROL_QOS)
         estimate = Collector(pilot, State, io.STATE_ESTIMATE, io.CONTROL_QOS)
-        for n in nodes:
+        for n in (sim, obs, pilot):
             executor.add_node(n)
         done = spin_until(executor, lambda: len(estimate) > samples and len(truth) > samples,
                           timeout=40)
         assert done, f"lockstep run stalled at {len(estimate)} estimates"
         return Run({m.seq: io.state_from_msg(m) for m in truth.messages},
                    {m.seq: io.state_from_msg(m) for m in estimate.messages}, obs.observer)
-    finally:
-        for n in nodes:
-            executor.remove_node(n)
-            n.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=context)
 
 
 ANGLES = [0, 2, 4]
@@ -189,11 +178,8 @@ def run_closed_loop(config: str, seconds: float, state_source: str = "estimate")
 
     params = read_params_file(Path(__file__).resolve().parents[1] / "config" / f"{config}.yaml")
     as_overrides = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731
-    context = Context()
-    rclpy.init(context=context)
-    executor = EventsExecutor(context=context)
-    nodes = []
-    try:
+    with PrivateContext() as ros:
+        context, executor = ros.context, ros.executor
         obs = Estimator(context=context, parameter_overrides=as_overrides(params["estimator"]))
         # The profile's references are published once, at its breakpoints: each holds
         # until the next however old (reference_timeout 0; the reference node instead
@@ -201,8 +187,7 @@ def run_closed_loop(config: str, seconds: float, state_source: str = "estimate")
         ctl = controller_node.Controller(context=context, parameter_overrides=as_overrides(
             dict(params["controller"], state_source=state_source, reference_timeout=0.0)))
         tester = rclpy.create_node("tester", context=context)
-        nodes = [obs, ctl, tester]
-        for n in nodes:
+        for n in (obs, ctl, tester):
             executor.add_node(n)
         truth = Collector(tester, State, io.STATE_TRUE, io.CONTROL_QOS)
         estimate = Collector(tester, State, io.STATE_ESTIMATE, io.CONTROL_QOS)
@@ -219,7 +204,6 @@ def run_closed_loop(config: str, seconds: float, state_source: str = "estimate")
         # The plant last, once the loop's nodes are up and know their references.
         sim = Simulator(context=context, parameter_overrides=as_overrides(
             dict(params["sim"], mode="lockstep")))
-        nodes.append(sim)
         executor.add_node(sim)
         n = int(round(seconds / T))
         assert spin_until(executor, lambda: len(truth) > n, timeout=50), \
@@ -230,12 +214,6 @@ def run_closed_loop(config: str, seconds: float, state_source: str = "estimate")
         refs = np.array([[profile.sample_ns(int(k * T * 1e9))[f] for f in ("pitch",
                           "elevation_rate")] for k in range(n)])
         return x, est, refs, len(voltages), obs.skipped
-    finally:
-        for node in nodes:
-            executor.remove_node(node)
-            node.destroy_node()
-        executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=context)
 
 
 def window(a: np.ndarray, t0: float, t1: float) -> np.ndarray:

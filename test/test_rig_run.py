@@ -20,7 +20,7 @@ from heli_bringup.up import BRIDGE, Bringup, UpError
 from heli_common import interfaces as io
 from heli_common.command_line import param_text
 from heli_common.parameter_values import ParamError, parse_override, parse_overrides
-from heli_common.runtime import StopFlag
+from heli_common.runtime import PrivateContext, StopFlag
 from heli_common.scenario import ScenarioError, load_scenario, run_overrides
 from heli_hardware.bridge import Bridge
 from heli_msgs.msg import Measurement, Reference, Voltages
@@ -121,18 +121,14 @@ def test_the_rig_is_refused_in_lockstep_by_name(tmp_path):
 # -- the bridge's start rule (in-process) -------------------------------------------------
 
 @pytest.fixture
-def context():
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx)
-    yield ctx
-    rclpy.try_shutdown(context=ctx)
+def ros():
+    with PrivateContext(executor="single_threaded") as private:
+        yield private
 
 
 @pytest.fixture
-def executor(context):
-    ex = rclpy.executors.SingleThreadedExecutor(context=context)
-    yield ex
-    ex.shutdown(timeout_sec=1.0)
+def executor(ros):
+    return ros.executor
 
 
 def _bridge(context, stop=None, **params):

@@ -13,6 +13,7 @@ from rosgraph_msgs.msg import Clock
 
 from heli_bringup import processes as procs
 from heli_common import interfaces as io
+from heli_common.runtime import PrivateContext
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant.model import load_rig
 from heli_plant.simulator import Simulator
@@ -242,16 +243,11 @@ def test_sigint_and_sigterm_end_the_simulator_cleanly(processes, run_env, sig):
 def _lockstep_run(processes, run_env, samples=1500):
     """Sim and echo controller as separate processes; a recorder node here keeps the
     measurements. Returns their fields."""
-    ctx = rclpy.context.Context()
-    rclpy.init(context=ctx)
-    try:
-        from rclpy.experimental import EventsExecutor
-        ex = EventsExecutor(context=ctx)
-        node = rclpy.create_node("tester", context=ctx)
+    with PrivateContext() as ros:
+        node = ros.node("tester")
         # Keep-all, as the recorder on sim time: a test reader that lags the loop (seen on
         # a loaded CI host: 739 samples lost past a 1000-deep history) holds it back.
         meas = Collector(node, Measurement, io.MEASUREMENT, io.LOCKSTEP_RECORD_QOS)
-        ex.add_node(node)
         echo = procs.start_node("heli_bench", "echo", params={
             "gain_pitch": 8.0, "gain_rate": 3.0, "v_s": RIG.V_s_star + 0.3}, env=run_env)
         sim = procs.start_node("heli_plant", "sim", params={
@@ -259,13 +255,11 @@ def _lockstep_run(processes, run_env, samples=1500):
             "initial_state": [0.2, 0.0, -0.3, 0.0, 0.0, 0.0],
             "noise_std": [0.001, 0.001, 0.001], "noise_seed": 7}, env=run_env)
         processes.extend([echo, sim])
-        ok = spin_until(ex, lambda: len(meas) >= samples, timeout=60)
+        ok = spin_until(ros.executor, lambda: len(meas) >= samples, timeout=60)
         procs.stop([sim, echo])
         processes.clear()
         assert ok, sim.output() + echo.output()
-        ex.remove_node(node)
-        node.destroy_node()
-        ex.shutdown()
+        ros.destroy(node)
         # A sample the simulator re-sent (a reader matched late) appears twice, with the
         # same data: keep the first of each seq.
         unique = {}
@@ -275,8 +269,6 @@ def _lockstep_run(processes, run_env, samples=1500):
         return [(m.seq, m.header.stamp.sec, m.header.stamp.nanosec, m.pitch, m.elevation,
                  m.travel, m.pitch_rate, m.elevation_rate, m.travel_rate, m.v_f, m.v_b)
                 for m in sorted(unique.values(), key=lambda m: m.seq)[:samples]]
-    finally:
-        rclpy.try_shutdown(context=ctx)
 
 
 def test_two_lockstep_runs_across_processes_are_bit_identical(processes, run_env):

@@ -16,6 +16,7 @@ import signal
 import sys
 import threading
 from collections.abc import Callable, Iterable, Sequence
+from functools import partial
 
 import rclpy
 from rclpy.context import Context
@@ -123,31 +124,28 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
     if bad:
         print(f"{_name([])}: {bad}", file=sys.stderr, flush=True)
         return 2
-    context = Context()
+    kind = executor_from_args(args)
     try:
-        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        ros = PrivateContext(args, executor=kind)
     except RCLError as err:  # e.g. a params file that is not valid YAML: one line, no trace
         print(f"{_name([])}: bad ROS arguments: {' '.join(str(err).split())}",
               file=sys.stderr, flush=True)
         return 2
     nodes: list[Node] = []
     status = 0
-    executor = None
     try:
-        executor = make_executor(executor_from_args(args), context)
         for factory in factories:
             try:
-                node = factory(context, stop)
+                node = factory(ros.context, stop)
             except (InvalidParameterTypeException, InvalidParameterValueException,
                     ParameterUninitializedException) as err:
                 # A parameter given (params file, -p) with the wrong type, out of its
                 # declared range or with no value (YAML null): refused at start, as any
                 # other bad configuration.
                 raise NodeExit(2, f"refused parameter: {' '.join(str(err).split())}") from None
-            nodes.append(node)
-            executor.add_node(node)
-            say_where(node, context)
-        spin_until_stopped(executor, stop, context)
+            nodes.append(ros.add(node))
+            say_where(node, ros.context)
+        spin_until_stopped(ros.executor, stop, ros.context)
         if stop.exit is not None:
             raise stop.exit
     except NodeExit as err:
@@ -164,13 +162,64 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
                 except Exception as err:  # a close that fails must not skip the others
                     print(f"{node.get_name()}: error while closing: {err}", file=sys.stderr)
                     status = status or 1
-            if executor is not None:
-                executor.remove_node(node)
-            node.destroy_node()
-        if executor is not None:
-            executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=context)
+            ros.destroy(node)
+        ros.close()
     return status
+
+
+class PrivateContext:
+    """An rclpy Context of one's own, initialised with `args` (ROS arguments as rcl
+    reads them) and without rclpy's signal handlers, and one executor (make_executor)
+    for it. close() destroys every node made here or spun on the executor, then shuts
+    the executor and the context down; as a context manager, on leaving the block.
+
+    For a process that holds other contexts (tests, benchmarks, a tool's own graph
+    probe), or that handles its stop signals itself (run_nodes)."""
+
+    def __init__(self, args: Sequence[str] | None = None, executor: str = "events"):
+        self.context = Context()
+        rclpy.init(args=args, context=self.context,
+                   signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            self.executor = make_executor(executor, self.context)
+        except BaseException:
+            rclpy.try_shutdown(context=self.context)
+            raise
+        self._nodes: list[Node] = []
+
+    def node(self, name: str, *, spin: bool = True, **options) -> Node:
+        """A plain rclpy node in this context (options: rclpy.create_node's), on the
+        executor unless spin=False."""
+        return self.add(rclpy.create_node(name, context=self.context, **options), spin=spin)
+
+    def add(self, node: Node, spin: bool = True) -> Node:
+        """node (made in this context) is destroyed at close(); on the executor unless
+        spin=False."""
+        self._nodes.append(node)
+        if spin:
+            self.executor.add_node(node)
+        return node
+
+    def destroy(self, node: Node) -> None:
+        """Take node off the executor and destroy it now."""
+        if node in self._nodes:
+            self._nodes.remove(node)
+        if node in self.executor.get_nodes():
+            self.executor.remove_node(node)
+        node.destroy_node()
+
+    def close(self) -> None:
+        spun = [n for n in self.executor.get_nodes() if n not in self._nodes]
+        for node in reversed(self._nodes + spun):
+            self.destroy(node)
+        self.executor.shutdown(timeout_sec=1.0)
+        rclpy.try_shutdown(context=self.context)
+
+    def __enter__(self) -> PrivateContext:
+        return self
+
+    def __exit__(self, *_exc) -> None:
+        self.close()
 
 
 def discovery(context: Context, environ=os.environ) -> tuple[int, str]:
@@ -247,14 +296,8 @@ class TakenReaders:
 
     @staticmethod
     def take_all(subscription) -> list[tuple[object, dict]]:
-        """Every (message, message info) the subscription holds, oldest first (info:
-        rmw's source_timestamp and received_timestamp in ns, among others)."""
-        out = []
-        handle, msg_type, raw = subscription.handle, subscription.msg_type, subscription.raw
-        with handle:
-            while (got := handle.take_message(msg_type, raw)) is not None:
-                out.append(got)
-        return out
+        """Every (message, message info) the subscription holds (take_all)."""
+        return take_all(subscription)
 
     def destroy(self) -> None:
         self.node.destroy_node()
@@ -262,3 +305,35 @@ class TakenReaders:
 
 def _never_spun(_msg) -> None:
     raise AssertionError("a TakenReaders node is never spun")
+
+
+class taking:
+    """`with taking(subscription) as take:` each take() is the next (message, message
+    info) the subscription holds, oldest first, None once it holds no more (info:
+    rmw's source_timestamp and received_timestamp in ns, among others; a raw
+    subscription's message is its CDR bytes).
+
+    rclpy has no public take: its executors and wait_for_message call the subscription
+    handle's take_message, as this does, for every heli reader. The handle is held for
+    the block, so the subscription cannot be destroyed in the middle of a batch. A class
+    rather than a generator: a take costs the rmw call and nothing more."""
+
+    __slots__ = ("_handle", "_take")
+
+    def __init__(self, subscription):
+        self._handle = subscription.handle
+        self._take = partial(self._handle.take_message, subscription.msg_type,
+                             subscription.raw)
+
+    def __enter__(self) -> Callable[[], tuple[object, dict] | None]:
+        self._handle.__enter__()
+        return self._take
+
+    def __exit__(self, *exc) -> None:
+        self._handle.__exit__(*exc)
+
+
+def take_all(subscription) -> list[tuple[object, dict]]:
+    """Every (message, message info) the subscription holds, oldest first (taking)."""
+    with taking(subscription) as take:
+        return list(iter(take, None))

@@ -29,7 +29,7 @@ from heli_bag import bagio
 from heli_common import interfaces as io
 from heli_common.parameters import descriptor
 from heli_common.priority import POLICIES, run_below_the_loop
-from heli_common.runtime import NodeExit, StopFlag, main_for
+from heli_common.runtime import NodeExit, StopFlag, main_for, taking
 from heli_foxglove import channels
 from heli_foxglove.access import (
     APP_ORIGINS,
@@ -226,10 +226,9 @@ class FoxgloveBridge(Node):
         for topic, sub in self.readers.items():
             log = self.channels[topic].log
             decimator = self.decimators.get(topic)
-            handle, msg_type = sub.handle, sub.msg_type
             taken = 0
-            with handle:
-                while (got := handle.take_message(msg_type, True)) is not None:
+            with taking(sub) as take:
+                while (got := take()) is not None:
                     taken += 1
                     if decimator is None or decimator.passes():
                         log(got[0], log_time=stamp)

@@ -21,7 +21,6 @@ SIGTERM closes it cleanly.
 from __future__ import annotations
 
 import time
-from functools import partial
 from pathlib import Path
 
 from rclpy.clock import Clock, ClockType
@@ -30,7 +29,7 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_common import interfaces as io
 from heli_common.parameters import descriptor
-from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for
+from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for, take_all, taking
 from heli_record.recording import (
     RecordError,
     Recording,
@@ -176,11 +175,9 @@ class Recorder(Node):
         write = self.recording.write_all if self._sim_time else \
             self.recording.write_all_received
         for topic, sub in list(self.subscriptions_by_topic.items()):
-            handle, msg_type = sub.handle, sub.msg_type
             try:
-                with handle:
-                    n += write(topic, partial(handle.take_message, msg_type, True),
-                               self._now_ns)
+                with taking(sub) as take:
+                    n += write(topic, take, self._now_ns)
             except Exception as err:  # a destroyed handle: nothing left to take
                 self.get_logger().warn(f"could not take from {topic}: {err}")
         return n
@@ -191,7 +188,7 @@ class Recorder(Node):
         reader = self._clock_reader
         if reader is not None:
             try:
-                taken = TakenReaders.take_all(reader)
+                taken = take_all(reader)
             except Exception:  # a destroyed handle at shutdown: the node's clock then
                 self._clock_reader = None
                 taken = []

@@ -16,6 +16,7 @@ import math
 import threading
 import time
 
+from heli_common.runtime import PrivateContext, taking
 from heli_scope import cdr
 from heli_scope.data import RESTART_GAP, RingBuffer, capacity_for
 from heli_scope.layouts import HELD_SOURCES, SOURCE_FIELDS
@@ -79,12 +80,8 @@ class ScopeFeed:
     RemoteParameters of the nodes named in `tune` (e.g. controller, estimator)."""
 
     def __init__(self, store: ScopeStore, tune: tuple[str, ...] = ("controller", "estimator"),
-                 node_name: str = "scope", spin_timeout: float = 0.02):
-        import rclpy
-        from rclpy.context import Context
-        from rclpy.experimental import EventsExecutor
-        from rclpy.signals import SignalHandlerOptions
-
+                 node_name: str = "scope", spin_timeout: float = 0.02,
+                 args: list[str] | None = None):
         from heli_common import interfaces as io
         from heli_msgs.msg import (
             ControllerStatus,
@@ -98,18 +95,15 @@ class ScopeFeed:
 
         self.store = store
         self.spin_timeout = spin_timeout
-        self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
-        self.node = rclpy.create_node(node_name, context=self.context,
-                                      start_parameter_services=False)
-        self.executor = EventsExecutor(context=self.context)
-        self.executor.add_node(self.node)
+        # args: ROS arguments (`heli scope --ros-args ...`), for the scope's node only.
+        self.ros = PrivateContext(args)
+        self.context, self.executor = self.ros.context, self.ros.executor
+        self.node = self.ros.node(node_name, start_parameter_services=False)
         self._last_seq = -1
         n = self.node
         # The loop topics: raw readers on a node no executor spins; take_all() empties them.
-        self._readers = rclpy.create_node(READERS_NODE, context=self.context,
-                                          start_parameter_services=False,
-                                          enable_rosout=False)
+        self._readers = self.ros.node(READERS_NODE, spin=False, start_parameter_services=False,
+                                      enable_rosout=False, use_global_arguments=False)
         self.readers = []   # (subscription, cdr.Reader, what to do with a sample)
         for msg_type, topic, add in (
                 (Measurement, io.MEASUREMENT, self._add_measurement),
@@ -136,9 +130,8 @@ class ScopeFeed:
         """Take every sample the readers hold into the store; how many."""
         n = 0
         for sub, reader, add in self.readers:
-            handle, msg_type = sub.handle, sub.msg_type
-            with handle:
-                while (got := handle.take_message(msg_type, True)) is not None:
+            with taking(sub) as take:
+                while (got := take()) is not None:
                     add(*reader.read(got[0]))
                     n += 1
         self.taken += n
@@ -187,19 +180,10 @@ class ScopeFeed:
             self.error = err
 
     def close(self) -> None:
-        import rclpy
-
         self._stop.set()
         if self._thread is not None:
             self._thread.join(timeout=2.0)
-        try:
-            self.executor.remove_node(self.node)
-        except Exception:
-            pass
-        self.node.destroy_node()
-        self._readers.destroy_node()
-        self.executor.shutdown(timeout_sec=1.0)
-        rclpy.try_shutdown(context=self.context)
+        self.ros.close()
 
 
 def _never_called(_msg) -> None:
