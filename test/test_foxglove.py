@@ -497,6 +497,28 @@ def test_the_layout_file_is_the_generated_one_and_plots_fields_the_messages_have
         doc["userNodes"]["heli-voltages"]["sourceCode"]
 
 
+def test_heli_foxglove_hands_its_ros_args_to_the_bridge_as_rcl_reads_them():
+    import argparse
+
+    from heli_foxglove.bridge import FoxgloveBridge
+
+    from heli_common.runtime import PrivateContext
+    from heli_foxglove import command
+
+    parser = argparse.ArgumentParser(prog="heli foxglove")
+    command.add_arguments(parser)
+    args = parser.parse_args(["--port", "0", "--ros-args", "-p", "take_period:=0.01",
+                              "-p", "priority:=normal"])
+    with PrivateContext(command.argv(args)) as ros:
+        bridge = ros.add(FoxgloveBridge(context=ros.context), spin=False)
+        try:
+            assert bridge.get_parameter("take_period").value == 0.01
+            assert bridge.get_parameter("priority").value == "normal"
+            assert bridge.get_parameter("read_only").value is True  # heli foxglove's own
+        finally:
+            bridge.close()
+
+
 def test_heli_foxglove_passes_its_flags_as_the_bridges_parameters():
     import argparse
 

@@ -583,3 +583,47 @@ def test_a_take_period_the_readers_history_cannot_hold_is_refused_naming_both(co
     assert err.value.status == 2
     assert "take_period=0.2 s" in err.value.message and "depth 1000" in err.value.message
     assert "at most 0.1 s" in err.value.message
+
+
+def _record_parser():
+    import argparse
+
+    from heli_record import record
+
+    parser = argparse.ArgumentParser(prog="heli record")
+    record.add_arguments(parser)
+    return parser
+
+
+def test_heli_record_hands_its_ros_args_to_the_node_as_rcl_reads_them(tmp_path):
+    from heli_common.runtime import PrivateContext
+    from heli_record import record
+    from heli_record.recorder import Recorder
+
+    parser = _record_parser()
+    bag = tmp_path / "bag"
+    # As rcl reads a command line: a lone `--` ends the ROS arguments, the verb's own
+    # follow.
+    args = parser.parse_args(["-o", str(bag), "--ros-args", "-p", "checkpoint_period:=0.5",
+                              "-p", "discovery_period:=2.0", "--", "/heli/measurement"])
+    assert args.topics == ["/heli/measurement"]
+    with PrivateContext(record.argv(args)) as ros:
+        rec = ros.add(Recorder(context=ros.context), spin=False)
+        try:
+            assert rec.get_parameter("checkpoint_period").value == 0.5
+            assert rec.get_parameter("discovery_period").value == 2.0
+            assert rec.get_parameter("output").value == str(bag)
+            assert list(rec.get_parameter("topics").value) == ["/heli/measurement"]
+        finally:
+            rec.close()
+
+
+def test_heli_record_refuses_what_rcl_refuses_with_its_reason(capsys):
+    parser = _record_parser()
+    for bad, says in ((["--ros-args", "-p"], "trailing -p flag"),
+                      (["--ros-args", "--bogus"], "not ROS arguments: ['--bogus']"),
+                      (["--ros-args", "-p", "checkpoint_period"], "'-p checkpoint_period'")):
+        with pytest.raises(SystemExit) as err:
+            parser.parse_args(bad)
+        assert err.value.code == 2
+        assert says in capsys.readouterr().err

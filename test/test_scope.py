@@ -518,3 +518,22 @@ def test_in_a_real_window_the_scope_runs_below_the_loop_and_takes_its_samples_in
     assert received > 0 and taken >= received and frames > 0, out
     for p in processes:
         assert p.poll() is None, f"{p.name} died:\n{p.output()}"
+
+
+def test_heli_scope_hands_its_ros_args_to_the_scopes_node_only():
+    import argparse
+
+    from heli_scope import scope
+    from heli_scope.feed import READERS_NODE, ScopeFeed, ScopeStore
+
+    parser = argparse.ArgumentParser(prog="heli scope")
+    scope.add_arguments(parser)
+    args = parser.parse_args(["--layout", "voltages", "--ros-args", "-p", "use_sim_time:=true",
+                              "-r", "__node:=scope2"])
+    feed = ScopeFeed(ScopeStore(), args=scope.feed_args(args))
+    try:
+        assert feed.node.get_parameter("use_sim_time").value is True
+        assert feed.node.get_name() == "scope2"
+        assert feed._readers.get_name() == READERS_NODE  # the hidden readers keep theirs
+    finally:
+        feed.close()

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import sys
 
-from heli_common.command_line import ros_args
+from heli_common.command_line import RosArgs, ros_args
 from heli_common.entry import run as run_node
 from heli_foxglove.channels import DECIMATED
 
@@ -42,8 +42,9 @@ def add_arguments(parser) -> None:
                         help="stamp with sim time from /clock (lockstep runs)")
     parser.add_argument("--layout", action="store_true",
                         help="print the path of the Foxglove layout file and exit")
-    parser.add_argument("--ros-args", dest="ros_args", nargs="*", default=[],
-                        help="more ROS arguments for the node, e.g. -p take_period:=0.01")
+    parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
+                        help="the rest: ROS arguments for the node, as `ros2 run` takes "
+                             "them, e.g. -p take_period:=0.01")
 
 
 def layout_path() -> str:

@@ -3,14 +3,15 @@ the recorder node (`heli run heli_record record`) with convenient flags, run in 
 process as its executable runs it.
 
 Without topics it records the heli topics, any /heli/*, /joy and /parameter_events.
-Ctrl-C closes the bag. Extra ROS arguments go after `--`.
+Ctrl-C closes the bag. Extra ROS arguments go after --ros-args, as `ros2 run` takes
+them.
 """
 
 from __future__ import annotations
 
 import sys
 
-from heli_common.command_line import ros_args
+from heli_common.command_line import RosArgs, ros_args
 from heli_common.entry import run as run_node
 
 
@@ -22,8 +23,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--overwrite", action="store_true", help="replace an existing bag")
     parser.add_argument("--sim-time", action="store_true",
                         help="stamp with sim time from /clock (lockstep runs)")
-    parser.add_argument("--ros-args", dest="ros_args", nargs="*", default=[],
-                        help="more ROS arguments for the node, e.g. -p checkpoint_period:=0.5")
+    parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
+                        help="the rest: ROS arguments for the node, as `ros2 run` takes "
+                             "them, e.g. -p checkpoint_period:=0.5")
 
 
 def argv(args) -> list[str]:

@@ -19,6 +19,7 @@ import os
 import sys
 import time
 
+from heli_common.command_line import RosArgs
 from heli_common.priority import POLICIES, run_below_the_loop
 from heli_scope.layouts import DEFAULT_LAYOUT, LAYOUTS
 
@@ -63,6 +64,14 @@ def add_arguments(parser) -> None:
                         help="node whose parameters the estimator tab tunes")
     parser.add_argument("--size", default="1500x950", metavar="WxH",
                         help="window size in pixels (default 1500x950)")
+    parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
+                        help="the rest: ROS arguments for the scope's node, as `ros2 run` "
+                             "takes them, e.g. -r __node:=scope2")
+
+
+def feed_args(args) -> list[str]:
+    """The scope node's command line: its ROS arguments (--ros-args) alone."""
+    return ["scope", "--ros-args", *args.ros_args]
 
 
 def display_problem(env=os.environ) -> str | None:
@@ -118,7 +127,8 @@ def run(args) -> int:
     sw.configure_pyqtgraph()
     app = sw.application()
     store = ScopeStore()
-    feed = ScopeFeed(store, tune=(args.controller, args.estimator))
+    feed = ScopeFeed(store, tune=(args.controller, args.estimator),
+                     args=feed_args(args))
     window = sw.ScopeWindow(store, feed, layout(args.layout), window=args.window,
                             fps=args.fps, max_points=args.max_points,
                             v_max=load_rig().params.v_max, cpu_budget=args.cpu_budget / 100.0)
