@@ -19,18 +19,18 @@ import time
 from pathlib import Path
 
 import pytest
-from heli_foxglove.tuning import (
+from heli_foxglove.tuning import RefusedValue, split_name
+
+from heli_common.parameter_values import (
     BOOL,
     DOUBLE,
     DOUBLE_ARRAY,
     INTEGER,
     STRING_ARRAY,
-    RefusedValue,
+    ParamError,
     inferred_type,
-    split_name,
-    to_ros_value,
+    typed,
 )
-
 from heli_foxglove import access, channels, layout
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -419,12 +419,12 @@ def test_a_connection_around_the_gate_to_the_sdks_port_is_cut(gated):
 # -- without ROS --------------------------------------------------------------------
 
 def test_a_value_is_typed_as_the_node_declared_it_or_refused_naming_value_and_type():
-    assert to_ros_value("/c.zeta", DOUBLE, 1) == 1.0 and isinstance(
-        to_ros_value("/c.zeta", DOUBLE, 1), float)
-    assert to_ros_value("/c.Q", DOUBLE_ARRAY, [90, 25, 90]) == [90.0, 25.0, 90.0]
-    assert to_ros_value("/c.n", INTEGER, 2.0) == 2
-    assert to_ros_value("/c.on", BOOL, True) is True
-    assert to_ros_value("/e.measured", STRING_ARRAY, ["pitch"]) == ["pitch"]
+    assert typed("/c.zeta", 1, DOUBLE) == 1.0 and isinstance(
+        typed("/c.zeta", 1, DOUBLE), float)
+    assert typed("/c.Q", [90, 25, 90], DOUBLE_ARRAY) == [90.0, 25.0, 90.0]
+    assert typed("/c.n", 2.0, INTEGER) == 2
+    assert typed("/c.on", True, BOOL) is True
+    assert typed("/e.measured", ["pitch"], STRING_ARRAY) == ["pitch"]
     for kind, value, why in ((DOUBLE, "fast", '/c.x="fast" must be a number: the node '
                               "declares it a double"),
                              (INTEGER, 2.5, "must be a whole number"),
@@ -432,8 +432,8 @@ def test_a_value_is_typed_as_the_node_declared_it_or_refused_naming_value_and_ty
                              (DOUBLE_ARRAY, 3.0, "must be an array"),
                              (DOUBLE_ARRAY, [1, "a"], "must be an array of numbers"),
                              (DOUBLE, None, "cannot be unset")):
-        with pytest.raises(RefusedValue, match=re.escape(why)):
-            to_ros_value("/c.x", kind, value)
+        with pytest.raises(ParamError, match=re.escape(why)):
+            typed("/c.x", value, kind)
     assert inferred_type("/c.x", [1, 2.5]) == DOUBLE_ARRAY
     assert split_name("/controller.qos_overrides./x.depth") == (
         "/controller", "qos_overrides./x.depth")

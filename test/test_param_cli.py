@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-from heli_common.parameter_values import parse_value, to_parameter_value
+from heli_common.parameter_values import ParamError, parse_value, to_parameter_value
 
 
 def test_values_parse_like_ros2_param():
@@ -29,6 +29,12 @@ def test_integers_for_a_double_array_parameter_are_sent_as_doubles():
     assert pv.type == T.PARAMETER_DOUBLE_ARRAY and list(pv.double_array_value) == [90.0, 25.0, 90.0]
     assert to_parameter_value([90, 25, 90]).type == T.PARAMETER_INTEGER_ARRAY
     assert to_parameter_value(5, T.PARAMETER_DOUBLE).double_value == 5.0
+    whole = to_parameter_value(2.0, T.PARAMETER_INTEGER)
+    assert whole.type == T.PARAMETER_INTEGER and whole.integer_value == 2
+    # What does not fit the declared type goes as its own: the node refuses it, saying why.
+    assert to_parameter_value("fast", T.PARAMETER_DOUBLE).string_value == "fast"
+    with pytest.raises(ParamError, match=r"cannot send \[\] as a parameter value"):
+        to_parameter_value([])
 
 
 def heli(*args):

@@ -1,9 +1,12 @@
-"""Parameter values as people type them (YAML, as `ros2 param set` reads them) and as the
-standard parameter services carry them (rcl_interfaces/ParameterValue): one
-conversion for `heli param`, the scope's tuning panel and the Foxglove bridge."""
+"""Parameter values as people type them (YAML, as `ros2 param set` reads them), as a
+client sends them, and as the standard parameter services carry them
+(rcl_interfaces/Parameter, made by rclpy.parameter): one conversion, one set of type
+names, for `heli param`, the scope's tuning panel and the Foxglove bridge."""
 
 from __future__ import annotations
 
+import json
+import math
 from typing import Any
 
 import yaml
@@ -59,46 +62,117 @@ def _plain_name(node: str) -> bool:
     return node.replace("_", "a").isalnum() and not node[0].isdigit()
 
 
+#: rcl_interfaces/msg/ParameterType's values (here without importing ROS: `heli sim`
+#: reads overrides offline).
+(NOT_SET, BOOL, INTEGER, DOUBLE, STRING, BYTE_ARRAY, BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY,
+ STRING_ARRAY) = range(10)
+#: Each type as `ros2 param describe` names it.
+TYPE_NAMES = {NOT_SET: "not set", BOOL: "boolean", INTEGER: "integer", DOUBLE: "double",
+              STRING: "string", BYTE_ARRAY: "byte array", BOOL_ARRAY: "boolean array",
+              INTEGER_ARRAY: "integer array", DOUBLE_ARRAY: "double array",
+              STRING_ARRAY: "string array"}
+_ELEMENT = {BOOL_ARRAY: BOOL, INTEGER_ARRAY: INTEGER, DOUBLE_ARRAY: DOUBLE,
+            STRING_ARRAY: STRING}
+_EXPECTED = {BOOL: "true or false", INTEGER: "a whole number", DOUBLE: "a number",
+             STRING: "a string", BOOL_ARRAY: "an array of true or false",
+             INTEGER_ARRAY: "an array of whole numbers", DOUBLE_ARRAY: "an array of numbers",
+             STRING_ARRAY: "an array of strings", BYTE_ARRAY: "bytes"}
+
+
+def shown(value) -> str:
+    """A value as a message quotes it."""
+    if isinstance(value, (bytes, bytearray)):
+        return repr(bytes(value))
+    try:
+        return json.dumps(value)
+    except (TypeError, ValueError):
+        return repr(value)
+
+
+def typed(name: str, value: Any, ros_type: int) -> Any:
+    """value as the Python value of ROS type ros_type, as rclpy's Parameter holds it (an
+    integer for a double is a float, 2.0 for an integer is 2, bytes are single bytes);
+    ParamError naming the value and the type if it does not fit."""
+    if value is None:
+        raise ParamError(f"{name}: a parameter cannot be unset from here")
+    try:
+        if ros_type in _ELEMENT:
+            if not isinstance(value, (list, tuple)):
+                raise ValueError(value)
+            return [_scalar(_ELEMENT[ros_type], v) for v in value]
+        if ros_type == BYTE_ARRAY:
+            if not isinstance(value, (bytes, bytearray)):
+                raise ValueError(value)
+            return [bytes([b]) for b in value]
+        if ros_type in _EXPECTED:
+            return _scalar(ros_type, value)
+    except ValueError:
+        raise ParamError(f"{name}={shown(value)} must be {_EXPECTED[ros_type]}: the node "
+                         f"declares it a {TYPE_NAMES[ros_type]}") from None
+    raise ParamError(f"{name}: type {ros_type} is not a ROS parameter type")
+
+
+def _scalar(kind: int, value):
+    """value as ROS scalar type kind; ValueError if it is not one."""
+    if kind == BOOL and isinstance(value, bool) or kind == STRING and isinstance(value, str):
+        return value
+    if kind in (DOUBLE, INTEGER) and isinstance(value, (int, float)) \
+            and not isinstance(value, bool):
+        if kind == DOUBLE:
+            return float(value)
+        if not isinstance(value, float) or (math.isfinite(value) and value.is_integer()):
+            return int(value)
+    raise ValueError(value)
+
+
+def inferred_type(name: str, value: Any) -> int:
+    """The ROS type of a value for a parameter whose declared type is not known (the
+    node then judges it): integers among floats make a double array."""
+    for kind, test in ((BOOL, lambda v: isinstance(v, bool)),
+                       (INTEGER, lambda v: isinstance(v, int) and not isinstance(v, bool)),
+                       (DOUBLE, lambda v: isinstance(v, float)),
+                       (STRING, lambda v: isinstance(v, str))):
+        if test(value):
+            return kind
+    if isinstance(value, (bytes, bytearray)):
+        return BYTE_ARRAY
+    if isinstance(value, (list, tuple)) and value:
+        kinds = {inferred_type(name, v) for v in value}
+        if kinds <= {INTEGER, DOUBLE}:
+            return DOUBLE_ARRAY if DOUBLE in kinds else INTEGER_ARRAY
+        if len(kinds) == 1 and kinds <= {BOOL, STRING}:
+            return {BOOL: BOOL_ARRAY, STRING: STRING_ARRAY}[kinds.pop()]
+    raise ParamError(f"{name}={shown(value)} is no value a ROS parameter can hold")
+
+
+def to_parameter(name: str, value: Any, declared_type: int | None = None):
+    """rcl_interfaces/Parameter of a value, made by rclpy's Parameter: typed as the node
+    declared it where it fits (typed), else as its own type (inferred_type), and the
+    node gives its own refusal."""
+    from rclpy.parameter import Parameter
+
+    kind = None
+    if declared_type not in (None, NOT_SET):
+        try:
+            value, kind = typed(name, value, declared_type), declared_type
+        except ParamError:
+            pass
+    if kind is None:
+        try:
+            kind = inferred_type(name, value)
+        except ParamError:
+            raise ParamError(f"cannot send {value!r} as a parameter value") from None
+        value = typed(name, value, kind)
+    return Parameter(name, Parameter.Type(kind), value).to_parameter_msg()
+
+
 def to_parameter_value(value: Any, declared_type: int | None = None):
-    """rcl_interfaces/ParameterValue of a Python value; ints become doubles where the
-    node declared a double (array)."""
-    from rcl_interfaces.msg import ParameterType, ParameterValue
-
-    T = ParameterType
-    if (declared_type == T.PARAMETER_DOUBLE and isinstance(value, int)
-            and not isinstance(value, bool)):
-        value = float(value)
-    if declared_type == T.PARAMETER_DOUBLE_ARRAY and isinstance(value, list) and all(
-            isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
-        value = [float(v) for v in value]
-    pv = ParameterValue()
-    if isinstance(value, bool):
-        pv.type, pv.bool_value = T.PARAMETER_BOOL, value
-    elif isinstance(value, int):
-        pv.type, pv.integer_value = T.PARAMETER_INTEGER, value
-    elif isinstance(value, float):
-        pv.type, pv.double_value = T.PARAMETER_DOUBLE, value
-    elif isinstance(value, str):
-        pv.type, pv.string_value = T.PARAMETER_STRING, value
-    elif isinstance(value, list) and value and all(isinstance(v, bool) for v in value):
-        pv.type, pv.bool_array_value = T.PARAMETER_BOOL_ARRAY, value
-    elif isinstance(value, list) and all(isinstance(v, int) for v in value) and value:
-        pv.type, pv.integer_array_value = T.PARAMETER_INTEGER_ARRAY, value
-    elif isinstance(value, list) and all(isinstance(v, float) for v in value) and value:
-        pv.type, pv.double_array_value = T.PARAMETER_DOUBLE_ARRAY, value
-    elif isinstance(value, list) and all(isinstance(v, str) for v in value) and value:
-        pv.type, pv.string_array_value = T.PARAMETER_STRING_ARRAY, value
-    else:
-        raise ParamError(f"cannot send {value!r} as a parameter value")
-    return pv
-
-
-TYPE_NAMES = {0: "not set", 1: "boolean", 2: "integer", 3: "double", 4: "string",
-              5: "byte array", 6: "boolean array", 7: "integer array", 8: "double array",
-              9: "string array"}
+    """rcl_interfaces/ParameterValue of a value (to_parameter)."""
+    return to_parameter("value", value, declared_type).value
 
 
 def from_parameter_value(pv) -> Any:
+    """The Python value of a rcl_interfaces/ParameterValue (lists for arrays)."""
     from rclpy.parameter import parameter_value_to_python
 
     value = parameter_value_to_python(pv)

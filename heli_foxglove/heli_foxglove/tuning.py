@@ -6,7 +6,8 @@ Parameters panel retunes the running nodes and the nodes' own checks decide.
 Names: parameter p of node /n is '/n.p' to a client (as ROS's foxglove_bridge names
 them). Values go out with the SDK's type hints (a double as float64, so 90.0 stays a
 double); a value a client sends is typed to what the node declared (90 for a double
-is 90.0), and one that does not fit is refused here, naming value and type. A refusal,
+is 90.0), and one that does not fit is refused here, naming value and type
+(heli_common.parameter_values, as `heli param` and the scope type them). A refusal,
 the node's or ours, reaches the clients as an error status with the reason; the values
 sent back are read from the node afterwards, so a refused value never shows as set.
 
@@ -17,8 +18,6 @@ node, so rclpy is only ever used from that thread.
 
 from __future__ import annotations
 
-import json
-import math
 import queue
 import threading
 import time
@@ -27,17 +26,22 @@ from collections.abc import Callable, Iterable
 import foxglove
 from foxglove import ParameterType
 
-#: rcl_interfaces/msg/ParameterType.
-(NOT_SET, BOOL, INTEGER, DOUBLE, STRING, BYTE_ARRAY, BOOL_ARRAY, INTEGER_ARRAY, DOUBLE_ARRAY,
- STRING_ARRAY) = range(10)
-TYPE_NAMES = {NOT_SET: "not set", BOOL: "bool", INTEGER: "integer", DOUBLE: "double",
-              STRING: "string", BYTE_ARRAY: "byte array", BOOL_ARRAY: "bool array",
-              INTEGER_ARRAY: "integer array", DOUBLE_ARRAY: "double array",
-              STRING_ARRAY: "string array"}
-_ELEMENT = {BOOL_ARRAY: BOOL, INTEGER_ARRAY: INTEGER, DOUBLE_ARRAY: DOUBLE,
-            STRING_ARRAY: STRING}
-_EXPECTED = {BOOL: "true or false", INTEGER: "a whole number", DOUBLE: "a number",
-             STRING: "a string"}
+from heli_common.parameter_values import (
+    BOOL_ARRAY,
+    BYTE_ARRAY,
+    DOUBLE,
+    DOUBLE_ARRAY,
+    INTEGER_ARRAY,
+    NOT_SET,
+    STRING_ARRAY,
+    ParamError,
+    from_parameter_value,
+    inferred_type,
+    shown,
+    to_parameter,
+    typed,
+)
+
 #: Wall-clock seconds a request waits for the nodes before the client is told so.
 ANSWER_TIMEOUT = 3.0
 #: While the bridge is this young (s), a request waits up to DISCOVERY_WAIT s for a node's
@@ -47,8 +51,8 @@ STARTUP = 10.0
 DISCOVERY_WAIT = 2.0
 
 
-class RefusedValue(ValueError):
-    """A value or name the bridge refuses before any node sees it; says why."""
+class RefusedValue(ParamError):
+    """A name the bridge refuses before any node sees it; says why."""
 
 
 def full_name(node: str, param: str) -> str:
@@ -62,78 +66,6 @@ def split_name(name: str) -> tuple[str, str]:
         raise RefusedValue(f"parameter name {name!r} must be /node.parameter, "
                            "e.g. /controller.Q")
     return node, param
-
-
-def shown(value) -> str:
-    """A value as a message quotes it."""
-    if isinstance(value, (bytes, bytearray)):
-        return repr(bytes(value))
-    try:
-        return json.dumps(value)
-    except (TypeError, ValueError):
-        return repr(value)
-
-
-_EXPECTED_ARRAY = {BOOL_ARRAY: "an array of true or false", INTEGER_ARRAY:
-                   "an array of whole numbers", DOUBLE_ARRAY: "an array of numbers",
-                   STRING_ARRAY: "an array of strings"}
-
-
-def _scalar(kind: int, value):
-    """value as ROS scalar type kind; ValueError if it is not one."""
-    if kind == BOOL and isinstance(value, bool) or kind == STRING and isinstance(value, str):
-        return value
-    if kind in (DOUBLE, INTEGER) and isinstance(value, (int, float)) \
-            and not isinstance(value, bool):
-        if kind == DOUBLE:
-            return float(value)
-        if not isinstance(value, float) or (math.isfinite(value) and value.is_integer()):
-            return int(value)
-    raise ValueError(value)
-
-
-def to_ros_value(name: str, ros_type: int, value):
-    """A client's value as the Python value of ROS type ros_type (what rclpy's
-    Parameter takes); RefusedValue, naming value and type, if it does not fit."""
-    if value is None:
-        raise RefusedValue(f"{name}: a parameter cannot be unset from here")
-    declared = TYPE_NAMES.get(ros_type, str(ros_type))
-    try:
-        if ros_type in _ELEMENT:
-            if not isinstance(value, (list, tuple)):
-                raise ValueError(value)
-            return [_scalar(_ELEMENT[ros_type], v) for v in value]
-        if ros_type == BYTE_ARRAY:
-            if not isinstance(value, (bytes, bytearray)):
-                raise ValueError(value)
-            return [bytes([b]) for b in value]
-        if ros_type in _EXPECTED:
-            return _scalar(ros_type, value)
-    except ValueError:
-        what = _EXPECTED.get(ros_type) or _EXPECTED_ARRAY.get(ros_type, "bytes")
-        raise RefusedValue(f"{name}={shown(value)} must be {what}: the node declares it a "
-                           f"{declared}") from None
-    raise RefusedValue(f"{name}: type {ros_type} is not a ROS parameter type")
-
-
-def inferred_type(name: str, value) -> int:
-    """The ROS type of a value for a parameter the node has not declared (the node
-    then gives its own refusal)."""
-    for kind, test in ((BOOL, lambda v: isinstance(v, bool)),
-                       (INTEGER, lambda v: isinstance(v, int) and not isinstance(v, bool)),
-                       (DOUBLE, lambda v: isinstance(v, float)),
-                       (STRING, lambda v: isinstance(v, str))):
-        if test(value):
-            return kind
-    if isinstance(value, (bytes, bytearray)):
-        return BYTE_ARRAY
-    if isinstance(value, (list, tuple)) and value:
-        kinds = {inferred_type(name, v) for v in value}
-        if kinds <= {INTEGER, DOUBLE}:
-            return DOUBLE_ARRAY if DOUBLE in kinds else INTEGER_ARRAY
-        if len(kinds) == 1 and kinds <= {BOOL, STRING}:
-            return {BOOL: BOOL_ARRAY, STRING: STRING_ARRAY}[kinds.pop()]
-    raise RefusedValue(f"{name}={shown(value)} is no value a ROS parameter can hold")
 
 
 def to_foxglove(name: str, ros_type: int, value) -> foxglove.Parameter:
@@ -239,10 +171,8 @@ class Tuning:
         """The values a rcl_interfaces/ParameterEvent of a target node brings."""
         if event.node not in self.clients:
             return []
-        from rclpy.parameter import parameter_value_to_python
-
         return [to_foxglove(full_name(event.node, p.name), p.value.type,
-                            parameter_value_to_python(p.value))
+                            from_parameter_value(p.value))
                 for p in list(event.new_parameters) + list(event.changed_parameters)
                 if p.value.type != NOT_SET]
 
@@ -262,8 +192,6 @@ class Tuning:
     async def _values(self, target: str, names: list[str] | None = None) -> list:
         """The values in force of target's parameters `names` that it declares (all of
         them: None); nothing from a node that does not answer."""
-        from rclpy.parameter import parameter_value_to_python
-
         client = self.clients[target]
         if not await self._ready(target):
             return []
@@ -273,7 +201,7 @@ class Tuning:
         if not names:
             return []
         got = await client.get_parameters(names)
-        return [to_foxglove(full_name(target, n), v.type, parameter_value_to_python(v))
+        return [to_foxglove(full_name(target, n), v.type, from_parameter_value(v))
                 for n, v in zip(names, got.values) if v.type != NOT_SET]
 
     async def _get(self, names: list[str]) -> list:
@@ -293,8 +221,6 @@ class Tuning:
         return out
 
     async def _set(self, requested: list[tuple[str, object]]) -> list:
-        from rclpy.parameter import Parameter
-
         by_target: dict[str, dict[str, object]] = {}
         for name, value in requested:
             try:
@@ -331,12 +257,12 @@ class Tuning:
                     full = full_name(target, param)
                     try:  # an undeclared one is sent too: the node says why it refuses
                         kind = types.get(param) or inferred_type(full, values[param])
-                        value = to_ros_value(full, kind, values[param])
-                    except RefusedValue as err:
+                        value = typed(full, values[param], kind)
+                    except ParamError as err:
                         self.report(full, str(err))
                         continue
                     sent.append(param)
-                    msgs.append(Parameter(param, Parameter.Type(kind), value).to_parameter_msg())
+                    msgs.append(to_parameter(param, value, kind))
                 if msgs:
                     answer = await client.set_parameters(msgs)
                     for param, result in zip(sent, answer.results):
