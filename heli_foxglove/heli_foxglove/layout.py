@@ -18,22 +18,23 @@ import sys
 import foxglove.layouts as fl
 
 from heli_common import topics
+from heli_common.plot_styles import (
+    LIMIT_COLOR,
+    SOURCE_STYLE,
+    SOURCE_TOPICS,
+    TITLES,
+    UNITS,
+    VOLTAGE_STYLE,
+    VOLTAGES_TITLE,
+)
 
 SCRIPT_TOPIC = "/foxglove_script/heli_voltages"
-#: (source topic, legend, colour, dashed): the scope's colours.
-SOURCES = (
-    (topics.MEASUREMENT, "measured", "#7fb3de", False),
-    (topics.STATE_TRUE, "truth", "#2ca02c", False),
-    (topics.STATE_ESTIMATE, "estimate", "#ff7f0e", False),
-    (topics.REFERENCE, "reference", "#d62728", True),
-)
+#: (source topic, legend, colour, dashed), in the scope's order and pens.
+SOURCES = tuple((SOURCE_TOPICS[source], *pen) for source, pen in SOURCE_STYLE.items())
 #: (field, title, unit, with the reference)
-STATE_PLOTS = (
-    ("pitch", "pitch", "rad", True),
-    ("elevation_rate", "elevation rate", "rad/s", True),
-    ("travel_rate", "travel rate", "rad/s", True),
-    ("elevation", "elevation", "rad", False),
-)
+STATE_PLOTS = tuple((field, TITLES[field], UNITS[field], with_reference)
+                    for field, with_reference in (("pitch", True), ("elevation_rate", True),
+                                                  ("travel_rate", True), ("elevation", False)))
 
 SCRIPT = """\
 // heli: the commanded motor voltages of /heli/voltages, V_f = (v_s + v_d) / 2 and
@@ -82,17 +83,13 @@ def state_plot(field: str, title: str, unit: str, with_reference: bool) -> dict:
 
 
 def voltage_plot() -> dict:
-    paths = [
-        _series(f"{topics.MEASUREMENT}.v_f", "v_f applied", "#1f77b4"),
-        _series(f"{topics.MEASUREMENT}.v_b", "v_b applied", "#9467bd"),
-        _series(f"{SCRIPT_TOPIC}.v_f_cmd", "v_f commanded", "#1f77b4", True),
-        _series(f"{SCRIPT_TOPIC}.v_b_cmd", "v_b commanded", "#9467bd", True),
-        _series(f"{SCRIPT_TOPIC}.v_max", "+v_max", "#b00020", dotted=True),
-        _series(f"{SCRIPT_TOPIC}.v_min", "-v_max", "#b00020", dotted=True),
-    ]
+    paths = [_series(f"{topic}.{field}", *VOLTAGE_STYLE[field]) for topic, field in (
+        (topics.MEASUREMENT, "v_f"), (topics.MEASUREMENT, "v_b"),
+        (SCRIPT_TOPIC, "v_f_cmd"), (SCRIPT_TOPIC, "v_b_cmd"))]
+    paths += [_series(f"{SCRIPT_TOPIC}.v_max", "+v_max", LIMIT_COLOR, dotted=True),
+              _series(f"{SCRIPT_TOPIC}.v_min", "-v_max", LIMIT_COLOR, dotted=True)]
     return _config(fl.PlotConfig(paths=paths, show_legend=True, legend_display="floating",
-                                 y_axis_label="V", is_synced=True),
-                   "motor voltages (applied, after saturation; dashed: commanded)")
+                                 y_axis_label=UNITS["v_f"], is_synced=True), VOLTAGES_TITLE)
 
 
 def _config(config: fl.PlotConfig, title: str) -> dict:

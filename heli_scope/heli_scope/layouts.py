@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from heli_common.plot_styles import SOURCE_STYLE, TITLES, UNITS, VOLTAGE_STYLE, VOLTAGES_TITLE
 from heli_plant.model import STATE_NAMES
 
 #: Fields the scope keeps per source (the order of the ring buffers' columns).
@@ -24,13 +25,6 @@ SOURCE_FIELDS = {
 #: Sources whose samples hold until the next one.
 HELD_SOURCES = ("reference",)
 
-#: How each source is named in a legend, and its pen (colour, dashed).
-SOURCE_STYLE = {
-    "measurement": ("measured", "#7fb3de", False),
-    "state_true": ("truth", "#2ca02c", False),
-    "state_estimate": ("estimate", "#ff7f0e", False),
-    "reference": ("reference", "#d62728", True),
-}
 
 
 @dataclass(frozen=True)
@@ -78,13 +72,16 @@ def _compare(quantity: str, sources: tuple[str, ...]) -> tuple[Signal, ...]:
     return tuple(out)
 
 
+def _panel(quantity: str, sources: tuple[str, ...]) -> Panel:
+    return Panel(TITLES[quantity], UNITS[quantity], _compare(quantity, sources))
+
+
 def _voltages() -> Panel:
-    return Panel("motor voltages (applied, after saturation; dashed: commanded)", "V", (
-        Signal("measurement", "v_f", "v_f applied", "#1f77b4"),
-        Signal("measurement", "v_b", "v_b applied", "#9467bd"),
-        Signal("voltages", "v_f_cmd", "v_f commanded", "#1f77b4", True),
-        Signal("voltages", "v_b_cmd", "v_b commanded", "#9467bd", True),
-    ), limits=(("v_max", 1), ("v_max", -1)))
+    return Panel(VOLTAGES_TITLE, UNITS["v_f"], tuple(
+        Signal(source, field, *VOLTAGE_STYLE[field]) for source, field in (
+            ("measurement", "v_f"), ("measurement", "v_b"),
+            ("voltages", "v_f_cmd"), ("voltages", "v_b_cmd"))),
+        limits=(("v_max", 1), ("v_max", -1)))
 
 
 #: Drawing order: the noisy measurement under the truth, the estimate, the reference.
@@ -93,26 +90,22 @@ _STATES = ("measurement", "state_true", "state_estimate")
 
 LAYOUTS = {layout.name: layout for layout in (
     Layout("lab", "each reference with its response, estimate and truth; motor voltages", (
-        Panel("pitch", "rad", _compare("pitch", _ALL)),
-        Panel("elevation rate", "rad/s", _compare("elevation_rate", _ALL)),
-        Panel("travel rate", "rad/s", _compare("travel_rate", _ALL)),
-        Panel("elevation", "rad", _compare("elevation", _STATES)),
+        _panel("pitch", _ALL),
+        _panel("elevation_rate", _ALL),
+        _panel("travel_rate", _ALL),
+        _panel("elevation", _STATES),
         _voltages(),
     )),
     Layout("tracking", "references against the measured response; motor voltages", (
-        Panel("pitch", "rad", _compare("pitch", ("measurement", "reference"))),
-        Panel("elevation rate", "rad/s", _compare("elevation_rate", ("measurement", "reference"))),
-        Panel("travel rate", "rad/s", _compare("travel_rate", ("measurement", "reference"))),
+        _panel("pitch", ("measurement", "reference")),
+        _panel("elevation_rate", ("measurement", "reference")),
+        _panel("travel_rate", ("measurement", "reference")),
         # the elevation reference is what the monovariable modes' elevation PID holds
-        Panel("elevation", "rad", _compare("elevation", ("measurement", "reference"))),
+        _panel("elevation", ("measurement", "reference")),
         _voltages(),
     )),
     Layout("estimation", "the six states: measured (filtered rates), estimate, truth", tuple(
-        Panel(title, unit, _compare(name, _STATES)) for name, title, unit in (
-            ("pitch", "pitch", "rad"), ("pitch_rate", "pitch rate", "rad/s"),
-            ("elevation", "elevation", "rad"), ("elevation_rate", "elevation rate", "rad/s"),
-            ("travel", "travel", "rad"), ("travel_rate", "travel rate", "rad/s"))) + (
-        _voltages(),)),
+        _panel(name, _STATES) for name in STATE_NAMES) + (_voltages(),)),
     Layout("voltages", "motor voltages only, applied and commanded, with the limits",
            (_voltages(),)),
 )}
