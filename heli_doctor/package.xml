@@ -9,7 +9,6 @@
 
   <exec_depend>heli_common</exec_depend>
   <exec_depend>heli_bench</exec_depend>
-  <exec_depend>rclpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -65,23 +65,18 @@ def bench_realtime(rate_hz: float = 500.0, seconds: float = 10.0) -> dict:
     """Simulator (realtime timer) + echo controller. This process counts the
     measurements that arrive (achieved rate); the simulator reports how late each
     publishing tick came after the one before, against the sample period (period jitter)."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
-
     from heli_bringup import processes as procs
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_msgs.msg import Measurement
 
-    ctx = Context()
-    rclpy.init(context=ctx)
+    ros = PrivateContext()
     seqs: list[int] = []
     try:
-        node = rclpy.create_node("bench_realtime", context=ctx)
+        node = ros.node("bench_realtime")
         node.create_subscription(Measurement, io.MEASUREMENT, lambda m: seqs.append(m.seq),
                                  io.RECORD_QOS)
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(node)
+        ex = ros.executor
         echo = procs.start_node("heli_bench", "echo")
         sim = procs.start_node("heli_plant", "sim", params={"rate_hz": rate_hz})
         try:
@@ -97,7 +92,7 @@ def bench_realtime(rate_hz: float = 500.0, seconds: float = 10.0) -> dict:
         finally:
             procs.stop([sim, echo])
     finally:
-        rclpy.try_shutdown(context=ctx)
+        ros.close()
     m = re.search(r"sample period jitter p50 ([\d.]+) ms, p99 ([\d.]+) ms, max ([\d.]+) ms",
                   sim.output())
     if not m or received < 2:

@@ -20,22 +20,17 @@ WINDOW_S = 8.0
 
 
 def emulated_loop(window_s: float = WINDOW_S) -> dict:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
-
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_msgs.msg import Measurement
 
-    ctx = Context()
-    rclpy.init(context=ctx)
+    ros = PrivateContext()
     seen: list[tuple[int, int, float]] = []  # (seq, stamp ns, arrival s)
     try:
-        node = rclpy.create_node("bench_bridge", context=ctx)
+        node = ros.node("bench_bridge")
         node.create_subscription(Measurement, io.MEASUREMENT, lambda m: seen.append(
             (m.seq, io.stamp_to_nanoseconds(m.header.stamp), time.monotonic())), io.RECORD_QOS)
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(node)
+        ex = ros.executor
         echo = processes.start_node("heli_bench", "echo",
                                     params={"gain_pitch": 8.0, "gain_rate": 3.0})
         bridge = processes.start_node("heli_hardware", "bridge", params={"board_type": "emulated"})
@@ -57,7 +52,7 @@ def emulated_loop(window_s: float = WINDOW_S) -> dict:
         finally:
             processes.stop([bridge, echo])
     finally:
-        rclpy.try_shutdown(context=ctx)
+        ros.close()
     if len(window) < 2:
         raise RuntimeError(f"bridge bench: {len(window)} measurements in {wall:.1f} s:\n"
                            f"{bridge.output()}")

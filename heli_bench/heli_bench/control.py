@@ -89,18 +89,17 @@ def run() -> dict:
 
 def measure() -> dict:
     """The measurement itself, in this process (see run())."""
-    import rclpy
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
 
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_control.controller_node import Controller
     from heli_control.design import LAB_Q, MODES
     from heli_msgs.msg import Reference
 
     results: dict[str, float] = {}
-    context = Context()
-    rclpy.init(context=context)
+    ros = PrivateContext()
+    context = ros.context
     try:
         worst = worst_cpu = 0.0
         for mode in MODES:
@@ -145,7 +144,7 @@ def measure() -> dict:
         finally:
             node.destroy_node()
     finally:
-        rclpy.try_shutdown(context=context)
+        ros.close()
     results["controller_bench_load_avg_1min"] = round(os.getloadavg()[0], 2)
     return results
 

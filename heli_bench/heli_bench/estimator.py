@@ -122,21 +122,17 @@ def bench_kalman(samples: int = SAMPLES) -> dict[str, float]:
 def bench_node(samples: int = SAMPLES) -> dict[str, float]:
     """The node's measurement callback (conversion, update, publish), called directly
     in a Context of its own; and the redesign after a live change of `fr`."""
-    import rclpy
-    from rclpy.context import Context
     from rclpy.parameter import Parameter
 
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_estimator.estimator_node import Estimator
     from heli_msgs.msg import Measurement
 
-    context = Context()
-    rclpy.init(context=context)
-    node = None
-    try:
+    with PrivateContext() as ros:
         poles = [v for p in _lab_controller_poles() for v in (p.real, p.imag)]
-        node = Estimator(context=context, parameter_overrides=[
-            Parameter("controller_poles", value=poles)])
+        node = ros.add(Estimator(context=ros.context, parameter_overrides=[
+            Parameter("controller_poles", value=poles)]), spin=False)
         rng = np.random.default_rng(1)
         msgs = []
         for k in range(samples + WARMUP):
@@ -169,10 +165,6 @@ def bench_node(samples: int = SAMPLES) -> dict[str, float]:
         return {"observer_callback_p50_us": p50, "observer_callback_p99_us": p99,
                 "observer_redesign_p50_ms": float(np.median(redesign)) / 1e6,
                 "observer_redesign_max_ms": float(max(redesign)) / 1e6}
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown(context=context)
 
 
 def run() -> dict[str, float]:

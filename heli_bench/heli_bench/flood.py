@@ -85,24 +85,19 @@ def _percentile(values: list[int], q: float) -> int:
 
 
 def run(seconds: float = SECONDS) -> dict:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
-
     from heli_bringup import processes
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_msgs.msg import Measurement, Voltages
 
-    ctx = Context()
-    rclpy.init(context=ctx)
+    ros = PrivateContext()
     measurements: list = []
     try:
-        node = rclpy.create_node("bench_flood", context=ctx)
+        node = ros.node("bench_flood")
         node.create_subscription(Measurement, io.MEASUREMENT, measurements.append,
                                  io.RECORD_QOS)
         pub = node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
-        ex = EventsExecutor(context=ctx)
-        ex.add_node(node)
+        ex = ros.executor
         sim = processes.start_node("heli_plant", "sim", params={
             "mode": "realtime", "rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT,
             "initial_state": [0.0, 0.0, -0.48, 0.0, 0.0, 0.0]})
@@ -119,9 +114,8 @@ def run(seconds: float = SECONDS) -> dict:
             wall = time.monotonic() - t0
         finally:
             processes.stop([sim])
-        ex.shutdown(timeout_sec=1.0)
     finally:
-        rclpy.try_shutdown(context=ctx)
+        ros.close()
     powered = [m for m in measurements if m.v_f != 0.0 or m.v_b != 0.0]
     start = measurements.index(powered[0]) if powered else len(measurements)
     taken = [(io.stamp_to_nanoseconds(m.header.stamp), code_of(m.v_f, m.v_b))

@@ -30,22 +30,20 @@ def _spin_until(executor, predicate, timeout: float) -> bool:
 
 def connected_pad(seconds: float = SECONDS) -> dict:
     """/joy rate with a virtual pad connected, and unplug-to-neutral time."""
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import Joy
 
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_joystick.device import VirtualPad
     from heli_joystick.joy import Joystick
 
-    ctx = Context()
-    rclpy.init(context=ctx)
+    ros = PrivateContext()
     try:
-        ex = EventsExecutor(context=ctx)
-        joy = Joystick(context=ctx, parameter_overrides=[Parameter("hotplug_period", value=0.1)])
-        listener = rclpy.create_node("bench_joy_listener", context=ctx)
+        ex = ros.executor
+        joy = Joystick(context=ros.context,
+                       parameter_overrides=[Parameter("hotplug_period", value=0.1)])
+        listener = ros.node("bench_joy_listener", spin=False)
         got: list[tuple[float, list[float]]] = []
         listener.create_subscription(Joy, io.JOY, lambda m: got.append(
             (time.monotonic(), list(m.axes))), io.CONTROL_QOS)
@@ -67,12 +65,8 @@ def connected_pad(seconds: float = SECONDS) -> dict:
             neutral = next(t for t, axes in got if t >= unplugged and not any(axes))
         finally:
             joy.close()
-            for node in (joy, listener):
-                ex.remove_node(node)
-                node.destroy_node()
-            ex.shutdown(timeout_sec=1.0)
     finally:
-        rclpy.try_shutdown(context=ctx)
+        ros.close()
     return {"joy_rate_hz": rate, "joy_unplug_to_neutral_ms": 1e3 * (neutral - unplugged)}
 
 

@@ -35,20 +35,14 @@ def _spin(executor, stop_at: float) -> None:
 
 
 def serve(role: str, rate_hz: float, seconds: float) -> int:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.experimental import EventsExecutor
-    from rclpy.signals import SignalHandlerOptions
-
     from heli_common import interfaces as io
+    from heli_common.runtime import PrivateContext
     from heli_common.timing import LatencyHistogram
     from heli_msgs.msg import Measurement, State, Voltages
 
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"ring_{role}", context=context)
-    executor = EventsExecutor(context=context)
-    executor.add_node(node)
+    ros = PrivateContext()
+    node = ros.node(f"ring_{role}")
+    executor = ros.executor
     try:
         if role == "estimate":
             out = node.create_publisher(State, TOPICS[1], io.PUBLISH_QOS)
@@ -111,9 +105,7 @@ def serve(role: str, rate_hz: float, seconds: float) -> int:
               f"({samples - latency.count} unanswered)", flush=True)
         return 0
     finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        rclpy.try_shutdown(context=context)
+        ros.close()
 
 
 def measure(rate_hz: float = 500.0, seconds: float = 8.0,

@@ -267,27 +267,14 @@ def check_display(environ: Mapping[str, str] = os.environ,
 # -- the verb ---------------------------------------------------------------------------------
 
 def _graph_node_names(seconds: float = 1.5) -> list[str]:
-    import rclpy
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
+    from heli_common.runtime import PrivateContext
 
-    context = Context()
-    rclpy.init(context=context, signal_handler_options=SignalHandlerOptions.NO)
-    try:
-        node = rclpy.create_node("_heli_doctor", context=context,
-                                 start_parameter_services=False)
-        executor = SingleThreadedExecutor(context=context)
-        executor.add_node(node)
+    with PrivateContext(executor="single_threaded") as ros:
+        node = ros.node("_heli_doctor", start_parameter_services=False)
         deadline = time.monotonic() + seconds
         while time.monotonic() < deadline:
-            executor.spin_once(timeout_sec=0.1)
-        names = [n for n in node.get_node_names() if n != "_heli_doctor"]
-        executor.shutdown()
-        node.destroy_node()
-        return names
-    finally:
-        rclpy.try_shutdown(context=context)
+            ros.executor.spin_once(timeout_sec=0.1)
+        return [n for n in node.get_node_names() if n != "_heli_doctor"]
 
 
 def checks(args) -> list[Check]:
