@@ -33,6 +33,7 @@ setup(
             "up = heli_bringup.verbs:up",
             "param = heli_bringup.verbs:param",
             "demo = heli_bringup.verbs:demo",
+            "rig = heli_bringup.verbs:rig",
         ],
     },
 )

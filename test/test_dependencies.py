@@ -42,7 +42,7 @@ PYTHON_KEYS = {"numpy": "python3-numpy", "control": "python3-control",
                "pygame": "python3-pygame", "foxglove": "python3-foxglove-sdk",
                "pandas": "python3-pandas", "pyarrow": "python3-pyarrow", "tqdm": "python3-tqdm",
                "dask": "python3-dask", "threadpoolctl": "python3-threadpoolctl",
-               "psutil": "python3-psutil"}
+               "psutil": "python3-psutil", "ruamel": "python3-ruamel.yaml"}
 #: Modules that no package.xml can name, and why.
 NOT_DECLARED = {"quanser": "Quanser's HIL SDK: installed by hand on a rig PC (docs/real-rig.md), "
                 "imported only when a real board is opened"}

@@ -9,6 +9,10 @@ bridge's parameters: board, channels, encoder signs, offsets, watchdog), so that
     hardware:
       board_identifier: "0"
       encoder_signs: [1, -1, 1]
+
+A file whose `base:` is itself a rig file (the overlay `heli identify --rig-file
+rig3.yaml` writes) takes the base's wiring, under its own `hardware:` keys if it has
+any: the identified constants fly on the same rig.
 """
 
 from __future__ import annotations
@@ -44,10 +48,9 @@ def default_rig_file() -> Path:
 
 def load_rig_file(path: str | os.PathLike) -> RigFile:
     """A rig file checked: its constants load as a rig (heli_plant.model.load_rig) and
-    `hardware:` is a mapping; its keys are checked by the bridge, which declares them.
-    A file that cannot be used raises ParamsFileError naming the file and the key."""
-    import yaml
-
+    `hardware:` (its own over its base's) is a mapping; its keys are checked by the
+    bridge, which declares them. A file that cannot be used raises ParamsFileError
+    naming the file and the key."""
     from heli_plant.model import RigConfigError, load_rig
 
     path = Path(path).resolve()
@@ -55,15 +58,32 @@ def load_rig_file(path: str | os.PathLike) -> RigFile:
         load_rig(path)
     except RigConfigError as err:
         raise ParamsFileError(f"--rig: {err}") from None
-    data = yaml.safe_load(path.read_text())
-    hardware = data.get(HARDWARE)
-    if not isinstance(hardware, dict) or not hardware:
+    flat = _hardware(path, ())
+    if not flat:
         raise ParamsFileError(f"{path}: a rig file needs a mapping '{HARDWARE}:' with the "
                               "bridge's wiring (board_type, board_identifier, "
-                              f"encoder_signs, ...); see config/{EXAMPLE}")
-    flat: dict[str, Any] = {}
-    _flatten(hardware, "", flat)
+                              f"encoder_signs, ...), or a base: that has one; see "
+                              f"config/{EXAMPLE}")
     return RigFile(path, flat)
+
+
+def _hardware(path: Path, seen: tuple[Path, ...]) -> dict[str, Any]:
+    """The flattened `hardware:` of a rig file over its base's (load_rig has checked
+    the chain of bases: it ends, and every file of it reads)."""
+    import yaml
+
+    data = yaml.safe_load(path.read_text())
+    flat: dict[str, Any] = {}
+    base = data.get("base")
+    if isinstance(base, str) and base and path not in seen:
+        base_path = Path(base) if Path(base).is_absolute() else path.parent / base
+        flat = _hardware(base_path.resolve(), seen + (path,))
+    own = data.get(HARDWARE)
+    if own is not None and not isinstance(own, dict):
+        raise ParamsFileError(f"{path}: '{HARDWARE}:' must be a mapping of the bridge's "
+                              f"wiring, not {own!r}")
+    _flatten(own or {}, "", flat)
+    return flat
 
 
 def _flatten(d: dict, prefix: str, out: dict) -> None:
@@ -72,3 +92,31 @@ def _flatten(d: dict, prefix: str, out: dict) -> None:
             _flatten(value, f"{prefix}{key}.", out)
         else:
             out[f"{prefix}{key}"] = value
+
+
+def write_encoder_signs(path: str | os.PathLike, signs: list[int]) -> None:
+    """Set `hardware: encoder_signs:` of a rig file to signs, the rest of the file as it
+    was (its comments, keys and layout: ruamel.yaml's round trip). A file whose wiring
+    comes from its base gets a `hardware:` of its own holding the signs."""
+    from ruamel.yaml import YAML
+    from ruamel.yaml.comments import CommentedMap, CommentedSeq
+
+    yaml = YAML()  # round-trip: comments and order kept
+    yaml.preserve_quotes = True
+    path = Path(path)
+    data = yaml.load(path.read_text())
+    hardware = data.get(HARDWARE)
+    if hardware is None:
+        hardware = data[HARDWARE] = CommentedMap()
+    current = hardware.get("encoder_signs")
+    if isinstance(current, list) and len(current) == len(signs):
+        for i, sign in enumerate(signs):
+            current[i] = int(sign)  # in place: the list keeps its style and comment
+    else:
+        seq = CommentedSeq(int(s) for s in signs)
+        seq.fa.set_flow_style()
+        hardware["encoder_signs"] = seq
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as f:
+        yaml.dump(data, f)
+    os.replace(tmp, path)

@@ -7,3 +7,6 @@ up = Verb("heli_bringup.up",
           "start a scenario's nodes (lockstep or realtime), optionally recording")
 param = Verb("heli_bringup.param", "get, set or list a running node's parameters")
 demo = Verb("heli_bringup.demo", "the lab's headline experiments, recorded and analyzed")
+rig = Verb("heli_bringup.rig_check",
+           "pre-flight of a rig file: `heli rig check` walks you through the encoders' "
+           "directions by hand and writes their signs")

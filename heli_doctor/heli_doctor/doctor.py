@@ -10,7 +10,8 @@ Fast DDS transport and shared-memory files left by dead processes (removed with
 their lock files are unlocked); CPUs and their frequency governor; permission for
 real-time scheduling (`heli up --rt`); a calibration loop (the bare rclpy ring at
 500 Hz for a few seconds) with its deadline rate; Quanser's HIL SDK and, with
---board, a board; joystick devices; a display and the libraries Qt needs for
+--board, the board (heli_doctor.board: SDK loaded, board opened, watchdog set and
+cleared, the board's clock at the sample rate, closed at 0 V); joystick devices; a display and the libraries Qt needs for
 `heli scope`.
 """
 
@@ -214,6 +215,9 @@ def check_ring(measure: Callable[[], dict]) -> Check:
 
 def check_quanser(board: str | None = None,
                   find_spec: Callable = importlib.util.find_spec) -> Check:
+    """Whether Quanser's SDK is there at all; with a board, heli_doctor.board checks it."""
+    if board is not None and board.partition(":")[0] == "emulated":
+        return Check("rig", OK, "the emulated board needs no SDK; board emulated: below")
     try:
         sdk = find_spec("quanser.hardware") is not None
     except ModuleNotFoundError:
@@ -225,16 +229,7 @@ def check_quanser(board: str | None = None,
     if not board:
         return Check("rig", OK, "Quanser's HIL SDK is installed (heli doctor --board "
                      "q8_usb:0 opens the board)")
-    kind, _, ident = board.partition(":")
-    try:
-        from quanser.hardware import HIL
-        card = HIL()
-        card.open(kind, ident or "0")
-        card.close()
-    except Exception as err:
-        return Check("rig", FAIL, f"board {board} did not open: {err}",
-                     "is it connected, powered and closed by every other program?")
-    return Check("rig", OK, f"board {board} opens and closes")
+    return Check("rig", OK, f"Quanser's HIL SDK is installed; board {board}: below")
 
 
 def check_joysticks(dev: Path = Path("/dev/input")) -> Check:
@@ -284,7 +279,12 @@ def checks(args) -> list[Check]:
            check_shm(clean=args.clean_shm), check_cpus(), check_realtime()]
     if not args.no_ring:
         out.append(check_ring(lambda: ring.measure(500.0, args.ring_seconds)))
-    out += [check_quanser(args.board), check_joysticks(), check_display()]
+    out.append(check_quanser(args.board))
+    if args.board:
+        from heli_doctor.board import board_checks
+
+        out += board_checks(args.board)
+    out += [check_joysticks(), check_display()]
     return out
 
 
@@ -292,7 +292,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--clean-shm", action="store_true",
                         help="remove Fast DDS shared-memory files of dead processes")
     parser.add_argument("--board", metavar="TYPE:ID",
-                        help="open and close this HIL board (e.g. q8_usb:0)")
+                        help="check this HIL board: SDK, open, watchdog, clock, close at 0 V "
+                        "(q8_usb:0, or emulated)")
     parser.add_argument("--no-ring", action="store_true",
                         help="skip the calibration loop (a few seconds)")
     parser.add_argument("--ring-seconds", type=float, default=4.0,

@@ -15,8 +15,8 @@ from types import SimpleNamespace
 
 from heli_hardware.board import BoardConfig, HilBoard
 from heli_plant.encoder import Encoders
-from heli_plant.model import ANGLE_STATES, Rig
-from heli_plant.plant import SimulatedRig
+from heli_plant.model import ANGLE_NAMES, ANGLE_STATES, Rig
+from heli_plant.plant import SimulatedRig, apply_stops
 
 EMULATED = "emulated"
 
@@ -46,7 +46,8 @@ class EmulatedHIL:
     tests). The rig's lower elevation stop sits at the rig file's elevation_offset, so a
     bridge that zeroes the encoders at rest reads the true angles to within a count.
 
-    Test hooks: inject_read_error(after), inject_count_jump(channel, counts); and the
+    Test hooks: inject_read_error(after), inject_count_jump(channel, counts),
+    move_by_hand(angle, radians) (a person moving the rig, motors off); and the
     record of what reached the outputs (writes, nonfinite_writes, max_abs_written,
     last_analog, events), written as JSON to record_path on close.
     """
@@ -272,6 +273,19 @@ class EmulatedHIL:
     def inject_count_jump(self, channel: int, counts: int) -> None:
         """Encoder channel miscounts by this many counts from now on (a slipping disk)."""
         self._jump[channel] += int(counts)
+
+    def move_by_hand(self, angle: str, radians: float) -> None:
+        """A person moves the rig: `angle` (pitch, elevation, travel) by this much, then
+        holds it still there (its rate 0), the stops as the rig's."""
+        try:
+            idx = ANGLE_STATES[ANGLE_NAMES.index(angle)]
+        except ValueError:
+            raise ValueError(f"angle={angle!r} must be one of {', '.join(ANGLE_NAMES)}") from None
+        x = self._plant.x
+        x[idx] += float(radians)
+        x[idx + 1] = 0.0
+        apply_stops(x, self._plant.pitch_limits, self._plant.elevation_limits)
+        self.events.append(f"moved by hand: {angle} {float(radians):+g} rad")
 
     def held(self, k: int) -> tuple[float, ...]:
         """The analog outputs (front, back) held over the sample before task sample k
