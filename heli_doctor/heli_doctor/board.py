@@ -19,7 +19,7 @@ from heli_doctor.doctor import FAIL, OK, WARN, Check
 CLOCK_SECONDS = 1.0
 #: The achieved mean period may differ from 1/rate by this share before it fails.
 PERIOD_TOLERANCE = 0.01
-#: A sample later than this many periods (p99) warns: the loop would be late too.
+#: Reads later than this many periods (p99) warn: the loop would be late too.
 JITTER_WARN_PERIODS = 0.5
 #: The watchdog timeout of the check, s, and how long it waits for the expiry.
 WATCHDOG_TEST_TIMEOUT = 0.05
@@ -110,13 +110,16 @@ def check_watchdog(board, sleep: Callable[[float], None] = time.sleep,
 
 
 def clock_figures(times: list[float], rate_hz: float) -> dict[str, float]:
-    """The achieved period (mean of the differences) and the jitter (std, and the
-    99th percentile and worst of |difference - 1/rate|), ms, of the read times, s."""
-    diffs = [b - a for a, b in zip(times, times[1:])]
-    dt = 1.0 / rate_hz
-    late = sorted(abs(d - dt) for d in diffs)
-    return {"samples": len(times), "period_ms": 1e3 * statistics.fmean(diffs),
-            "std_ms": 1e3 * statistics.pstdev(diffs),
+    """The board clock's period, ms, as the least-squares slope of the read times, s,
+    against the sample number (a late read is noise on it, not a slower clock), and
+    the jitter the host adds: each read's lateness behind that schedule (the earliest
+    read on it), its std, 99th percentile and worst, ms."""
+    k = list(range(len(times)))
+    fit = statistics.linear_regression(k, times)
+    residual = [t - (fit.intercept + fit.slope * i) for i, t in zip(k, times)]
+    late = sorted(r - min(residual) for r in residual)
+    return {"samples": len(times), "period_ms": 1e3 * fit.slope,
+            "std_ms": 1e3 * statistics.pstdev(residual),
             "p99_ms": 1e3 * late[min(len(late) - 1, int(0.99 * len(late)))],
             "max_ms": 1e3 * late[-1]}
 
@@ -144,8 +147,8 @@ def check_clock(board, seconds: float = CLOCK_SECONDS,
     f = clock_figures(times, cfg.rate_hz)
     timed = "hardware-timed" if board.hardware_timed else "software-timed"
     found = (f"{timed} encoder task at {cfg.rate_hz:g} Hz, {f['samples']} samples: period "
-             f"{f['period_ms']:.4f} ms (std {f['std_ms']:.3f} ms, p99 {f['p99_ms']:.3f} ms "
-             f"and worst {f['max_ms']:.3f} ms off {1e3 / cfg.rate_hz:g} ms)")
+             f"{f['period_ms']:.4f} ms; the host read them late by p99 {f['p99_ms']:.3f} ms, "
+             f"worst {f['max_ms']:.3f} ms (std {f['std_ms']:.3f} ms)")
     if abs(f["period_ms"] * cfg.rate_hz / 1e3 - 1.0) > PERIOD_TOLERANCE:
         return Check("board clock", FAIL, found, f"the board does not keep {cfg.rate_hz:g} Hz: "
                      "check rate_hz and clock in the rig file")
