@@ -18,7 +18,7 @@ hardware:
   analog_channels: [0, 1]
   counts_per_rev: [4096, 4096, 8192]
   # +1: the counts grow as the model's angle grows; -1 for an encoder that counts the
-  # other way. Check each by hand before the first flight (docs/real-rig.md).
+  # other way. Check them by hand before the first flight: heli rig check --rig FILE.
   encoder_signs: [1, 1, 1]
   elevation_offset: -0.54       # rad at count 0: the bar on its lower stop (docs/model.md)
   rate_hz: 500.0

@@ -241,12 +241,13 @@ def test_an_identified_overlay_over_a_rig_file_flies_with_its_wiring(tmp_path):
 # -- docs/real-rig.md: every heli command in it can be typed ----------------------------------
 
 def heli_commands(text: str) -> list[str]:
-    """The `heli ...` lines of the bash blocks of a Markdown text."""
+    """The `heli ...` lines of the shell blocks (```bash, or no language) of a Markdown
+    text."""
     out, inside = [], False
     for line in text.splitlines():
         stripped = line.strip()
         if stripped.startswith("```"):
-            inside = stripped == "```bash" if not inside else False
+            inside = stripped in ("```bash", "```") if not inside else False
             continue
         if inside and stripped.startswith("heli "):
             out.append(stripped)

@@ -2,7 +2,7 @@
 lab run, as `ros2 doctor` is for ROS: each check prints what it found and, when
 something is off, the fix. Exit status 1 when something would stop a lab run (a
 discovery range ROS refuses, another heli graph on this domain, a loop that misses
-most deadlines, a board asked for that does not open), else 0.
+most deadlines, a board asked for that fails a check), else 0.
 
 Checks: DDS discovery range and domain, and whether other nodes share the domain; the
 Fast DDS transport and shared-memory files left by dead processes (removed with
@@ -11,8 +11,8 @@ their lock files are unlocked); CPUs and their frequency governor; permission fo
 real-time scheduling (`heli up --rt`); a calibration loop (the bare rclpy ring at
 500 Hz for a few seconds) with its deadline rate; Quanser's HIL SDK and, with
 --board, the board (heli_doctor.board: SDK loaded, board opened, watchdog set and
-cleared, the board's clock at the sample rate, closed at 0 V); joystick devices; a display and the libraries Qt needs for
-`heli scope`.
+cleared, the board's clock at the sample rate, closed at 0 V); joystick devices; a
+display and the libraries Qt needs for `heli scope`.
 """
 
 from __future__ import annotations
