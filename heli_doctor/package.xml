@@ -10,6 +10,7 @@
   <exec_depend>heli_common</exec_depend>
   <exec_depend>heli_plant</exec_depend>
   <exec_depend>heli_hardware</exec_depend>
+  <exec_depend>heli_bringup</exec_depend>
   <exec_depend>heli_bench</exec_depend>
 
   <test_depend>python3-pytest</test_depend>

@@ -95,6 +95,16 @@ def test_a_clock_off_the_sample_rate_fails_and_jitter_is_measured():
     assert doctor_board.check_close(board).status == OK
 
 
+def test_the_board_is_checked_as_the_rig_file_wires_it():
+    rig = load_rig_file(CONFIG / "rig_q8usb.yaml").hardware
+    found = doctor_board.board_checks("emulated", {**rig, "rate_hz": 250.0}, seconds=0.1)
+    assert "250 Hz" in found[3].found and found[4].status == OK, found
+    assert doctor_board.board_config("q8_usb", "2", rig, 500.0).watchdog_digital_channels \
+        == tuple(range(8))
+    wrong = doctor_board.board_checks("emulated", {"analog_channels": [0, 0]})
+    assert wrong[0].status == FAIL and "analog_channels" in wrong[0].found
+
+
 def test_a_board_not_named_type_id_is_refused_with_the_form():
     found = doctor_board.board_checks("q8 usb")
     assert found[0].status == FAIL and "TYPE:ID" in found[0].found

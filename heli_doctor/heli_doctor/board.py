@@ -14,6 +14,7 @@ import time
 from collections.abc import Callable
 
 from heli_doctor.doctor import FAIL, OK, WARN, Check
+from heli_hardware.board import BoardConfig
 
 #: Seconds the clock check reads the encoder task (after its first sample).
 CLOCK_SECONDS = 1.0
@@ -69,17 +70,13 @@ def check_watchdog(board, sleep: Callable[[float], None] = time.sleep,
                    timeout: float = WATCHDOG_TEST_TIMEOUT) -> Check:
     """The board's watchdog set with 0 V outputs on expiry, reloaded, left to expire
     (it must say so), cleared and stopped: what keeps a killed bridge's motors at 0 V."""
-    from array import array
-
-    card, cfg = board.card, board.config
+    card = board.card
     fix = ("the board's own watchdog is what puts the motors at 0 V when the bridge dies: "
            "without it fly only with board_watchdog_off in the rig file, on a board that "
            "has none")
     started = False
     try:
-        card.watchdog_set_analog_expiration_state(array("I", cfg.analog_channels), 2,
-                                                  array("d", [0.0, 0.0]))
-        card.watchdog_start(timeout)
+        board.arm_watchdog(timeout)
         started = True
         if not card.watchdog_reload():
             return Check("board watchdog", FAIL, "the watchdog expired at its first reload",
@@ -169,13 +166,27 @@ def check_close(board) -> Check:
     return Check("board close", OK, "0 V written, encoder task and watchdog stopped, closed")
 
 
-def board_checks(board_text: str, rate_hz: float | None = None, load=None, opener=None,
+def board_config(kind: str, ident: str, hardware: dict | None, rate_hz: float) -> BoardConfig:
+    """The board as the rig file's `hardware:` wires it (channels, clock, rate, the
+    watchdog's digital channels), under the type and identifier asked for."""
+    hw = hardware or {}
+    return BoardConfig(
+        rate_hz=float(hw.get("rate_hz", rate_hz)), board_type=kind, identifier=ident,
+        encoder_channels=tuple(int(c) for c in hw.get("encoder_channels", (0, 1, 2))),
+        analog_channels=tuple(int(c) for c in hw.get("analog_channels", (0, 1))),
+        clock=str(hw.get("clock", "HARDWARE_CLOCK_0")), reset_encoders=False,
+        watchdog_digital_channels=tuple(int(c) for c in hw.get("watchdog_digital_channels",
+                                                              ())))
+
+
+def board_checks(board_text: str, hardware: dict | None = None, load=None, opener=None,
                  sleep: Callable[[float], None] = time.sleep,
                  seconds: float = CLOCK_SECONDS) -> list[Check]:
-    """Every check of the board named TYPE:ID, in order; one that cannot run (no SDK, a
-    board that did not open) stops the rest. opener() -> an opened HilBoard (default:
-    Quanser's board, or the emulated one at rest, at rate_hz: the rig file's)."""
-    from heli_hardware.board import BoardConfig, HilBoard, load_sdk
+    """Every check of the board named TYPE:ID, wired as `hardware` (a rig file's, flat)
+    says, in order; one that cannot run (no SDK, a board that did not open) stops the
+    rest. opener() -> an opened HilBoard (default: Quanser's board, or the emulated
+    one at rest)."""
+    from heli_hardware.board import HilBoard, load_sdk
     from heli_hardware.emulated import EMULATED, open_emulated_board
     from heli_plant.encoder import Encoders
     from heli_plant.model import load_rig
@@ -185,8 +196,10 @@ def board_checks(board_text: str, rate_hz: float | None = None, load=None, opene
     except ValueError as err:
         return [Check("board", FAIL, str(err), "e.g. heli doctor --board q8_usb:0")]
     rig = load_rig()
-    config = BoardConfig(rate_hz=rate_hz or 1.0 / rig.params.sample_time, board_type=kind,
-                         identifier=ident, reset_encoders=False)
+    try:
+        config = board_config(kind, ident, hardware, 1.0 / rig.params.sample_time)
+    except (TypeError, ValueError) as err:
+        return [Check("board", FAIL, f"the rig file's wiring: {err}", "fix it in the rig file")]
     if opener is None:
         if kind == EMULATED:
             def opener():

@@ -281,9 +281,16 @@ def checks(args) -> list[Check]:
         out.append(check_ring(lambda: ring.measure(500.0, args.ring_seconds)))
     out.append(check_quanser(args.board))
     if args.board:
+        from heli_bringup.rig import default_rig_file, load_rig_file
+        from heli_common.params_file import ParamsFileError
         from heli_doctor.board import board_checks
 
-        out += board_checks(args.board)
+        try:
+            wiring = load_rig_file(args.rig or default_rig_file()).hardware
+        except ParamsFileError as err:
+            out.append(Check("board", FAIL, str(err), "name a rig file with --rig FILE"))
+        else:
+            out += board_checks(args.board, wiring)
     out += [check_joysticks(), check_display()]
     return out
 
@@ -294,6 +301,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--board", metavar="TYPE:ID",
                         help="check this HIL board: SDK, open, watchdog, clock, close at 0 V "
                         "(q8_usb:0, or emulated)")
+    parser.add_argument("--rig", metavar="FILE",
+                        help="with --board: the rig file whose wiring to check it with "
+                        "(channels, clock, rate, watchdog; default config/rig_q8usb.yaml)")
     parser.add_argument("--no-ring", action="store_true",
                         help="skip the calibration loop (a few seconds)")
     parser.add_argument("--ring-seconds", type=float, default=4.0,

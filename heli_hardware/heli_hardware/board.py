@@ -17,7 +17,8 @@ SDK's hil.py docstrings; docs.quanser.com/hil_sdk/documentation):
   read fail; `task_stop(task)`, `task_delete(task)`.
 - `watchdog_set_analog_expiration_state`, `watchdog_set_digital_expiration_state`
   (Q8-series: analog 0 V needs the digital outputs tristate too), `watchdog_start(s)`,
-  `watchdog_reload()` each sample, `watchdog_is_expired()` at shutdown, `watchdog_stop()`.
+  `watchdog_reload()` each sample, `watchdog_is_expired()` at shutdown, `watchdog_stop()`;
+  `watchdog_clear()` clears an expired one (heli doctor's check).
 - Errors are `HILError` with `get_error_message()`.
 """
 
@@ -174,12 +175,7 @@ class HilBoard:
         if cfg.reset_encoders:
             c.set_encoder_counts(self._enc, 3, array("i", [0, 0, 0]))
         if cfg.watchdog_timeout > 0:
-            c.watchdog_set_analog_expiration_state(self._ana, 2, array("d", [0.0, 0.0]))
-            digital = cfg.watchdog_digital_channels
-            if digital:
-                c.watchdog_set_digital_expiration_state(
-                    array("I", digital), len(digital), array("i", [self._tristate] * len(digital)))
-            c.watchdog_start(cfg.watchdog_timeout)
+            self.arm_watchdog(cfg.watchdog_timeout)
         if cfg.clock != SOFTWARE_CLOCK and hasattr(c, "task_create_encoder_reader"):
             clock = getattr(self._clocks, cfg.clock, None) if self._clocks is not None else None
             if clock is None:
@@ -190,6 +186,17 @@ class HilBoard:
             self.hardware_timed = True
         else:
             self._next = time.monotonic()
+
+    def arm_watchdog(self, timeout: float) -> None:
+        """The board's watchdog started: not reloaded within timeout s, it puts the motors
+        at 0 V (with the watchdog digital channels tristate, as the Q8 series needs)."""
+        c = self.card
+        c.watchdog_set_analog_expiration_state(self._ana, 2, array("d", [0.0, 0.0]))
+        digital = self.config.watchdog_digital_channels
+        if digital:
+            c.watchdog_set_digital_expiration_state(
+                array("I", digital), len(digital), array("i", [self._tristate] * len(digital)))
+        c.watchdog_start(timeout)
 
     def peek_counts(self) -> tuple[int, int, int]:
         """The encoder counts now, by an immediate read (before the task starts)."""
