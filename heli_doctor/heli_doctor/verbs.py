@@ -4,4 +4,4 @@ from heli_common.verbs import Verb
 
 doctor = Verb("heli_doctor.doctor",
               "check this machine for a lab run (discovery, shared memory, CPUs, real "
-              "time, a calibration loop, rig SDK, joystick, display)")
+              "time, a calibration loop, the rig's SDK and --board, joystick, display)")
