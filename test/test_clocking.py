@@ -13,6 +13,7 @@ from heli_plant import clocking
 from heli_plant.clocking import Answer, LockstepLoop, LoopLatency, RealtimeLoop
 from heli_plant.model import load_rig
 from heli_plant.plant import SimulatedRig
+from heli_plant.safety import ANSWERING
 
 RIG = load_rig()
 DT_NS = 2_000_000
@@ -130,8 +131,9 @@ def test_the_realtime_summary_has_the_period_jitter_and_the_loop_latency():
 def test_what_a_realtime_loop_did_not_take_it_says_why_and_a_good_answer_says_nothing():
     loop, _ = realtime()
     said = loop.notes(loop.answer(0, RUN, 8.0, 1.0, now=0.0, now_ns=T0), 0, RUN, 8.0, 1.0)
-    assert [n.kind for n in said] == [clocking.NOT_TAKEN]
-    assert said[0].text == ("dropped Voltages seq 0: this plant has published up to seq 0 "
+    # The run's first command names the controller answered from now on.
+    assert [n.kind for n in said] == [ANSWERING, clocking.NOT_TAKEN]
+    assert said[1].text == ("dropped Voltages seq 0: this plant has published up to seq 0 "
                             "only (1 such so far)")
     loop.tick(T0, 0.0, 0.1)
     for k in range(1, 60):
@@ -182,7 +184,8 @@ def test_in_lockstep_an_answer_of_another_run_never_moves_the_rig():
     assert note.kind == clocking.NOT_TAKEN and note.text.startswith(
         f"dropped Voltages of run {RUN ^ 1:08x} (this plant's run is {RUN:08x}): another "
         "graph on this ROS domain? (1 dropped so far)")
-    assert loop.notes(loop.answer(5, RUN, 9.0, 0.0), 5, RUN, 9.0, 0.0) == []  # a stale one
+    said = loop.notes(loop.answer(5, RUN, 9.0, 0.0), 5, RUN, 9.0, 0.0)  # a stale one
+    assert [n.kind for n in said] == [ANSWERING]  # the run's first command: its controller
     assert loop.answer(0, RUN, 7.0, 1.0) == Answer.NONE and published == [0, 1]
 
 
@@ -208,8 +211,8 @@ def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
         "lockstep: stop_at 0.004 s reached; holding at seq 2"]
     assert loop.report(0.5, 1) == [
         "lockstep: 2 samples, 0.004 s simulated in 0.500 s wall (4 samples/s); 0 non-finite "
-        "voltages dropped, 0 answers to other samples ignored, 0 of other runs dropped, 1 "
-        "re-sent"]
+        "voltages dropped, 0 answers to other samples ignored, 0 of other runs dropped, 0 "
+        "of other controllers dropped, 1 re-sent"]
     assert loop.answer(2, RUN, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2
 

@@ -32,7 +32,7 @@ class Echo(Node):
         self.kp = float(self.get_parameter("gain_pitch").value)
         self.kd = float(self.get_parameter("gain_rate").value)
         self.run = RunFollower(declare_run_id(self, "answers"))
-        self._out = Voltages()
+        self._out = Voltages(controller=self.get_fully_qualified_name())
         self.pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
         self.sub = self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement,
                                             io.CONTROL_QOS)

@@ -109,8 +109,8 @@ def run(seconds: float = SECONDS) -> dict:
                 ex.spin_once(timeout_sec=0.05)
             del measurements[:-1]  # the newest stays: the first command answers it
             t0 = time.monotonic()
-            sent = flood(pub, Voltages(), seconds, lambda: ex.spin_once(timeout_sec=0.0001),
-                         lambda: measurements[-1])
+            sent = flood(pub, Voltages(controller=node.get_fully_qualified_name()), seconds,
+                         lambda: ex.spin_once(timeout_sec=0.0001), lambda: measurements[-1])
             wall = time.monotonic() - t0
         finally:
             processes.stop([sim])

@@ -75,8 +75,9 @@ class Controller(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
 
-        self._out = Voltages(run_id=self.run.run or 0)
-        self._safe = Voltages(run_id=self.run.run or 0)  # v_s = v_d = 0
+        me = self.get_fully_qualified_name()  # who sends them: the plant answers one
+        self._out = Voltages(run_id=self.run.run or 0, controller=me)
+        self._safe = Voltages(run_id=self.run.run or 0, controller=me)  # v_s = v_d = 0
         self._say = self._sayings()
         self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES,
                                                  io.publish_qos(self._sim_time()))

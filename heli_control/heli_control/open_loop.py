@@ -33,7 +33,7 @@ class OpenLoop(Node):
         self.add_post_set_parameters_callback(self._take)
         self._take([])
         self.answered = 0
-        self._out = Voltages()
+        self._out = Voltages(controller=self.get_fully_qualified_name())
         self.pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
         self.sub = self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement,
                                             io.CONTROL_QOS)

@@ -6,7 +6,8 @@ to angles, derives rates with the rig's filtered derivative 50 s/(s + 50), write
 motor voltages for the next sample and publishes Measurement k (seq k, stamp = sample
 time on the node clock, v_f/v_b = what was written over the last sample). The
 executor only takes /heli/voltages, and only those of the bridge's run (run_id) that
-answer one of its samples of the last command_timeout (heli_plant.safety.FreshCommands).
+answer one of its samples of the last command_timeout (heli_plant.safety.FreshCommands),
+from the run's first controller only (FirstController: one controller per run).
 Rig safety (heli_plant.safety.MotorGuard): 0 V until the first command, after
 command_timeout without one, and latched after an encoder fault; 0 V and HIL.close() at
 shutdown, on every stop signal (heli_common.runtime), on any error, and when the node's
@@ -30,7 +31,7 @@ from heli_common.parameters import ParameterError, accepted, refuse_fixed, refus
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_hardware.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
-from heli_hardware.hardware import REST_LOOK, HardwareRig, open_board, rest_problem
+from heli_hardware.hardware import HardwareRig, open_board, started_text, take_off
 from heli_hardware.parameters import (
     BOARD_WATCHDOG,
     BRIDGE_FIXED,
@@ -39,15 +40,18 @@ from heli_hardware.parameters import (
     rig_file_watchdog_off,
 )
 from heli_msgs.msg import Measurement, Voltages
-from heli_plant.clocking import GraphCounts, StartGate
+from heli_plant.clocking import GraphCounts, StartGate, StartWait, Waiting
 from heli_plant.encoder import Encoders
 from heli_plant.model import RigConfigError, default_rig_file
 from heli_plant.rig_parameter import declare_rig
-from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_range
-
-
-class _NotAtRest(RuntimeError):
-    """The rig is not at rest on its lower stop: no take-off."""
+from heli_plant.safety import (
+    ANSWERING,
+    OTHER_CONTROLLER,
+    FreshCommands,
+    MotorGuard,
+    Verdict,
+    mechanical_range,
+)
 
 
 class Bridge(Node):
@@ -140,15 +144,18 @@ class Bridge(Node):
         self.rest_check = bool(gp("rest_check"))
         min_readers = int(gp("realtime_min_subscribers"))
         self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
+        self.wait = StartWait(self.gate, "realtime", time.monotonic(),
+                              "the board's task never started, motors at 0 V")
 
         self.add_on_set_parameters_callback(self._check_parameters)
+        log = self.get_logger()
+        self._say = {ANSWERING: log.info, OTHER_CONTROLLER: log.warn}
         self.measurement_pub = self.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
         self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
                                                     io.CONTROL_QOS)
         self.hardware = HardwareRig(board, self.encoders, self.guard, rate_filter_bandwidth,
                                     clock_ns=lambda: self.get_clock().now().nanoseconds)
         self.failure: BaseException | None = None
-        self._waiting_since = time.monotonic()
         self._gate_watch = None
         if not self._start_when_ready(at_init=True):
             self.get_logger().info(
@@ -166,57 +173,35 @@ class Bridge(Node):
             return True
         graph = GraphCounts(self.measurement_pub.get_subscription_count(),
                             self.voltage_sub.get_publisher_count(), 0, 0)
-        if not self.gate.ready(graph):
-            waited = time.monotonic() - self._waiting_since
-            if self.gate.timed_out(waited):
-                self._gate_watch.cancel()
-                nodes = tuple(sorted({i.node_name for i in
-                                      self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
-                self._stop.fail(1, self.gate.why("realtime", graph, nodes, io.MEASUREMENT,
-                                                 io.VOLTAGES, io.STATE_TRUE)
-                                + "; the board's task never started, motors at 0 V")
+        waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
+                                      io.MEASUREMENT, io.VOLTAGES, io.STATE_TRUE)
+        if waited is Waiting.WAITING:
             return False
         if self._gate_watch is not None:
             self._gate_watch.cancel()
             self.destroy_timer(self._gate_watch)
             self._gate_watch = None
-        board = self.board
-        try:
-            problem = self._rest_problem() if self.rest_check else None
-            if problem is not None:
-                raise _NotAtRest(f"{problem}; start with the rig at rest on its lower "
-                                 "elevation stop, head level")
-            board.start()
-        except Exception as err:
-            problems = board.shutdown()
-            what = "did not take off" if isinstance(err, _NotAtRest) else "did not start"
-            text = (f"{self.config.board_type} board {self.config.identifier!r} {what}: "
-                    f"{error_text(err)}"
-                    + (f"; while closing: {'; '.join(problems)}" if problems else "")
-                    + "; motors at 0 V, board closed")
+        if waited is Waiting.TIMED_OUT:
+            if note is not None:
+                self._stop.fail(1, note.text)
+            return False
+        failed = take_off(self.board, self.config, self.encoders, self.rest_check)
+        if failed is not None:
             if at_init:
-                raise NodeExit(1, text) from None
-            self._stop.fail(1, text)
+                raise NodeExit(1, failed) from None
+            self._stop.fail(1, failed)
             return False
         self._thread = threading.Thread(target=self._run, name="bridge-io", daemon=True)
         self._thread.start()
-        timing = (f"hardware-timed ({self.config.clock})" if board.hardware_timed
-                  else "software-timed")
         self.get_logger().info(
-            f"{self.config.board_type} board {self.config.identifier!r}: {timing} at "
-            f"{self.config.rate_hz:g} Hz, encoders {list(self.config.encoder_channels)} "
-            f"(pitch, elevation, travel), motors on analog {list(self.config.analog_channels)}, "
-            f"run {run_text(self.run_id)}"
-            + (f", graph ready after {time.monotonic() - self._waiting_since:.2f} s"
+            started_text(self.board, self.config, run_text(self.run_id))
+            + (f", graph ready after {self.wait.waited(time.monotonic()):.2f} s"
                if not at_init else "") + "; 0 V until voltages arrive")
         return True
 
-    def _rest_problem(self) -> str | None:
-        """hardware.rest_problem of two encoder reads REST_LOOK s apart, motors at 0 V."""
-        first = self.board.peek_counts()
-        time.sleep(REST_LOOK)
-        return rest_problem(first, self.board.peek_counts(), self.encoders,
-                            self.config.reset_encoders)
+    def _reader_nodes(self) -> tuple[str, ...]:
+        return tuple(sorted({i.node_name for i in
+                             self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
 
     # -- parameters -------------------------------------------------------------------
 
@@ -233,7 +218,11 @@ class Bridge(Node):
 
     def _on_voltages(self, msg: Voltages) -> None:
         newest = self.hardware.seq - 1  # the I/O thread's count: an int, read whole
-        verdict = self.fresh.check(msg.run_id, msg.seq, newest)
+        verdict, told = self.fresh.take(msg.run_id, msg.seq, newest, msg.controller)
+        if told is not None:  # the run's controller, or another's first command (once)
+            self._say[told.kind](told.text)
+        if verdict is Verdict.OTHER:  # said once, when it came first
+            return
         if verdict is not Verdict.TAKEN:
             self.get_logger().warn(self.fresh.dropped_message(
                 verdict, msg.run_id, msg.seq, newest, self.guard.command_timeout),

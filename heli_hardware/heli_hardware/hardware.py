@@ -3,7 +3,8 @@ over a HilBoard, as SimulatedRig is the simulator's. Per sample: read the encode
 (blocking until the sample is due), turn them into angles with the rig's encoders and
 into rates with its filtered derivative, check them against the mechanical range, and
 write the guard's voltages for the next sample. And open_board: the board the bridge's
-parameters name, Quanser's or the emulated one.
+parameters name, Quanser's or the emulated one; take_off: its task started, once the rig
+is at rest on its stop.
 """
 
 from __future__ import annotations
@@ -119,6 +120,48 @@ def rest_problem(first: Sequence[int], second: Sequence[int], encoders: Encoders
     if abs(pitch) > LEVEL_TOLERANCE:
         wrong.append(f"pitch {pitch:+.3f} rad is not level (within {LEVEL_TOLERANCE:g})")
     return ", ".join(wrong) + ": the rig is not on its lower stop" if wrong else None
+
+
+def rest_problem_now(board: HilBoard, encoders: Encoders, reset_encoders: bool,
+                     sleep: Callable[[float], None] = time.sleep) -> str | None:
+    """rest_problem of two encoder reads of the board REST_LOOK s apart, motors at 0 V
+    (before the board's task starts)."""
+    first = board.peek_counts()
+    sleep(REST_LOOK)
+    return rest_problem(first, board.peek_counts(), encoders, reset_encoders)
+
+
+class NotAtRest(RuntimeError):
+    """The rig is not at rest on its lower stop: no take-off."""
+
+
+def take_off(board: HilBoard, config: BoardConfig, encoders: Encoders, rest_check: bool
+             ) -> str | None:
+    """Start the board's sample task (the board config names), after the rest check
+    (rest_problem_now) when rest_check. None once it runs; else what kept it from
+    starting, the board then shut down (0 V, closed)."""
+    try:
+        problem = (rest_problem_now(board, encoders, config.reset_encoders)
+                   if rest_check else None)
+        if problem is not None:
+            raise NotAtRest(f"{problem}; start with the rig at rest on its lower "
+                            "elevation stop, head level")
+        board.start()
+    except Exception as err:
+        problems = board.shutdown()
+        what = "did not take off" if isinstance(err, NotAtRest) else "did not start"
+        return (f"{config.board_type} board {config.identifier!r} {what}: {error_text(err)}"
+                + (f"; while closing: {'; '.join(problems)}" if problems else "")
+                + "; motors at 0 V, board closed")
+    return None
+
+
+def started_text(board: HilBoard, config: BoardConfig, run: str) -> str:
+    """What the bridge says once the board's task runs, of run `run` (its text)."""
+    timing = f"hardware-timed ({config.clock})" if board.hardware_timed else "software-timed"
+    return (f"{config.board_type} board {config.identifier!r}: {timing} at "
+            f"{config.rate_hz:g} Hz, encoders {list(config.encoder_channels)} (pitch, "
+            f"elevation, travel), motors on analog {list(config.analog_channels)}, run {run}")
 
 
 def open_board(config: BoardConfig, rig: Rig, encoders: Encoders, *,

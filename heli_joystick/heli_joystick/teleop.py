@@ -83,7 +83,8 @@ class Teleop(Node):
             self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES, PUBLISH_QOS)
             self.measurement_sub = self.create_subscription(
                 Measurement, io.MEASUREMENT, self._on_measurement, io.CONTROL_QOS)
-            self._voltages = Voltages(run_id=self.run.run or 0)
+            self._voltages = Voltages(run_id=self.run.run or 0,
+                                      controller=self.get_fully_qualified_name())
             self.seq = SeqRule()
             self.get_logger().info(
                 f"manual mode (open loop): {io.JOY} -> {io.VOLTAGES}, V_s = "

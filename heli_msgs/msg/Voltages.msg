@@ -7,3 +7,7 @@ float64 v_s
 float64 v_d
 # run_id of the Measurement this command answers: a plant drops a command of another run.
 uint32 run_id
+# Who sent it: the publishing node's fully qualified name (/controller). A plant answers
+# the first controller of its run only and drops the commands of any other (one
+# controller per run, docs/safety.md).
+string controller

@@ -35,17 +35,29 @@ MEASUREMENT = _layout([("seq", "<u8")] + [(n, "<f8") for n in (
     "v_b")])
 STATE = _layout([("seq", "<u8")] + [(n, "<f8") for n in (
     "pitch", "pitch_rate", "elevation", "elevation_rate", "travel", "travel_rate")])
-VOLTAGES = _layout([("seq", "<u8"), ("v_s", "<f8"), ("v_d", "<f8")])
+VOLTAGES = _layout([("seq", "<u8"), ("v_s", "<f8"), ("v_d", "<f8")])  # then `controller`
 REFERENCE = _layout([(n, "<f8") for n in ("pitch", "elevation_rate", "travel_rate",
                                           "elevation")])
 #: 0x0001 big-endian: CDR_LE, options 0.
 CDR_LE = int.from_bytes(b"\x00\x01\x00\x00", "little")
+_FIXED = ("encapsulation", "sec", "nanosec", "frame_id_length", "frame_id", "pad", "run_id",
+          "end")
 
 
-def pack(layout: np.dtype, stamps_ns, values, seqs=None, run_id: int = OFFLINE_RUN_ID
-         ) -> list[bytes]:
+def with_string(layout: np.dtype, name: str, text: str) -> np.dtype:
+    """layout, then the CDR string field `name` holding text in every message (its
+    length with the NUL, its bytes), zeros to a multiple of 4 as the middleware sends."""
+    n = len(text.encode()) + 1
+    fields = [*layout.descr, (f"{name}_length", "<u4"), (name, f"S{n}")]
+    end = -(layout.itemsize + 4 + n) % 4
+    return np.dtype(fields + ([("end", f"V{end}")] if end else []))
+
+
+def pack(layout: np.dtype, stamps_ns, values, seqs=None, run_id: int = OFFLINE_RUN_ID,
+         strings: dict[str, str] | None = None) -> list[bytes]:
     """The CDR bytes of one message per row: header stamped stamps_ns, then seq (if the
-    layout has one), the float fields in order from values (rows), and run_id."""
+    layout has one), the float fields in order from values (rows), run_id, and the
+    string fields of with_string holding strings[name]."""
     n = len(stamps_ns)
     a = np.zeros(n, dtype=layout)
     stamps = np.asarray(stamps_ns, dtype=np.int64)
@@ -54,9 +66,12 @@ def pack(layout: np.dtype, stamps_ns, values, seqs=None, run_id: int = OFFLINE_R
     a["nanosec"] = stamps % 1_000_000_000
     a["frame_id_length"] = 1
     a["run_id"] = run_id
-    names = [f for f in layout.names if f not in ("encapsulation", "sec", "nanosec",
-                                                  "frame_id_length", "frame_id", "pad",
-                                                  "run_id")]
+    strings = strings or {}
+    for name, text in strings.items():
+        a[f"{name}_length"] = len(text.encode()) + 1
+        a[name] = text.encode()
+    skip = {*_FIXED, *strings, *(f"{name}_length" for name in strings)}
+    names = [f for f in layout.names if f not in skip]
     if seqs is not None:
         a["seq"] = np.asarray(seqs, dtype=np.uint64)
         names.remove("seq")
@@ -146,14 +161,16 @@ def _write(rec: Recording, flight: Flight) -> None:
                   (topics.STATE_TRUE, pack(STATE, ts, flight.truth, seqs))]
     if flight.estimates is not None:
         per_sample.append((topics.STATE_ESTIMATE, pack(STATE, ts, flight.estimates, seqs)))
-    per_sample.append((topics.VOLTAGES, pack(VOLTAGES, ts, flight.voltages,
-                                             seqs[:len(flight.voltages)])))
+    controller = "/" + flight.graph.controller.name
+    per_sample.append((topics.VOLTAGES, pack(
+        with_string(VOLTAGES, "controller", controller), ts, flight.voltages,
+        seqs[:len(flight.voltages)], strings={"controller": controller})))
     refs = flight.references
     ref_bytes = pack(REFERENCE, [stamp for _, stamp, _ in refs], [r for _, _, r in refs])
     write, conns, counts = rec.writer.write, rec.connections, rec.counts
     statuses = [(topics.CONTROLLER_STATUS, controller_status(
         rec.typestore, flight.controller_status, flight.graph.controller.state_source,
-        OFFLINE_RUN_ID, "/" + flight.graph.controller.name))]
+        OFFLINE_RUN_ID, controller))]
     if flight.estimator_status is not None:
         statuses.append((topics.ESTIMATOR_STATUS,
                          estimator_status(rec.typestore, flight.estimator_status)))

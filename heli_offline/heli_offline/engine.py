@@ -72,6 +72,7 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
     rig = plant.rig
     loop = plant.loop(lambda: None)  # the loop's publication is this function's next turn
     ctl, est, stream = graph.controller, graph.estimator, graph.stream
+    controller = "/" + ctl.name  # its node's name, on each Voltages
     total = plant.last_seq + 1
     t_list, measured, truth = [], [], []
     estimates = [] if est is not None else None
@@ -125,7 +126,7 @@ def fly(graph: Graph, progress: Callable[[int, int], None] | None = None) -> Fli
         fallback.append(guard.failing)
         if asks:
             demand.append(guard.law.demand)
-        loop.answer(seq, OFFLINE_RUN_ID, v_s, v_d)
+        loop.answer(seq, OFFLINE_RUN_ID, v_s, v_d, controller)
         if loop.holding:
             break
         if progress is not None and seq % PROGRESS_EVERY == 0:

@@ -8,7 +8,8 @@ motors get 0 V until commands resume.
 lockstep: sample k+1 is integrated only on the answer to sample k; an answer to
 another sample is counted and not taken; once the last sample (stop_at) is out, the
 loop holds there.
-Both take only commands of the plant's own run (run_id), hold the last finite command
+Both take only commands of the plant's own run (run_id) from the run's first controller
+(heli_plant.safety.FirstController: one controller per run), hold the last finite command
 over each sample (zero-order hold), 0 V until the first; a command holding NaN or Inf is
 dropped and counted, never applied. Both start by the same rule (StartGate): sample 0
 goes out once the graph it feeds is matched. What an answer did, the loop tells in notes
@@ -26,7 +27,7 @@ from heli_common.notes import Note
 from heli_common.runs import run_text
 from heli_common.timing import LatencyHistogram
 from heli_plant.plant import SimulatedRig
-from heli_plant.safety import FreshCommands, Verdict
+from heli_plant.safety import FirstController, FreshCommands, Verdict
 
 
 class Answer(enum.Flag):
@@ -39,13 +40,15 @@ class Answer(enum.Flag):
     # one older than command_timeout or than the command in force (realtime)
     FUTURE = enum.auto()  # realtime: it answers a sample not yet published
     FOREIGN = enum.auto()  # it carries another run's id: not taken
+    OTHER = enum.auto()  # another controller's than the run's first: not taken
     HOLDING = enum.auto()  # lockstep: the last sample is out; the loop holds (said once)
 
 
 #: Note kinds of a loop's notes(): a command not taken (another run's; in realtime also
 #: a stale one or one ahead of the samples), a command not finite (either may come with
 #: every command: throttle them); commands back after the time-out, the lockstep loop
-#: holding at its last sample (each once).
+#: holding at its last sample (each once); and those of heli_plant.safety.FirstController
+#: (ANSWERING, OTHER_CONTROLLER: each once).
 NOT_TAKEN = "not taken"
 NOT_FINITE = "not finite"
 RESUMED = "resumed"
@@ -93,6 +96,52 @@ class StartGate:
         return text
 
 
+class Waiting(enum.Enum):
+    """Where a plant's wait for the start rule stands (StartWait.look)."""
+
+    WAITING = "waiting"  # the graph is not ready yet: look again
+    READY = "ready"  # start now
+    TIMED_OUT = "timed out"  # the run fails, naming what was short (said once)
+
+
+#: Note kind of StartWait.look: the wait timed out (once).
+NOT_READY = "not ready"
+
+
+class StartWait:
+    """A plant's wait for its start rule (StartGate), from `since` (monotonic s): look()
+    at the graph until it is ready or the gate's timeout has passed, which is said in a
+    note naming what was short. `failed`: said after what was short when the wait times out (what
+    the plant left as it was: "motors at 0 V")."""
+
+    def __init__(self, gate: StartGate, mode: str, since: float, failed: str = ""):
+        self.gate = gate
+        self.mode = mode
+        self.since = float(since)
+        self.failed = failed
+        self.state = Waiting.WAITING
+
+    def waited(self, now: float) -> float:
+        return now - self.since
+
+    def look(self, graph: GraphCounts, now: float,
+             reader_nodes: Callable[[], tuple[str, ...]], measurement: str, voltages: str,
+             truth: str) -> tuple[Waiting, Note | None]:
+        """Whether to start now; reader_nodes() (the readers of the measurement, by
+        node) is looked up only to say why the wait timed out. After READY or TIMED_OUT
+        the answer stays, without a note."""
+        if self.state is not Waiting.WAITING:
+            return self.state, None
+        if self.gate.ready(graph):
+            self.state = Waiting.READY
+            return self.state, None
+        if not self.gate.timed_out(self.waited(now)):
+            return self.state, None
+        self.state = Waiting.TIMED_OUT
+        why = self.gate.why(self.mode, graph, reader_nodes(), measurement, voltages, truth)
+        return self.state, Note(NOT_READY, why + (f"; {self.failed}" if self.failed else ""))
+
+
 class LoopLatency:
     """Loop latency: from the publication of sample k to the arrival of the first answer
     to k; its deadline is met when that answer came within dt (before sample k+1)."""
@@ -135,9 +184,11 @@ class LoopLatency:
 class _Loop:
     """The held command and the counts of answers not taken."""
 
-    def __init__(self, plant: SimulatedRig, run_id: int):
+    def __init__(self, plant: SimulatedRig, run_id: int, controllers: FirstController):
         self.plant = plant
         self.run_id = run_id
+        self.controllers = controllers
+        self._told: Note | None = None  # what controllers said of the last answer
         self.v_s = 0.0  # the held command; 0 V until a controller speaks (rig-safe)
         self.v_d = 0.0
         self.rejected = 0  # answers with NaN or Inf
@@ -159,7 +210,8 @@ class _Loop:
         return [f"{self.MODE}: {plant.seq} samples, {plant.t:.3f} s simulated in {wall:.3f} s "
                 f"wall ({plant.seq / wall if wall > 0 else 0:.0f} samples/s); {self.rejected} "
                 f"non-finite voltages dropped, {self.stale} answers to other samples ignored, "
-                f"{self.foreign} of other runs dropped, {resent} re-sent", *self.summary()]
+                f"{self.foreign} of other runs dropped, {self.controllers.report()}, "
+                f"{resent} re-sent", *self.summary()]
 
     def summary(self) -> list[str]:
         """Lines on the loop's timing (realtime: period jitter, loop latency)."""
@@ -168,12 +220,13 @@ class _Loop:
     def notes(self, did: Answer, seq: int, run_id: int, v_s: float, v_d: float
               ) -> list[Note]:
         """What to say of an answer (Voltages seq of run run_id, v_s, v_d) that did `did`."""
-        if not did:
-            return []
+        told, self._told = self._told, None  # what the controller rule said of it
+        notes = [told] if told is not None else []
+        if not did or Answer.OTHER in did:
+            return notes
         refused = self._not_taken(did, seq, run_id)
         if refused is not None:
-            return [Note(NOT_TAKEN, refused)]
-        notes = []
+            return [*notes, Note(NOT_TAKEN, refused)]
         if Answer.DROPPED in did:
             notes.append(Note(NOT_FINITE, (
                 f"dropped Voltages seq {seq} with v_s={v_s}, v_d={v_d}: not finite; holding "
@@ -198,8 +251,9 @@ class RealtimeLoop(_Loop):
 
     def __init__(self, plant: SimulatedRig, publish: Callable[[int], None], run_id: int,
                  command_timeout: float):
-        super().__init__(plant, run_id)
-        self.commands = FreshCommands(run_id, plant.dt, command_timeout)
+        commands = FreshCommands(run_id, plant.dt, command_timeout)
+        super().__init__(plant, run_id, commands.controllers)
+        self.commands = commands
         self.command_timeout = float(command_timeout)
         self.publish = publish
         self.dt_ns = int(round(plant.dt * 1e9))
@@ -246,15 +300,17 @@ class RealtimeLoop(_Loop):
         return cut
 
     def answer(self, seq: int, run_id: int, v_s: float, v_d: float, now: float,
-               now_ns: int) -> Answer:
-        """Voltages of run run_id answering sample seq, arrived at now (monotonic) and
-        now_ns (node clock): held from the next sample on, if fresh and finite."""
-        verdict = self.commands.check(run_id, seq, self.plant.seq if self.t0_ns is not None
-                                      else -1)
+               now_ns: int, controller: str = "") -> Answer:
+        """Voltages of run run_id from `controller` answering sample seq, arrived at now
+        (monotonic) and now_ns (node clock): held from the next sample on, if of the
+        run's controller, fresh and finite."""
+        verdict, self._told = self.commands.take(
+            run_id, seq, self.plant.seq if self.t0_ns is not None else -1, controller)
         if verdict is not Verdict.TAKEN:
             c = self.commands
             self.foreign, self.stale = c.foreign, c.stale + c.future
             return (Answer.FOREIGN if verdict is Verdict.FOREIGN else
+                    Answer.OTHER if verdict is Verdict.OTHER else
                     Answer.FUTURE if verdict is Verdict.FUTURE else Answer.STALE)
         out = Answer.NONE
         if self._finite(v_s, v_d):
@@ -297,7 +353,7 @@ class LockstepLoop(_Loop):
 
     def __init__(self, plant: SimulatedRig, publish: Callable[[], None], run_id: int,
                  last_seq: int | None = None):
-        super().__init__(plant, run_id)
+        super().__init__(plant, run_id, FirstController(run_id))
         self.publish = publish
         self.last_seq = last_seq
         self.started = False
@@ -315,13 +371,18 @@ class LockstepLoop(_Loop):
         self.started = True
         self.publish()
 
-    def answer(self, seq: int, run_id: int, v_s: float, v_d: float) -> Answer:
-        """Voltages of run run_id answering sample seq: if they are of this run and
-        answer the waiting sample, integrate to the next under them (under the held ones
-        if they are not finite) and publish it."""
+    def answer(self, seq: int, run_id: int, v_s: float, v_d: float, controller: str = ""
+               ) -> Answer:
+        """Voltages of run run_id from `controller` answering sample seq: if they are of
+        this run's controller and answer the waiting sample, integrate to the next under
+        them (under the held ones if they are not finite) and publish it."""
+        self._told = None
         if run_id != self.run_id:
             self.foreign += 1
             return Answer.FOREIGN
+        admitted, self._told = self.controllers.admit(controller)
+        if not admitted:
+            return Answer.OTHER
         out = Answer.NONE if self._finite(v_s, v_d) else Answer.DROPPED
         plant = self.plant
         if not self.started or seq != plant.seq:

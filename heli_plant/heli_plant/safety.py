@@ -1,5 +1,6 @@
 """The rig-safety layer, without ROS: which commands a plant takes at all (FreshCommands:
-its own run's, answering one of its own recent samples), which voltages the board gets
+its own run's, of the run's first controller (FirstController), answering one of its own
+recent samples), which voltages the board gets
 for the next sample (MotorGuard: 0 V until the first command, after command_timeout
 without one, and for good after an encoder fault; saturation per motor), and the angles
 an intact encoder can show (mechanical_range)."""
@@ -12,6 +13,8 @@ import threading
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
+from heli_common.notes import Note
+from heli_common.runs import run_text
 from heli_plant.encoder import Encoders
 from heli_plant.model import ANGLE_NAMES, Rig
 from heli_plant.plant import saturate_motors
@@ -121,25 +124,88 @@ class MotorGuard:
 
 
 
+#: Note kinds of FirstController.admit: the controller a plant answers, said when it is
+#: first heard; another publisher's command dropped, said once per publisher.
+ANSWERING = "answering"
+OTHER_CONTROLLER = "other controller"
+
+
+def controller_text(controller: str) -> str:
+    """A Voltages.controller as the logs name it."""
+    return controller or "a publisher that names no controller (Voltages.controller empty)"
+
+
+class FirstController:
+    """One controller per run, at the plant: the first publisher of Voltages of the
+    plant's run (by Voltages.controller, its node's fully qualified name) is the one it
+    answers, for the whole run; another's commands are dropped and said once per
+    publisher. A controller restarted under the same name is the same one (it flies on);
+    one of another name is answered only by a new run (a restarted plant)."""
+
+    __slots__ = ("run_id", "controller", "dropped")
+
+    def __init__(self, run_id: int):
+        self.run_id = int(run_id)
+        self.controller: str | None = None  # None until the first command of the run
+        #: Commands dropped, by the other controller that sent them.
+        self.dropped: dict[str, int] = {}
+
+    def admit(self, controller: str) -> tuple[bool, Note | None]:
+        """Whether a command of this run from `controller` may be taken, and what to say
+        of it: the controller answered from now on (its first command), another's first
+        command dropped; None otherwise."""
+        if self.controller is None:
+            self.controller = controller
+            return True, Note(ANSWERING, (
+                f"answering {controller_text(controller)}, the first controller of run "
+                f"{run_text(self.run_id)}; the voltages of any other are dropped (one "
+                "controller per run)"))
+        if controller == self.controller:
+            return True, None
+        count = self.dropped.get(controller, 0) + 1
+        self.dropped[controller] = count
+        if count > 1:
+            return False, None
+        return False, Note(OTHER_CONTROLLER, (
+            f"dropped Voltages from {controller_text(controller)}: this plant answers "
+            f"{controller_text(self.controller)}, the first controller of run "
+            f"{run_text(self.run_id)} (one controller per run); stop "
+            f"{controller or 'it'}, or give it a ROS_DOMAIN_ID of its own. Said once; "
+            "the count comes at shutdown"))
+
+    @property
+    def others(self) -> int:
+        """Commands of other controllers dropped."""
+        return sum(self.dropped.values())
+
+    def report(self) -> str:
+        """The commands of other controllers dropped, for the log at shutdown."""
+        names = ", ".join(f"{controller_text(c)}: {n}" for c, n in sorted(self.dropped.items()))
+        return f"{self.others} of other controllers dropped" + (f" ({names})" if names else "")
+
+
 class Verdict(enum.Enum):
     """What a plant makes of a command's run id and seq."""
 
     TAKEN = "taken"
     FOREIGN = "foreign"  # another run's (another graph on the domain)
+    OTHER = "other controller"  # of the run, from another than its first controller
     STALE = "stale"  # answers a sample older than command_timeout, or than the one in force
     FUTURE = "future"  # answers a sample not yet published
 
 
 class FreshCommands:
-    """The commands a realtime plant takes: those of its run (run_id) that answer one
-    of its own samples published within command_timeout, and none older than the one
-    in force. So a late queue cannot refresh the command timeout with old commands, nor
-    a second graph on the domain drive the rig. Counts what it drops, by kind.
+    """The commands a realtime plant takes: those of its run (run_id) from the run's
+    first controller (FirstController) that answer one of its own samples published
+    within command_timeout, and none older than the one in force. So a late queue cannot
+    refresh the command timeout with old commands, nor a second graph on the domain or
+    a second controller drive the rig. Counts what it drops, by kind.
 
     The window is in samples: a command answering seq j is taken at newest seq n if
     n - window <= j <= n, window = ceil(command_timeout / dt)."""
 
-    __slots__ = ("run_id", "dt", "window", "last", "foreign", "stale", "future")
+    __slots__ = ("run_id", "dt", "window", "last", "foreign", "stale", "future",
+                 "controllers")
 
     def __init__(self, run_id: int, dt: float, command_timeout: float):
         self.run_id = int(run_id)
@@ -148,16 +214,29 @@ class FreshCommands:
         self.set_timeout(command_timeout)
         self.last = -1  # the seq of the command in force
         self.foreign = self.stale = self.future = 0
+        self.controllers = FirstController(run_id)
 
     def set_timeout(self, command_timeout: float) -> None:
         self.window = max(1, math.ceil(command_timeout / self.dt - 1e-9))
 
-    def check(self, run_id: int, seq: int, newest: int) -> Verdict:
-        """The verdict on a command of run run_id answering seq, the plant's newest
-        published sample being newest (-1: none yet); a TAKEN one is in force."""
+    def check(self, run_id: int, seq: int, newest: int, controller: str = "") -> Verdict:
+        """The verdict on a command of run run_id from `controller` answering seq, the
+        plant's newest published sample being newest (-1: none yet); a TAKEN one is in
+        force."""
+        return self.take(run_id, seq, newest, controller)[0]
+
+    def take(self, run_id: int, seq: int, newest: int, controller: str = ""
+             ) -> tuple[Verdict, Note | None]:
+        """check(), with what FirstController says of the command (None: nothing)."""
         if run_id != self.run_id:
             self.foreign += 1
-            return Verdict.FOREIGN
+            return Verdict.FOREIGN, None
+        admitted, note = self.controllers.admit(controller)
+        if not admitted:
+            return Verdict.OTHER, note
+        return self._fresh(seq, newest), note
+
+    def _fresh(self, seq: int, newest: int) -> Verdict:
         if seq > newest:
             self.future += 1
             return Verdict.FUTURE

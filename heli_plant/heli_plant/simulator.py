@@ -9,7 +9,8 @@ k before integrating to k+1; runs are deterministic and as fast as the loop allo
 Both send sample 0 once the graph is matched (clocking.StartGate: the readers of the
 measurement asked for, a publisher of the voltages, every reader of the truth); the
 truth goes out only while someone reads it (looked at every TRUTH_LOOK samples). Every
-sample carries the run id (heli_common.runs); voltages of another run are dropped.
+sample carries the run id (heli_common.runs); voltages of another run are dropped, and so
+are those of any controller but the run's first (heli_plant.safety.FirstController).
 """
 
 from __future__ import annotations
@@ -31,6 +32,7 @@ from heli_plant.build import DEFAULTS, BuildError, build_plant
 from heli_plant.clocking import GraphCounts, LockstepLoop, RealtimeLoop, StartGate
 from heli_plant.parameters import SIMULATOR_FIXED, declare_simulator_parameters
 from heli_plant.rig_parameter import declare_rig
+from heli_plant.safety import ANSWERING, OTHER_CONTROLLER
 
 MODES = ("realtime", "lockstep")
 #: Samples between two looks at whether anyone reads /heli/state_true (a reader that
@@ -158,9 +160,9 @@ class Simulator(Node):
     def _on_voltages(self, msg: Voltages) -> None:
         if self.mode == "realtime":
             did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, time.monotonic(),
-                                   self.get_clock().now().nanoseconds)
+                                   self.get_clock().now().nanoseconds, msg.controller)
         else:
-            did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d)
+            did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, msg.controller)
         for note in self.loop.notes(did, msg.seq, msg.run_id, msg.v_s, msg.v_d):
             self._say[note.kind](note.text)
 
@@ -173,6 +175,8 @@ class Simulator(Node):
             clocking.NOT_FINITE: lambda text: log.warn(text, throttle_duration_sec=1.0),
             clocking.RESUMED: lambda text: log.info(text),
             clocking.HOLDING: lambda text: log.info(text),
+            ANSWERING: lambda text: log.info(text),
+            OTHER_CONTROLLER: lambda text: log.warn(text),
         }
 
     # -- the start rule -----------------------------------------------------------------
