@@ -208,8 +208,13 @@ def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
     except AssertionError as err:
         raise AssertionError(f"{err}; it said:\n{second.output()}") from None
     assert second.poll() == 1, second.output()
+    # Named by its status (it answers run 3333) or, heard first, by the graph (it
+    # publishes the voltages): either way /controller2 refuses, naming /controller.
+    said = second.output()
     assert ("another controller, /controller, answers run 00003333: /controller2 refuses "
-            "to answer it too") in second.output()
+            "to answer it too") in said or (
+        "another controller, /controller, publishes /heli/voltages on this ROS domain: "
+        "/controller2, started without a run id, refuses to answer run 00003333") in said, said
     t_after = time.monotonic()
     watch.until(lambda: sum(powered(m) for m in watch.measurements_since(t_after)) > 500,
                 START, "the graph's controller flying on", [ctrl, sim])

@@ -9,7 +9,12 @@ that two graphs on one ROS domain never answer each other's samples.
 - A node that answers samples (controller, estimator, manual teleop, open loop) follows
   one run (RunFollower): the one it was given, else the first it hears; samples of
   another run are not answered, only counted and told.
-- A plant takes a voltage only if it carries its own run id (heli_plant.safety).
+- A plant takes a voltage only if it carries its own run id, and only from the first
+  controller of its run (heli_plant.safety).
+- One controller per run: of two controllers of one run, the later refuses to answer it
+  (heli_control.safety.OneController); a controller started by hand (without a run id)
+  answers the run it hears first only as the only publisher of the voltages on the ROS
+  domain (hand_started_refusal).
 
 Plain Python, no ROS.
 """
@@ -19,6 +24,7 @@ from __future__ import annotations
 import enum
 import os
 import secrets
+from collections.abc import Sequence
 
 from heli_common.notes import Note
 
@@ -154,3 +160,31 @@ class RunFollower:
             return f"following run {run_text(self.run)}"
         return (f"run {run_text(self.previous)} silent for more than {self.silence:g} s: "
                 f"following run {run_text(self.run)} (a restarted plant), starting over")
+
+
+def hand_started_refusal(node: str, publishers: Sequence[str], run_id: int,
+                         voltages: str = "/heli/voltages") -> str | None:
+    """Why a controller started without a run id (following the first run heard) must
+    not answer run run_id: another publisher of the voltages on the ROS domain.
+    publishers: the fully qualified node names of every publisher of the voltages, node
+    itself among them (a second of its name counts as another). None: it is the only one,
+    and answers the run."""
+    others = sorted({p for p in publishers if p != node})
+    if list(publishers).count(node) > 1:
+        others.append(f"another node named {node}")
+    if not others:
+        return None
+    names = ", ".join(others)
+    who = (f"another controller, {names}, publishes" if len(others) == 1
+           else f"other controllers, {names}, publish")
+    return (f"{who} {voltages} on this ROS domain: {node}, started without a run id, "
+            f"refuses to answer run {run_text(run_id)} (a controller started by hand "
+            "answers a run only as the only controller on the domain, or the run its "
+            f"run_id names; one controller per run). Stop {names}, or, if that answers "
+            f"another run, start this one with -p run_id:={run_id}")
+
+
+def alone_message(node: str, run_id: int) -> str:
+    """What a controller started by hand says once it answers run run_id."""
+    return (f"{node}, started without a run id, answers run {run_text(run_id)}: the only "
+            "controller on this ROS domain")

@@ -215,6 +215,17 @@ class Controller(Node):
         self.get_logger().error(why)
         self._stop.fail(1, why)
 
+    def _refuse_unless_alone(self) -> None:
+        """Started without a run id: answer the run heard only as the only publisher of
+        the voltages on the domain (heli_common.runs.hand_started_refusal)."""
+        me = self.get_fully_qualified_name()
+        publishers = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
+                      for i in self.get_publishers_info_by_topic(io.VOLTAGES)]
+        why = runs.hand_started_refusal(me, publishers, self.run.run, io.VOLTAGES)
+        if why is None:
+            self.get_logger().info(runs.alone_message(me, self.run.run))
+        self._refuse(why)
+
     def _reply(self, msg, reply: Reply, notes) -> None:
         for note in notes:
             self._say[note.kind](note.text)
@@ -222,6 +233,8 @@ class Controller(Node):
                 self._run_since = self.get_clock().now()
                 self.publish_status()
                 self._refuse(self._rivals.follow(self.run.run, self._run_since.nanoseconds))
+                if not self.run.fixed and not self._refused:
+                    self._refuse_unless_alone()
         if reply is Reply.NONE or self._refused:
             return
         if reply is Reply.REPEAT:

@@ -148,8 +148,9 @@ class Bridge(Node):
                               "the board's task never started, motors at 0 V")
 
         self.add_on_set_parameters_callback(self._check_parameters)
-        log = self.get_logger()
-        self._say = {ANSWERING: log.info, OTHER_CONTROLLER: log.warn}
+        log = self.get_logger()  # each kind from a line of its own: rclpy keys the level by it
+        self._say = {ANSWERING: lambda text: log.info(text),
+                     OTHER_CONTROLLER: lambda text: log.warn(text)}
         self.measurement_pub = self.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
         self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
                                                     io.CONTROL_QOS)
@@ -302,7 +303,8 @@ class Bridge(Node):
         held = (" (held there by the board's expired watchdog)"
                 if self.board.watchdog_expired else "")
         self.get_logger().info(
-            f"motors at 0 V{held}, board closed after {self.hardware.seq} samples")
+            f"motors at 0 V{held}, board closed after {self.hardware.seq} samples; "
+            f"{self.fresh.controllers.report()}")
 
 
 def main(args=None) -> None:
