@@ -235,6 +235,33 @@ def test_sample_0_waits_for_the_readers_a_publisher_of_voltages_and_every_truth_
                    "/heli/voltages, 0 of 1 readers on /heli/state_true matched")
 
 
+def test_the_wait_for_the_start_rule_starts_once_ready_or_fails_once_naming_what_was_short():
+    from heli_plant.clocking import GraphCounts, StartGate, StartWait, Waiting
+
+    topics = ("/heli/measurement", "/heli/voltages", "/heli/state_true")
+    looked = []
+
+    def readers():
+        looked.append(1)
+        return ("controller",)
+    wait = StartWait(StartGate(1, True, timeout=2.0), "realtime", since=10.0,
+                     failed="the board's task never started, motors at 0 V")
+    assert wait.look(GraphCounts(1, 0, 0, 0), 11.0, readers, *topics) == (Waiting.WAITING,
+                                                                          None)
+    state, note = wait.look(GraphCounts(1, 0, 0, 0), 12.5, readers, *topics)
+    assert state is Waiting.TIMED_OUT and note.kind == clocking.NOT_READY
+    assert note.text == ("realtime: graph not ready after 2 s: 1 of 1 readers on "
+                         "/heli/measurement matched (readers in the graph: controller), 0 "
+                         "publishers on /heli/voltages; the board's task never started, "
+                         "motors at 0 V")
+    assert looked == [1]  # the graph's readers looked up only to say why
+    assert wait.look(GraphCounts(1, 1, 0, 0), 13.0, readers, *topics) == (
+        Waiting.TIMED_OUT, None)  # said once; a late graph no longer starts it
+    ready = StartWait(StartGate(1, True, timeout=2.0), "realtime", since=0.0)
+    assert ready.look(GraphCounts(1, 1, 0, 0), 0.5, readers, *topics) == (Waiting.READY, None)
+    assert ready.waited(0.75) == 0.75 and looked == [1]
+
+
 def test_a_stream_of_nan_commands_does_not_hold_the_motors_on():
     """NaN answers to every sample, fresh and of its run: each dropped, and the command
     timeout fires as if none came (0.1 s after the last good one)."""

@@ -29,7 +29,14 @@ from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant import clocking
 from heli_plant.build import DEFAULTS, BuildError, build_plant
-from heli_plant.clocking import GraphCounts, LockstepLoop, RealtimeLoop, StartGate
+from heli_plant.clocking import (
+    GraphCounts,
+    LockstepLoop,
+    RealtimeLoop,
+    StartGate,
+    StartWait,
+    Waiting,
+)
 from heli_plant.parameters import SIMULATOR_FIXED, declare_simulator_parameters
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import ANSWERING, OTHER_CONTROLLER
@@ -80,6 +87,7 @@ class Simulator(Node):
         if self.mode == "lockstep":
             last_seq = parts.last_seq  # the loop holds once it is out (None: no end)
             self.gate = StartGate(self.min_subscribers, True, self.lockstep_timeout)
+            self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = LockstepLoop(self.plant, self._publish_step, self.run_id, last_seq)
             self.clock_pub = self.create_publisher(ClockMsg, io.CLOCK, pub_qos)
             self._clock = ClockMsg()
@@ -88,6 +96,7 @@ class Simulator(Node):
         else:
             min_readers = int(gp("realtime_min_subscribers"))
             self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
+            self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = RealtimeLoop(self.plant, lambda stamp_ns: self._publish_sample(
                 io.stamp_from_nanoseconds(stamp_ns)), self.run_id, self.command_timeout)
             self._timer = None
@@ -187,22 +196,23 @@ class Simulator(Node):
                            self.state_pub.get_subscription_count(),
                            self.count_subscribers(io.STATE_TRUE))
 
-    def _not_ready(self, graph: GraphCounts) -> str:
-        nodes = tuple(sorted({i.node_name for i in
-                              self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
-        return self.gate.why(self.mode, graph, nodes, io.MEASUREMENT, io.VOLTAGES,
-                             io.STATE_TRUE)
+    def _reader_nodes(self) -> tuple[str, ...]:
+        return tuple(sorted({i.node_name for i in
+                             self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
 
     def _gate_open(self) -> bool | None:
         """Whether the graph is ready for sample 0 (the start rule of both modes); None
         once the wait has timed out (the run then fails, naming what is short)."""
         graph = self._graph()
-        if self.gate.ready(graph):
+        waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
+                                      io.MEASUREMENT, io.VOLTAGES, io.STATE_TRUE)
+        if waited is Waiting.READY:
             self._truth_read = graph.truth_readers > 0
             self._started_at = time.monotonic()
             return True
-        if self.gate.timed_out(time.monotonic() - self._last_progress):
-            self._stop.fail(1, self._not_ready(graph))
+        if waited is Waiting.TIMED_OUT:
+            if note is not None:
+                self._stop.fail(1, note.text)
             return None
         return False
 
