@@ -32,6 +32,7 @@ from graph import spin_until
 
 RUN = 0x4444
 DT = 0.002
+V_MAX = load_rig().params.v_max
 #: Start of a node process (python, rclpy, numpy, discovery) on a busy 2-core machine.
 START = 30.0
 #: The intruder's command: both motors pushing down (V_f = -4 V, V_b = -5 V).
@@ -145,8 +146,19 @@ def powered(m: Measurement) -> bool:
 
 def flown(ms: list[Measurement], n: int = 400) -> bool:
     """The last n samples all powered, none with the intruder's voltages on the motors."""
-    return len(ms) >= n and all(powered(m) and (m.v_f, m.v_b) != INTRUDER_V
-                                for m in ms[-n:])
+    return len(ms) >= n and all(powered(m) for m in ms[-n:]) and never(ms[-n:], {INTRUDER_V})
+
+
+def never(ms: list[Measurement], applied: set[tuple[float, float]]) -> bool:
+    """No sample with one of these (V_f, V_b) on the motors. (Whether each is powered
+    depends on the load too: a controller starved past command_timeout gets 0 V.)"""
+    return not any((m.v_f, m.v_b) in applied for m in ms)
+
+
+def motors(v: Voltages) -> tuple[float, float]:
+    """(V_f, V_b) of a command, saturated as the plant applies it."""
+    clip = lambda x: max(-V_MAX, min(V_MAX, x))  # noqa: E731
+    return clip(0.5 * (v.v_s + v.v_d)), clip(0.5 * (v.v_s - v.v_d))
 
 
 def by_hand(name: str, package: str, executable: str, *ros_args: str):
@@ -187,7 +199,7 @@ def test_the_plant_drops_another_processes_voltages_saying_so_once_naming_it(
     watch.until(lambda: "dropped Voltages from /open_loop" in rig.output(), 5.0,
                 f"the {plant} saying it drops /open_loop's voltages", [rig])
     during = watch.since(t_intruding)
-    assert flown(during, len(during)), "the intruder's voltages reached the motors"
+    assert during and never(during, {INTRUDER_V}), "the intruder's voltages reached the motors"
     stop([intruder])
     t_after = time.monotonic()
     watch.until(lambda: flown(watch.since(t_after)), START, "the controller flying on",
@@ -234,9 +246,10 @@ def test_a_second_controller_started_by_hand_refuses_to_fly_naming_the_first(
     t_after = time.monotonic()
     watch.until(lambda: flown(watch.since(t_after)), START, "the first flying on",
                 [sim, first])
-    # What reached the motors meanwhile was the first's: every sample powered, and any
-    # answer of the second dropped (said once at most).
-    assert flown(watch.since(t_second), len(watch.since(t_second)))
+    # What reached the motors meanwhile was the first's: any answer of the second was
+    # dropped (said once at most). Saturated or 0 V answers could be either's: not told.
+    its = {motors(v) for v in watch.sent_by("/controller2")}
+    assert never(watch.since(t_second), {v for v in its if all(0 < abs(x) < V_MAX for x in v)})
     assert sim.output().count("dropped Voltages from /controller2") <= 1, sim.output()
     codes = stop([sim])
     assert codes["sim"] == 0
