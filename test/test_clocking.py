@@ -13,6 +13,7 @@ from heli_plant import clocking
 from heli_plant.clocking import Answer, LockstepLoop, LoopLatency, RealtimeLoop
 from heli_plant.model import load_rig
 from heli_plant.plant import SimulatedRig
+from heli_plant.safety import ANSWERING
 
 RIG = load_rig()
 DT_NS = 2_000_000
@@ -130,8 +131,9 @@ def test_the_realtime_summary_has_the_period_jitter_and_the_loop_latency():
 def test_what_a_realtime_loop_did_not_take_it_says_why_and_a_good_answer_says_nothing():
     loop, _ = realtime()
     said = loop.notes(loop.answer(0, RUN, 8.0, 1.0, now=0.0, now_ns=T0), 0, RUN, 8.0, 1.0)
-    assert [n.kind for n in said] == [clocking.NOT_TAKEN]
-    assert said[0].text == ("dropped Voltages seq 0: this plant has published up to seq 0 "
+    # The run's first command names the controller answered from now on.
+    assert [n.kind for n in said] == [ANSWERING, clocking.NOT_TAKEN]
+    assert said[1].text == ("dropped Voltages seq 0: this plant has published up to seq 0 "
                             "only (1 such so far)")
     loop.tick(T0, 0.0, 0.1)
     for k in range(1, 60):
@@ -182,7 +184,8 @@ def test_in_lockstep_an_answer_of_another_run_never_moves_the_rig():
     assert note.kind == clocking.NOT_TAKEN and note.text.startswith(
         f"dropped Voltages of run {RUN ^ 1:08x} (this plant's run is {RUN:08x}): another "
         "graph on this ROS domain? (1 dropped so far)")
-    assert loop.notes(loop.answer(5, RUN, 9.0, 0.0), 5, RUN, 9.0, 0.0) == []  # a stale one
+    said = loop.notes(loop.answer(5, RUN, 9.0, 0.0), 5, RUN, 9.0, 0.0)  # a stale one
+    assert [n.kind for n in said] == [ANSWERING]  # the run's first command: its controller
     assert loop.answer(0, RUN, 7.0, 1.0) == Answer.NONE and published == [0, 1]
 
 
@@ -208,8 +211,8 @@ def test_in_lockstep_the_loop_holds_at_stop_at_and_says_so_once():
         "lockstep: stop_at 0.004 s reached; holding at seq 2"]
     assert loop.report(0.5, 1) == [
         "lockstep: 2 samples, 0.004 s simulated in 0.500 s wall (4 samples/s); 0 non-finite "
-        "voltages dropped, 0 answers to other samples ignored, 0 of other runs dropped, 1 "
-        "re-sent"]
+        "voltages dropped, 0 answers to other samples ignored, 0 of other runs dropped, 0 "
+        "of other controllers dropped, 1 re-sent"]
     assert loop.answer(2, RUN, 7.0, 0.0) == Answer.NONE
     assert published == [0, 1, 2] and loop.plant.seq == 2
 
@@ -230,6 +233,33 @@ def test_sample_0_waits_for_the_readers_a_publisher_of_voltages_and_every_truth_
     assert why == ("realtime: graph not ready after 20 s: 2 of 3 readers on /heli/measurement "
                    "matched (readers in the graph: controller, estimator), 0 publishers on "
                    "/heli/voltages, 0 of 1 readers on /heli/state_true matched")
+
+
+def test_the_wait_for_the_start_rule_starts_once_ready_or_fails_once_naming_what_was_short():
+    from heli_plant.clocking import GraphCounts, StartGate, StartWait, Waiting
+
+    topics = ("/heli/measurement", "/heli/voltages", "/heli/state_true")
+    looked = []
+
+    def readers():
+        looked.append(1)
+        return ("controller",)
+    wait = StartWait(StartGate(1, True, timeout=2.0), "realtime", since=10.0,
+                     failed="the board's task never started, motors at 0 V")
+    assert wait.look(GraphCounts(1, 0, 0, 0), 11.0, readers, *topics) == (Waiting.WAITING,
+                                                                          None)
+    state, note = wait.look(GraphCounts(1, 0, 0, 0), 12.5, readers, *topics)
+    assert state is Waiting.TIMED_OUT and note.kind == clocking.NOT_READY
+    assert note.text == ("realtime: graph not ready after 2 s: 1 of 1 readers on "
+                         "/heli/measurement matched (readers in the graph: controller), 0 "
+                         "publishers on /heli/voltages; the board's task never started, "
+                         "motors at 0 V")
+    assert looked == [1]  # the graph's readers looked up only to say why
+    assert wait.look(GraphCounts(1, 1, 0, 0), 13.0, readers, *topics) == (
+        Waiting.TIMED_OUT, None)  # said once; a late graph no longer starts it
+    ready = StartWait(StartGate(1, True, timeout=2.0), "realtime", since=0.0)
+    assert ready.look(GraphCounts(1, 1, 0, 0), 0.5, readers, *topics) == (Waiting.READY, None)
+    assert ready.waited(0.75) == 0.75 and looked == [1]
 
 
 def test_a_stream_of_nan_commands_does_not_hold_the_motors_on():

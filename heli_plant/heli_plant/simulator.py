@@ -9,7 +9,8 @@ k before integrating to k+1; runs are deterministic and as fast as the loop allo
 Both send sample 0 once the graph is matched (clocking.StartGate: the readers of the
 measurement asked for, a publisher of the voltages, every reader of the truth); the
 truth goes out only while someone reads it (looked at every TRUTH_LOOK samples). Every
-sample carries the run id (heli_common.runs); voltages of another run are dropped.
+sample carries the run id (heli_common.runs); voltages of another run are dropped, and so
+are those of any controller but the run's first (heli_plant.safety.FirstController).
 """
 
 from __future__ import annotations
@@ -28,9 +29,17 @@ from heli_common.runtime import NodeExit, StopFlag, main_for
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant import clocking
 from heli_plant.build import DEFAULTS, BuildError, build_plant
-from heli_plant.clocking import GraphCounts, LockstepLoop, RealtimeLoop, StartGate
+from heli_plant.clocking import (
+    GraphCounts,
+    LockstepLoop,
+    RealtimeLoop,
+    StartGate,
+    StartWait,
+    Waiting,
+)
 from heli_plant.parameters import SIMULATOR_FIXED, declare_simulator_parameters
 from heli_plant.rig_parameter import declare_rig
+from heli_plant.safety import ANSWERING, OTHER_CONTROLLER
 
 MODES = ("realtime", "lockstep")
 #: Samples between two looks at whether anyone reads /heli/state_true (a reader that
@@ -78,6 +87,7 @@ class Simulator(Node):
         if self.mode == "lockstep":
             last_seq = parts.last_seq  # the loop holds once it is out (None: no end)
             self.gate = StartGate(self.min_subscribers, True, self.lockstep_timeout)
+            self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = LockstepLoop(self.plant, self._publish_step, self.run_id, last_seq)
             self.clock_pub = self.create_publisher(ClockMsg, io.CLOCK, pub_qos)
             self._clock = ClockMsg()
@@ -86,6 +96,7 @@ class Simulator(Node):
         else:
             min_readers = int(gp("realtime_min_subscribers"))
             self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
+            self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = RealtimeLoop(self.plant, lambda stamp_ns: self._publish_sample(
                 io.stamp_from_nanoseconds(stamp_ns)), self.run_id, self.command_timeout)
             self._timer = None
@@ -158,9 +169,9 @@ class Simulator(Node):
     def _on_voltages(self, msg: Voltages) -> None:
         if self.mode == "realtime":
             did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, time.monotonic(),
-                                   self.get_clock().now().nanoseconds)
+                                   self.get_clock().now().nanoseconds, msg.controller)
         else:
-            did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d)
+            did = self.loop.answer(msg.seq, msg.run_id, msg.v_s, msg.v_d, msg.controller)
         for note in self.loop.notes(did, msg.seq, msg.run_id, msg.v_s, msg.v_d):
             self._say[note.kind](note.text)
 
@@ -173,6 +184,8 @@ class Simulator(Node):
             clocking.NOT_FINITE: lambda text: log.warn(text, throttle_duration_sec=1.0),
             clocking.RESUMED: lambda text: log.info(text),
             clocking.HOLDING: lambda text: log.info(text),
+            ANSWERING: lambda text: log.info(text),
+            OTHER_CONTROLLER: lambda text: log.warn(text),
         }
 
     # -- the start rule -----------------------------------------------------------------
@@ -183,22 +196,23 @@ class Simulator(Node):
                            self.state_pub.get_subscription_count(),
                            self.count_subscribers(io.STATE_TRUE))
 
-    def _not_ready(self, graph: GraphCounts) -> str:
-        nodes = tuple(sorted({i.node_name for i in
-                              self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
-        return self.gate.why(self.mode, graph, nodes, io.MEASUREMENT, io.VOLTAGES,
-                             io.STATE_TRUE)
+    def _reader_nodes(self) -> tuple[str, ...]:
+        return tuple(sorted({i.node_name for i in
+                             self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
 
     def _gate_open(self) -> bool | None:
         """Whether the graph is ready for sample 0 (the start rule of both modes); None
         once the wait has timed out (the run then fails, naming what is short)."""
         graph = self._graph()
-        if self.gate.ready(graph):
+        waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
+                                      io.MEASUREMENT, io.VOLTAGES, io.STATE_TRUE)
+        if waited is Waiting.READY:
             self._truth_read = graph.truth_readers > 0
             self._started_at = time.monotonic()
             return True
-        if self.gate.timed_out(time.monotonic() - self._last_progress):
-            self._stop.fail(1, self._not_ready(graph))
+        if waited is Waiting.TIMED_OUT:
+            if note is not None:
+                self._stop.fail(1, note.text)
             return None
         return False
 
