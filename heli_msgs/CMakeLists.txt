@@ -27,6 +27,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Voltages.msg"
   "msg/ControllerStatus.msg"
   "msg/EstimatorStatus.msg"
+  "msg/LoopDelay.msg"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

@@ -53,3 +53,23 @@ def read_without_project(bag) -> dict:
                           capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0, proc.stderr
     return json.loads(proc.stdout)
+
+
+def assert_loop_delay_recorded(bag, series, run_id=None) -> dict:
+    """The bag's metadata holds its plant's last loop-delay figures (custom_data
+    heli.loop_delay), those of the last /heli/loop_delay it recorded: every sample since
+    the first answered counted, p50 <= p99 <= max, all finite and positive."""
+    import json
+
+    from heli_bag.bagio import custom_data
+
+    figures = json.loads(custom_data(bag)["heli.loop_delay"])
+    last = series["/heli/loop_delay"].messages[-1]
+    assert figures["samples"] == last.samples and figures["answered"] == last.answered
+    assert figures["max_s"] == last.max and figures["p99_s"] == last.p99
+    assert 0 < figures["answered"] <= figures["samples"]
+    assert 0 < figures["p50_s"] <= figures["p99_s"] <= figures["max_s"] < 1.0
+    assert 0.0 < figures["deadline_met"] <= 1.0
+    if run_id is not None:
+        assert figures["run_id"] == run_id
+    return figures

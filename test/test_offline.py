@@ -36,14 +36,22 @@ def heli(*args, timeout: float) -> subprocess.CompletedProcess:
                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
+#: The scenario flown to its end in the graph beside heli sim (every node kind, a
+#: time-varying Kalman filter); the others over their first GRAPH_WINDOW s of sim time,
+#: which hold each one's first reference step and what it saturates (test_goldens holds
+#: heli sim's full runs to their recorded digests).
+FULL_RUN = "part4_two_sensors_kalman"
+GRAPH_WINDOW = 12.0
+
+
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("name", SCENARIOS)
 def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tmp_path):
     """Every message, field by field and bit by bit (the CDR bytes compared), and its
-    bag stamp, over the full run; a scenario that cannot be flown offline is refused by
-    name (exit 2), and one whose node refuses its configuration fails as that node does
-    in the graph."""
-    offline = heli("sim", name, "--record", str(tmp_path / "sim"), timeout=120)
+    bag stamp; a scenario that cannot be flown offline is refused by name (exit 2), and
+    one whose node refuses its configuration fails as that node does in the graph."""
+    window = [] if name == FULL_RUN else ["--duration", f"{GRAPH_WINDOW:g}"]
+    offline = heli("sim", name, *window, "--record", str(tmp_path / "sim"), timeout=120)
     scenario = load_scenario(name)
     if offline.returncode == 2:
         assert f"{name}.yaml" in offline.stderr, offline.stderr
@@ -52,7 +60,8 @@ def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tm
         said = f"node {live[0].name!r}" if live else "mode realtime"
         assert said in offline.stderr, offline.stderr
         return
-    up = heli("up", name, "--lockstep", "--record", str(tmp_path / "up"), timeout=240)
+    up = heli("up", name, "--lockstep", *window, "--record", str(tmp_path / "up"),
+              timeout=240)
     if offline.returncode == 1:
         refusal = offline.stderr.removeprefix("heli sim: ").split(":", 1)
         node, why = refusal[0], refusal[1].strip()

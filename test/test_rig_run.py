@@ -235,7 +235,7 @@ def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_
     the bag, and the profile's t = 0 at that first sample."""
     from heli_bag.bagio import read_bag
 
-    from bagtools import unique_seqs
+    from bagtools import assert_loop_delay_recorded, unique_seqs
 
     bag = tmp_path / "bag"
     code, out = _finish(_heli_up(
@@ -259,6 +259,9 @@ def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_
     # the rig climbed off its stop once the step came
     late = [m.elevation for m in ms if io.stamp_to_nanoseconds(m.header.stamp) - t0 > 2.5e9]
     assert max(late) > ms[0].elevation + 0.05
+    # and the bag says how late the loop answered, from the bridge's own figures
+    delay = assert_loop_delay_recorded(bag, series, ms[0].run_id)
+    assert delay["samples"] >= len(measured) - 600  # the last second's figures at least
 
 
 def test_heli_sim_takes_the_same_overrides_typed_and_refused_as_the_node_would(capsys):

@@ -267,7 +267,7 @@ def test_a_realtime_recording_holds_every_measurement_from_the_simulators_first(
 
     from heli_bag.bagio import read_bag
 
-    from bagtools import unique_seqs
+    from bagtools import assert_loop_delay_recorded, unique_seqs
 
     with tempfile.TemporaryDirectory() as tmp:
         bag = Path(tmp) / "bag"
@@ -277,6 +277,7 @@ def test_a_realtime_recording_holds_every_measurement_from_the_simulators_first(
         assert code == 0, out
         assert "sim waits for" in out and "graph ready after" in out, out
         series, _notes = read_bag(bag)
+        assert_loop_delay_recorded(bag, series, series["/heli/measurement"].messages[0].run_id)
     measured = set(unique_seqs(series["/heli/measurement"].messages))
     answered = set(unique_seqs(series["/heli/voltages"].messages))
     assert min(measured) == 0, sorted(measured)[:5]

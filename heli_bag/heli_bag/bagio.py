@@ -310,9 +310,9 @@ REQUIRED_METADATA = {"storage_identifier", "relative_file_paths", "topics_with_m
                      "files"}
 
 
-def _metadata_files(bag: Path) -> list[str] | None:
-    """The storage files bag/metadata.yaml names; None when it is missing, empty, cut
-    or not rosbag2 metadata."""
+def _bag_information(bag: Path) -> dict | None:
+    """bag/metadata.yaml's rosbag2_bagfile_information; None when it is missing, empty,
+    cut or not rosbag2 metadata."""
     import yaml
 
     try:
@@ -321,6 +321,24 @@ def _metadata_files(bag: Path) -> list[str] | None:
         return None
     info = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
     if not (isinstance(info, dict) and REQUIRED_METADATA <= info.keys()):
+        return None
+    return info
+
+
+def custom_data(bag) -> dict[str, str]:
+    """The custom_data of a bag directory's metadata.yaml ({} when it has none, or no
+    readable metadata; a storage file alone has none)."""
+    path = Path(bag)
+    info = _bag_information(path) if path.is_dir() else None
+    data = info.get("custom_data") if info is not None else None
+    return {str(k): str(v) for k, v in data.items()} if isinstance(data, dict) else {}
+
+
+def _metadata_files(bag: Path) -> list[str] | None:
+    """The storage files bag/metadata.yaml names; None when it is missing, empty, cut
+    or not rosbag2 metadata."""
+    info = _bag_information(bag)
+    if info is None:
         return None
     files = info["relative_file_paths"]
     if not (isinstance(files, list) and files and all(isinstance(f, str) for f in files)):

@@ -48,6 +48,7 @@ from heli_common.topics import (  # noqa: F401
     CONTROLLER_STATUS,
     ESTIMATOR_STATUS,
     JOY,
+    LOOP_DELAY,
     MEASUREMENT,
     PARAMETER_EVENTS,
     REFERENCE,

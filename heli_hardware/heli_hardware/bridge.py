@@ -1,20 +1,21 @@
-"""Hardware bridge node: the real rig (Quanser Q8-USB through Quanser's Python HIL SDK)
-in the simulator's place, on the same topics.
+"""Hardware bridge node: the real rig (Quanser Q8-USB through Quanser's Python HIL SDK) in
+the simulator's place, on the same topics.
 
-An I/O thread reads the encoders on a hardware-timed task at rate_hz, converts counts
-to angles, derives rates with the rig's filtered derivative 50 s/(s + 50), writes the
-motor voltages for the next sample and publishes Measurement k (seq k, stamp = sample
-time on the node clock, v_f/v_b = what was written over the last sample). The
-executor only takes /heli/voltages, and only those of the bridge's run (run_id) that
-answer one of its samples of the last command_timeout (heli_plant.safety.FreshCommands),
-from the run's first controller only (FirstController: one controller per run).
-Rig safety (heli_plant.safety.MotorGuard): 0 V until the first command, after
-command_timeout without one, and latched after an encoder fault; 0 V and HIL.close() at
-shutdown, on every stop signal (heli_common.runtime), on any error, and when the node's
-construction fails once the board is open. Its safety parameters are fixed for the run
-(heli_hardware.parameters.BRIDGE_FIXED); board_watchdog_off comes from the rig file only.
-`board_type: emulated` swaps in the emulated board (simulated rig with encoder counts,
-in real time) to try the whole stack without hardware.
+An I/O thread reads the encoders on a hardware-timed task at rate_hz, converts counts to
+angles, derives rates with the rig's filtered derivative 50 s/(s + 50), writes the motor
+voltages for the next sample and publishes Measurement k (seq k, stamp = sample time on
+the node clock, v_f/v_b = what was written over the last sample). The executor only
+takes /heli/voltages, and only those of the bridge's run (run_id) that answer one of its
+samples of the last command_timeout (heli_plant.safety.FreshCommands), from the run's
+first controller only (FirstController: one controller per run). The loop's delay,
+sample to answer, goes out on /heli/loop_delay once a second and at shutdown
+(heli_plant.loop_delay). Rig safety (heli_plant.safety.MotorGuard): 0 V until the first
+command, after command_timeout without one, and latched after an encoder fault; 0 V and
+HIL.close() at shutdown, on every stop signal (heli_common.runtime), on any error, and
+when the node's construction fails once the board is open. Its safety parameters are
+fixed for the run (heli_hardware.parameters.BRIDGE_FIXED); board_watchdog_off comes from
+the rig file only. `board_type: emulated` swaps in the emulated board (simulated rig
+with encoder counts, in real time) to try the whole stack without hardware.
 """
 
 from __future__ import annotations
@@ -40,8 +41,9 @@ from heli_hardware.parameters import (
     rig_file_watchdog_off,
 )
 from heli_msgs.msg import Measurement, Voltages
-from heli_plant.clocking import GraphCounts, StartGate, StartWait, Waiting
+from heli_plant.clocking import GraphCounts, LoopLatency, StartGate, StartWait, Waiting
 from heli_plant.encoder import Encoders
+from heli_plant.loop_delay import LoopDelayPublisher
 from heli_plant.model import RigConfigError, default_rig_file
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import (
@@ -111,6 +113,7 @@ class Bridge(Node):
                               f"file ({rig_file})")
         self.dt = 1.0 / self.config.rate_hz
         self.fresh = FreshCommands(self.run_id, self.dt, self.guard.command_timeout)
+        self.latency = LoopLatency(self.dt)
 
         if board is None:
             try:
@@ -156,6 +159,8 @@ class Bridge(Node):
                                                     io.CONTROL_QOS)
         self.hardware = HardwareRig(board, self.encoders, self.guard, rate_filter_bandwidth,
                                     clock_ns=lambda: self.get_clock().now().nanoseconds)
+        self.loop_delay = LoopDelayPublisher(self, self.run_id, self.latency,
+                                             lambda: self.hardware.seq - 1)
         self.failure: BaseException | None = None
         self._gate_watch = None
         if not self._start_when_ready(at_init=True):
@@ -229,6 +234,7 @@ class Bridge(Node):
                 verdict, msg.run_id, msg.seq, newest, self.guard.command_timeout),
                 throttle_duration_sec=1.0)
             return
+        self.latency.answered(msg.seq, time.monotonic_ns())
         if not self.guard.command(msg.v_s, msg.v_d, time.monotonic()):
             self.get_logger().warn(
                 f"dropped Voltages seq {msg.seq} with v_s={msg.v_s}, v_d={msg.v_d}: not finite, "
@@ -251,6 +257,7 @@ class Bridge(Node):
                 msg.pitch, msg.elevation, msg.travel = s.angles
                 msg.pitch_rate, msg.elevation_rate, msg.travel_rate = s.rates
                 msg.v_f, msg.v_b = s.v_f, s.v_b
+                self.latency.sent(s.seq, time.monotonic_ns())
                 self.measurement_pub.publish(msg)
         except BoardStopped as err:  # the task stopped: by close(), or under the loop
             if not self._halt.is_set():
@@ -298,6 +305,8 @@ class Bridge(Node):
                 self.board.stop_task()  # a blocked task_read_encoder returns
                 thread.join(timeout=1.0)
         problems = self.board.shutdown()
+        if hasattr(self, "loop_delay"):
+            self.loop_delay.publish()
         if problems:
             raise RuntimeError("board shutdown: " + "; ".join(problems))
         held = (" (held there by the board's expired watchdog)"

@@ -169,6 +169,17 @@ class LoopLatency:
         if sent:
             self.histogram.add((now_ns - sent) * 1e-9)
 
+    def figures(self, last_seq: int) -> dict[str, float | int]:
+        """The delay over the samples from the first answered to last_seq (a LoopDelay
+        message's fields): samples, answered, deadline_met, p50, p99, max (s; NaN and
+        0 before any answer)."""
+        h = self.histogram
+        samples = last_seq - self.first + 1 if self.first is not None else 0
+        met = h.share_below(self.dt) * h.count / samples if samples else math.nan
+        return {"samples": samples, "answered": h.count, "deadline_met": met,
+                "p50": h.percentile(50), "p99": h.percentile(99),
+                "max": h.max if h.count else math.nan}
+
     def summary(self, last_seq: int) -> str | None:
         """Latency and deadlines met over the samples from the first answered to
         last_seq; None before any answer."""

@@ -3,14 +3,15 @@
 realtime: a wall-clock timer at rate_hz integrates one sample under the last voltage
 (zero-order hold) and publishes the measurement; a voltage is taken only if it answers
 one of the samples of the last command_timeout, and a watchdog puts 0 V on both motors
-when none came for command_timeout.
-lockstep: publishes /clock and measurement k, then waits for the Voltages answering
-k before integrating to k+1; runs are deterministic and as fast as the loop allows.
-Both send sample 0 once the graph is matched (clocking.StartGate: the readers of the
-measurement asked for, a publisher of the voltages, every reader of the truth); the
-truth goes out only while someone reads it (looked at every TRUTH_LOOK samples). Every
-sample carries the run id (heli_common.runs); voltages of another run are dropped, and so
-are those of any controller but the run's first (heli_plant.safety.FirstController).
+when none came for command_timeout. lockstep: publishes /clock and measurement k, then
+waits for the Voltages answering k before integrating to k+1; runs are deterministic and
+as fast as the loop allows. realtime: the loop's delay, sample to answer, on
+/heli/loop_delay once a second and at shutdown (heli_plant.loop_delay). Both send sample
+0 once the graph is matched (clocking.StartGate: the readers of the measurement asked
+for, a publisher of the voltages, every reader of the truth); the truth goes out only
+while someone reads it (looked at every TRUTH_LOOK samples). Every sample carries the
+run id (heli_common.runs); voltages of another run are dropped, and so are those of any
+controller but the run's first (heli_plant.safety.FirstController).
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ from heli_plant.clocking import (
     StartWait,
     Waiting,
 )
+from heli_plant.loop_delay import LoopDelayPublisher
 from heli_plant.parameters import SIMULATOR_FIXED, declare_simulator_parameters
 from heli_plant.rig_parameter import declare_rig
 from heli_plant.safety import ANSWERING, OTHER_CONTROLLER
@@ -99,6 +101,8 @@ class Simulator(Node):
             self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = RealtimeLoop(self.plant, lambda stamp_ns: self._publish_sample(
                 io.stamp_from_nanoseconds(stamp_ns)), self.run_id, self.command_timeout)
+            self.loop_delay = LoopDelayPublisher(self, self.run_id, self.loop.latency,
+                                                 lambda: self.plant.seq)
             self._timer = None
             self._gate_watch = None
             if not self._realtime_start():
@@ -113,6 +117,8 @@ class Simulator(Node):
         wall time counts from sample 0 (in lockstep, once the graph was ready)."""
         for line in self.loop.report(time.monotonic() - self._started_at, self.resent):
             self.get_logger().info(line)
+        if self.mode == "realtime":
+            self.loop_delay.publish()
 
     # -- parameters -------------------------------------------------------------------
 

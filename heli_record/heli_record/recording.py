@@ -36,9 +36,12 @@ KNOWN_TOPICS = {
     topics.ESTIMATOR_STATUS: "heli_msgs/msg/EstimatorStatus",
     topics.PARAMETER_EVENTS: PARAMETER_EVENT,
     topics.MEASUREMENT: "heli_msgs/msg/Measurement",
+    topics.LOOP_DELAY: "heli_msgs/msg/LoopDelay",
 }
 #: Topics whose publishers keep the last message for late readers.
-LATCHED = {topics.CONTROLLER_STATUS, topics.ESTIMATOR_STATUS}
+LATCHED = {topics.CONTROLLER_STATUS, topics.ESTIMATOR_STATUS, topics.LOOP_DELAY}
+#: The bag's custom_data key holding the plant's last loop-delay figures (JSON).
+LOOP_DELAY_KEY = "heli.loop_delay"
 #: Recorded by default besides the known ones: anything under this prefix, and these.
 DEFAULT_PREFIX = "/heli/"
 DEFAULT_EXTRA = (topics.JOY,)
@@ -224,6 +227,19 @@ class Recording:
             self.stamped.add(topic)
         if msgtype == PARAMETER_EVENT:
             self.keep[topic] = self.is_a_change
+        if topic == topics.LOOP_DELAY and msgtype == "heli_msgs/msg/LoopDelay":
+            self.keep[topic] = self.note_loop_delay
+        return True
+
+    def note_loop_delay(self, raw) -> bool:
+        """Keep a LoopDelay's figures in the bag's metadata (LOOP_DELAY_KEY: the last
+        one's), and the message."""
+        m = self.typestore.deserialize_cdr(bytes(raw), "heli_msgs/msg/LoopDelay")
+        figures = {"run_id": int(m.run_id), "samples": int(m.samples),
+                   "answered": int(m.answered), "deadline_met": float(m.deadline_met),
+                   **{f"{q}_s": float(getattr(m, q)) for q in ("p50", "p99", "max")}}
+        self.writer.set_custom_data(LOOP_DELAY_KEY, json.dumps(
+            {k: (None if isinstance(v, float) and v != v else v) for k, v in figures.items()}))
         return True
 
     def is_a_change(self, raw) -> bool:
@@ -280,9 +296,12 @@ class Recording:
         """As write_all, each message stamped with its reception time from its message
         info (received_ns), not the time of the take; now() where rmw gives none."""
         conn, write = self.connections[topic], self.writer.write
+        keep = self.keep.get(topic)
         taken = 0
         try:
             while (got := take()) is not None:
+                if keep is not None and not keep(got[0]):
+                    continue
                 write(conn, received_ns(got[1]) or now(), got[0])
                 taken += 1
         finally:

@@ -1,0 +1,38 @@
+"""A realtime plant's loop delay on /heli/loop_delay (heli_msgs/LoopDelay): its figures
+(clocking.LoopLatency) once a second on the wall clock and at close, transient-local, so
+the recorder keeps the run's last figures in the bag and its metadata."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+from rclpy.clock import Clock, ClockType
+from rclpy.node import Node
+
+from heli_common import interfaces as io
+from heli_msgs.msg import LoopDelay
+from heli_plant.clocking import LoopLatency
+
+#: s of wall clock between two publications.
+PERIOD = 1.0
+
+
+class LoopDelayPublisher:
+    """Publishes latency.figures(last_seq()) of run run_id from node."""
+
+    def __init__(self, node: Node, run_id: int, latency: LoopLatency,
+                 last_seq: Callable[[], int]):
+        self._node = node
+        self._latency = latency
+        self._last_seq = last_seq
+        self._pub = node.create_publisher(LoopDelay, io.LOOP_DELAY, io.STATUS_QOS)
+        self._msg = LoopDelay(run_id=run_id)
+        self._timer = node.create_timer(PERIOD, self.publish,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def publish(self) -> None:
+        m = self._msg
+        for name, value in self._latency.figures(self._last_seq()).items():
+            setattr(m, name, value)
+        m.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(m)
