@@ -718,7 +718,8 @@ def test_the_rig_files_wiring_is_the_bridges_parameters(context, executor, bridg
     assert params["board_watchdog"] == 0.1
     params["board_type"] = "emulated"  # the same settings on the emulated board...
     # ...but the board watchdog: 0.1 s suits the rig's host, not a loaded test machine,
-    # where a 100 ms stall of the sample thread was seen (and rightly cut the motors).
+    # where the sample thread can stall for 100 ms (and the watchdog would rightly cut
+    # the motors).
     params["board_watchdog"] = 1.0
     bridge = emulated_bridge(context, **params)
     bridges.append(bridge)

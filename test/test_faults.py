@@ -291,8 +291,8 @@ def test_a_restarted_observer_reinitializes_and_meanwhile_the_controller_command
     # initial_estimate (zeros) with the measured angles of that sample, not from the
     # dead process's state (nor from the run start's angles: the rig has sunk at 0 V,
     # the last unpowered sample before the estimates came back says). This test's
-    # reader may match the new observer after the controller has (seen on a loaded CI
-    # host): its first estimate seen can then come once the rig is lifting again.
+    # reader may match the new observer after the controller has: its first estimate
+    # seen can then come once the rig is lifting again.
     assert first.seq > last_estimate.seq + 100
     meas_by_seq = {m.seq: m for _, m in watch.measurements}
     m0 = meas_by_seq[first.seq]
@@ -368,8 +368,7 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_that_reads_up_to_its_last_checkp
     watch.until(lambda: watch.node.count_subscribers(io.MEASUREMENT) >= 3, START,
                 "the recorder and the controller in the graph", [rec, ctrl])
     # ...and, as `heli up` waits, the recorder has matched the controller's voltages
-    # (seen on a loaded machine: none in the bag's first 4,787 samples when the
-    # simulator started before that match).
+    # (a simulator started before that match leaves the bag's first voltages out).
     recorder = recorder_service(watch)
     watch.until(lambda: recorder()["matched"][io.VOLTAGES] >= 1, START,
                 "the recorder matched to the controller's voltages", [rec, ctrl])

@@ -245,8 +245,8 @@ def _lockstep_run(processes, run_env, samples=1500):
     measurements. Returns their fields."""
     with PrivateContext() as ros:
         node = ros.node("tester")
-        # Keep-all, as the recorder on sim time: a test reader that lags the loop (seen on
-        # a loaded CI host: 739 samples lost past a 1000-deep history) holds it back.
+        # Keep-all, as the recorder on sim time: a test reader that lags the loop holds it
+        # back rather than losing samples past a finite history.
         meas = Collector(node, Measurement, io.MEASUREMENT, io.LOCKSTEP_RECORD_QOS)
         echo = procs.start_node("heli_bench", "echo", params={
             "gain_pitch": 8.0, "gain_rate": 3.0, "v_s": RIG.V_s_star + 0.3}, env=run_env)

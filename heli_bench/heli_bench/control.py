@@ -1,6 +1,6 @@
 """Benchmark of the controller (for `make bench`): the per-sample callback time (p50,
 p99, in microseconds) of each mode and the gain-recompute time after a parameter change
-(ms). Goals (issue 3): callback p99 < 100 us, recompute < 20 ms.
+(ms). Goals: callback p99 < 100 us, recompute < 20 ms.
 
 Wall-clock percentiles include the scheduler: on a loaded machine (the 1-min load
 average is reported beside them) a preempted callback lands in the p99. The callback's

@@ -2,7 +2,7 @@
 (the math alone, and the node's whole measurement callback: message in, estimate
 published), p50/p99 in µs, and the time to redesign after a live parameter change;
 the Kalman filter's steady-state and time-varying updates and its design.
-Goal (issue 4): p99 under 100 µs per sample.
+Goal: p99 under 100 µs per sample.
 
 `run()` returns a flat dict of named numbers; `python -m heli_bench.estimator`
 prints them.
@@ -75,7 +75,7 @@ def bench_update(samples: int = SAMPLES) -> dict[str, float]:
 
 
 def bench_kalman(samples: int = SAMPLES) -> dict[str, float]:
-    """The Kalman filter (issue 8): its steady-state update (the same product as the
+    """The Kalman filter: its steady-state update (the same product as the
     observer's), the time-varying update (covariance recursion, Joseph form), and the
     design (Van Loan, Riccati equation) a live change costs."""
     from heli_estimator.kalman import design_kalman

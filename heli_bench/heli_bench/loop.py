@@ -1,4 +1,4 @@
-"""Closed-loop benchmark of the real node graph (issue 9): the Part IV graph
+"""Closed-loop benchmark of the real node graph: the Part IV graph
 (simulator, estimator, controller on estimates, recorder) as separate processes in
 realtime at 250, 500 and 1000 Hz, the same graph in lockstep, and the same realtime
 loop with every node in one process on one executor (`composed`).

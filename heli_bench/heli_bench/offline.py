@@ -1,4 +1,4 @@
-"""The offline engine beside the node graph (issue 15), in the same run: one full run of
+"""The offline engine beside the node graph, in the same run: one full run of
 part4_observer (25 s simulated) in `heli sim`'s engine on one core, against the same
 scenario's lockstep graph in 4 processes and composed in one (heli_bench.loop), as
 realtime factors and their ratios; a sweep of 1,000 designs of part3_lqr_integral

@@ -1,4 +1,4 @@
-"""Discrete Kalman filter for Part IV (beyond the lab, issue 8): the gain of the same
+"""Discrete Kalman filter for Part IV (beyond the lab): the gain of the same
 predict/correct estimator as heli_estimator.observer, chosen from noise covariances
 instead of placed poles. Plain numpy/scipy, no ROS.
 
