@@ -26,7 +26,6 @@ setup(
             "estimate-noise = heli_analysis.verbs:estimate_noise",
             "export = heli_analysis.verbs:export",
             "identify = heli_analysis.verbs:identify",
-            "report = heli_analysis.verbs:report",
         ],
     },
 )

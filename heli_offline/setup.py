@@ -25,6 +25,7 @@ setup(
             "sim = heli_offline.verbs:sim",
             "sweep = heli_offline.verbs:sweep",
             "analyze = heli_offline.verbs:analyze",
+            "report = heli_offline.verbs:report",
         ],
     },
 )

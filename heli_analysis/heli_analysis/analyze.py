@@ -5,12 +5,14 @@ carries (no ROS needed).
 Figures (PNG in DIR), each drawn when the bag has its topics:
 - references.png: each reference in use with the response it asks for;
 - compare.png (with --compare): both runs' responses on shared axes;
-- estimates.png: estimate vs truth vs measurement, per state;
+- estimates.png: estimate vs measurement per state, and the truth where the bag has it
+  (a rig's run has none: its estimate against its measurement, the lab's observer figure);
 - voltages.png: motor voltages applied (after saturation) and commanded, limits marked;
 - poles.png: closed-loop poles of the controller and observer poles, from the status;
 - compare_sim.png (with --compare-sim): the run's scenario flown offline from its
-  initial state, on the rig file or --rig-file (an identified overlay), beside the
-  run's measurement per state, with the RMS difference (heli_analysis.compare_sim).
+  recorded initial state through its recorded references, on the rig file or --rig
+  (an identified overlay), beside the run's measurement per state, with the RMS
+  difference (heli_analysis.compare_sim).
 Metrics (printed, and metrics.json): per reference step rise time, overshoot,
 settling time (2 %), steady-state error (heli_analysis.metrics), measured on the true
 state where the bag has it (a simulator's run), else on the estimate, else on the
@@ -55,6 +57,10 @@ ZERO_BELOW = 5e-7
 def _stamp(msg) -> float:
     return msg.header.stamp.sec + msg.header.stamp.nanosec * 1e-9
 
+
+def _stamp_ns(msg) -> int:
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
 @dataclass
 class Run:
     """One bag's signals as arrays, by topic; sample-aligned by seq where it has one."""
@@ -64,12 +70,16 @@ class Run:
     topics: set[str]
     notes: list[str]
     t: np.ndarray | None = None                     # measurement sample times
+    first_ns: int | None = None                     # t[0] exactly, ns
     measured: dict[str, np.ndarray] = field(default_factory=dict)
     truth: dict[str, np.ndarray] = field(default_factory=dict)        # at t (by seq)
     estimate: dict[str, np.ndarray] = field(default_factory=dict)     # at t (by seq)
     applied: tuple[np.ndarray, np.ndarray] | None = None              # v_f, v_b at t
     commanded: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # t, v_s, v_d
     reference: dict[str, np.ndarray] = field(default_factory=dict)    # held, at t
+    #: The references as received: (received ns, stamp ns, (pitch, elevation_rate,
+    #: travel_rate, elevation)), on the bag's clock.
+    received_references: list = field(default_factory=list)
     controller: list = field(default_factory=list)
     estimator: list = field(default_factory=list)
     #: {topic: the QoS profiles its publishers offered}, as the bag records them.
@@ -95,6 +105,7 @@ def load_run(path, label: str | None = None) -> Run:
         seqs = np.array(sorted(meas))
         rows = [meas[s] for s in seqs]
         run.t = np.array([_stamp(m) for m in rows])
+        run.first_ns = _stamp_ns(rows[0])
         run.measured = {name: np.array([getattr(m, name) for m in rows]) for name in STATE_NAMES}
         run.applied = (np.array([m.v_f for m in rows]), np.array([m.v_b for m in rows]))
         for topic, target in ((STATE_TRUE, run.truth), (STATE_ESTIMATE, run.estimate)):
@@ -118,11 +129,21 @@ def load_run(path, label: str | None = None) -> Run:
         for name in REFERENCES:
             run.reference[name] = metrics.hold_reference(
                 stamps, [getattr(m, name) for m in refs], run.t)
+        run.received_references = [
+            (int(r), _stamp_ns(m), (m.pitch, m.elevation_rate, m.travel_rate, m.elevation))
+            for r, m in zip(series[REFERENCE].times, refs)]
     run.controller = series[CONTROLLER_STATUS].messages if CONTROLLER_STATUS in present else []
     run.estimator = series[ESTIMATOR_STATUS].messages if ESTIMATOR_STATUS in present else []
     if run.controller and getattr(run.controller[-1], "mode", ""):
         run.label = f"{run.label} ({run.controller[-1].mode})"
     return run
+
+def is_rig_run(run: Run) -> bool:
+    """Whether the run's plant was the rig (the hardware bridge, on the Q8-USB or the
+    emulated board): it has measurements and no true state, which a simulator publishes
+    with every sample and a rig cannot."""
+    return MEASUREMENT in run.topics and STATE_TRUE not in run.topics
+
 
 def response_source(run: Run) -> str:
     """What the references are compared with: the true state if the bag has it at every
@@ -249,19 +270,22 @@ def fig_compare(a: Run, b: Run, out: Path, plt) -> Path:
     return _save(fig, out / "compare.png", plt)
 
 def fig_estimates(run: Run, out: Path, plt) -> Path:
-    _need(run, STATE_ESTIMATE, STATE_TRUE, MEASUREMENT)
+    _need(run, STATE_ESTIMATE, MEASUREMENT)
     fig, axes = plt.subplots(3, 2, figsize=(11, 8), sharex=True)
+    truth = bool(run.truth)
     for ax, name in zip(axes.T.ravel(), STATE_NAMES):
         ax.plot(run.t, run.measured[name], lw=0.8, alpha=0.7,
                 label="measured" if name in ANGLE_NAMES else "filtered derivative")
-        ax.plot(run.t, run.truth[name], "k", lw=1.0, label="truth")
+        if truth:
+            ax.plot(run.t, run.truth[name], "k", lw=1.0, label="truth")
         ax.plot(run.t, run.estimate[name], "--", lw=1.2, label="estimate")
         ax.set_ylabel(name)
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
     for ax in axes[-1]:
         ax.set_xlabel("t [s]")
-    fig.suptitle(f"Estimate vs truth vs measurement: {run.label}")
+    fig.suptitle(("Estimate vs truth vs measurement: " if truth
+                  else "Estimate vs measurement (no true state on a rig): ") + run.label)
     return _save(fig, out / "estimates.png", plt)
 
 def v_max() -> float:
@@ -329,16 +353,20 @@ def _save(fig, path: Path, plt) -> Path:
 
 FIGURES = (
     ("references.png", "each reference with its response", fig_references),
-    ("estimates.png", "estimate vs truth vs measurement", fig_estimates),
+    ("estimates.png", "estimate vs measurement (and truth)", fig_estimates),
     ("voltages.png", "applied voltages with saturation", fig_voltages),
     ("poles.png", "pole map of controller and observer", fig_poles),
 )
 
 def analyze(bag, out_dir, compare=None, echo=print, compare_sim=None, scenario=None,
-            rig_file=None) -> dict:
+            rig_file=None, compare_sim_when: str = "asked") -> dict:
     """Figures into out_dir, metrics dict (also out_dir/metrics.json). compare_sim (a
     heli_analysis.compare_sim.Fly): fly the run's scenario (`scenario`, else the one
-    named like the run) offline beside it, on rig_file if given."""
+    named like the run) offline beside it, on rig_file if given; compare_sim_when
+    "asked": for any run, a run that cannot be flown raising CompareError; "rig": for a
+    rig's run only (is_rig_run), one that cannot be flown said among the skipped."""
+    if compare_sim_when not in ("asked", "rig"):
+        raise ValueError(f"compare_sim_when={compare_sim_when!r} must be 'asked' or 'rig'")
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     plt = _plt()
@@ -353,15 +381,24 @@ def analyze(bag, out_dir, compare=None, echo=print, compare_sim=None, scenario=N
     if other is not None:
         jobs.insert(1, ("compare.png", "two runs on shared axes",
                         lambda: fig_compare(run, other, out, plt)))
-    if compare_sim:
+    if compare_sim and (compare_sim_when == "asked" or is_rig_run(run)):
         jobs.insert(1, ("compare_sim.png", "the run against its model",
                         lambda: _compare_sim(run, report, out, plt, scenario, rig_file,
                                              compare_sim)))
+    from heli_analysis.compare_sim import CompareError
+
     for name, what, job in jobs:
         try:
             path = job()
         except Missing as m:
             msg = f"no {name} ({what}): the bag lacks {', '.join(m.topics)}"
+            report["skipped"].append(msg)
+            echo(msg)
+            continue
+        except CompareError as err:
+            if compare_sim_when == "asked":
+                raise
+            msg = f"no {name} ({what}): {err}"
             report["skipped"].append(msg)
             echo(msg)
             continue
@@ -379,9 +416,22 @@ def _compare_sim(run: Run, report: dict, out: Path, plt, scenario, rig_file, fly
     if path is None:
         raise compare_sim.CompareError(
             f"{run.path}: no scenario named like the run; name it with --scenario")
-    c = compare_sim.compare(run.t, run.measured, run.truth, path, fly, rig_file)
+    # t = 0 at the plant's first sample, where the scripted profile's t = 0 is too
+    refs = compare_sim.on_run_axis(*zip(*run.received_references), run.first_ns) \
+        if run.received_references else None
+    c = compare_sim.compare(run.t, run.measured, run.truth, path, fly, rig_file, refs)
     report["compare_sim"] = c.as_dict()
     return compare_sim.figure(c, run.label, out, plt)
+
+
+def compare_text(c: dict) -> str:
+    """One line of the run against its model (compare_sim in metrics.json)."""
+    refs = (f"its {c['recorded_references']} recorded references"
+            if c.get("recorded_references") else "the scenario's references")
+    return (f"run against model ({Path(c['scenario']).stem} offline from the run's "
+            f"{c['initial_state_from']} through {refs}, on "
+            f"{c['rig_file'] or 'the scenario rig file'}): RMS difference "
+            + ", ".join(f"{k} {number(v)}" for k, v in c["rms"].items()))
 
 
 def _json_default(v):
@@ -424,14 +474,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("bag", help="bag directory (or .mcap / .db3 file)")
     parser.add_argument("--compare", metavar="BAG", help="a second run drawn on shared axes")
     parser.add_argument("--compare-sim", action="store_true",
-                        help="fly the run's scenario offline from its initial state and "
-                        "draw model and measurement per state, with the RMS difference")
+                        help="fly the run's scenario offline from its recorded initial "
+                        "state through its recorded references and draw model and "
+                        "measurement per state, with the RMS difference")
     parser.add_argument("--scenario", metavar="NAME|FILE",
                         help="with --compare-sim: the run's scenario (default: the one "
                         "named like the run's directory)")
-    parser.add_argument("--rig-file", metavar="YAML",
-                        help="with --compare-sim: the model's rig file, e.g. heli "
-                        "identify's overlay (default: the scenario's)")
+    parser.add_argument("--rig", "--rig-file", dest="rig_file", metavar="YAML",
+                        help="with --compare-sim: the model's rig file, e.g. the rig's "
+                        "own or heli identify's overlay (default: the scenario's)")
     parser.add_argument("-o", "--output", metavar="DIR", required=True,
                         help="directory for the figures and metrics.json")
 
@@ -455,9 +506,7 @@ def run(args, fly=None) -> int:
     print(table(report))
     if "compare_sim" in report:
         c = report["compare_sim"]
-        print(f"run against model ({Path(c['scenario']).stem} offline from the run's "
-              f"{c['initial_state_from']}, on {c['rig_file'] or 'the scenario rig file'}): "
-              "RMS difference " + ", ".join(f"{k} {number(v)}" for k, v in c["rms"].items()))
+        print(compare_text(c))
     print(f"figures in {Path(args.output).resolve()}: "
           + ", ".join(Path(f).name for f in report["figures"]))
     return 0

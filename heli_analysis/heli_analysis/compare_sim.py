@@ -1,18 +1,25 @@
-"""A run against its model (`heli analyze RUN --compare-sim`): the run's scenario flown
-offline (heli_offline) from the run's recorded initial state for the run's length, its
-simulator on the rig file or an identified overlay, and per state the model's
-measurement beside the run's with the RMS of their difference.
+"""A run against its model (`heli analyze RUN --compare-sim`, and `heli report` of a rig
+run): the run's scenario flown offline (heli_offline) from the run's recorded initial
+state, through the run's recorded references, for the run's length, its simulator on
+the rig file or an identified overlay; per state the model's measurement beside the
+run's, with the RMS of their difference.
 
-The initial state is the run's true state at its first sample where the bag has one
-(a simulator's run), else its first measurement (angles and rig-filtered rates, as a
-rig's run gives them). Only the plant's rig changes: the controller, the estimator and
-the references stay the scenario's, so the model is flown by the same design the run
-was. A lockstep run of the simulator on the same rig comes back sample for sample.
+The time axis is the run's: t = 0 at the plant's first sample (its first measurement's
+stamp, where a scripted profile's t = 0 is too). The initial state is the true state at
+that sample where the bag has one (a simulator's run), else the first measurement
+(angles and rig-filtered rates, as a rig's run gives them). The references are the
+/heli/reference messages as the run received them: each is handed to the model's
+controller once the run's clock reached the time it was received (in lockstep the
+recorder stamps a reference with its own stamp), holding from its stamp on, so a
+landing, a joystick or a late reference is flown as the rig flew it. Only the plant's
+rig may change: the controller and the estimator stay the scenario's, so the model is
+flown by the design the run was. A lockstep run of the simulator on the same rig comes
+back sample for sample.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,6 +30,9 @@ from heli_plant.model import STATE_NAMES
 #: The offline flight's measurement, in its order (heli_offline.engine.Flight.measured).
 FLIGHT_ORDER = ("pitch", "elevation", "travel", "pitch_rate", "elevation_rate",
                 "travel_rate")
+#: A reference as recorded, on the run's time axis (ns from the plant's first sample):
+#: (received at, stamp, (pitch, elevation_rate, travel_rate, elevation)).
+RecordedReference = tuple[int, int, tuple[float, float, float, float]]
 
 
 class CompareError(ValueError):
@@ -37,6 +47,7 @@ class Comparison:
     scenario: str
     rig_file: str | None                # None: the scenario's own rig file
     initial_from: str                   # "true state" or "measurement"
+    references: int                     # recorded references the model was flown through
     t: np.ndarray
     measured: dict[str, np.ndarray]
     model: dict[str, np.ndarray]
@@ -44,7 +55,8 @@ class Comparison:
 
     def as_dict(self) -> dict:
         return {"scenario": self.scenario, "rig_file": self.rig_file,
-                "initial_state_from": self.initial_from, "samples": int(self.t.size),
+                "initial_state_from": self.initial_from,
+                "recorded_references": self.references, "samples": int(self.t.size),
                 "rms": dict(self.rms)}
 
 
@@ -56,19 +68,33 @@ def initial_state(measured: dict[str, np.ndarray], truth: dict[str, np.ndarray]
     return [float(measured[n][0]) for n in STATE_NAMES], "measurement"
 
 
-#: fly(scenario_path, x0, duration_s, rig_file) -> (t_s, measured in FLIGHT_ORDER):
-#: the scenario flown offline (heli_offline.replay.fly_from).
-Fly = Callable[[Path, list, float, "str | None"], "tuple[np.ndarray, np.ndarray]"]
+def on_run_axis(received_ns: Sequence[int], stamps_ns: Sequence[int],
+                values: Sequence[Sequence[float]], t0_ns: int) -> list[RecordedReference]:
+    """The recorded references on the run's time axis (t0_ns: the first sample's stamp),
+    in the order they were received."""
+    out = [(int(r) - t0_ns, int(s) - t0_ns, tuple(float(v) for v in vals))
+           for r, s, vals in zip(received_ns, stamps_ns, values)]
+    out.sort(key=lambda ref: ref[0])   # stable: same receive time, recorded order
+    return out
+
+
+#: fly(scenario_path, x0, duration_s, rig_file, references) -> (t_s, measured in
+#: FLIGHT_ORDER): the scenario flown offline (heli_offline.replay.fly_from) from x0,
+#: through the recorded references (None: the scenario's own).
+Fly = Callable[[Path, list, float, "str | None", "Sequence[RecordedReference] | None"],
+               "tuple[np.ndarray, np.ndarray]"]
 
 
 def compare(t: np.ndarray, measured: dict[str, np.ndarray], truth: dict[str, np.ndarray],
-            scenario_path: Path, fly: Fly, rig_file: str | None = None) -> Comparison:
+            scenario_path: Path, fly: Fly, rig_file: str | None = None,
+            references: Sequence[RecordedReference] | None = None) -> Comparison:
     """Fly the scenario offline from the run's initial state for its length (on
-    rig_file, if given) and set its measurement beside the run's."""
+    rig_file, if given; through `references`, the run's on its axis) and set its
+    measurement beside the run's."""
     if t is None or t.size < 2:
         raise CompareError("the run has fewer than two measurements: nothing to compare")
     x0, source = initial_state(measured, truth)
-    tm, flown = fly(scenario_path, x0, float(t[-1] - t[0]), rig_file)
+    tm, flown = fly(scenario_path, x0, float(t[-1] - t[0]), rig_file, references)
     rel = t - t[0]
     # A lockstep run's samples are the model's (by index); a realtime run's are wherever
     # its clock put them (interpolated).
@@ -77,7 +103,8 @@ def compare(t: np.ndarray, measured: dict[str, np.ndarray], truth: dict[str, np.
     model = {n: (flown[k, FLIGHT_ORDER.index(n)] if on_grid else
                  np.interp(rel, tm, flown[:, FLIGHT_ORDER.index(n)])) for n in STATE_NAMES}
     rms = {n: float(np.sqrt(np.mean((measured[n] - model[n]) ** 2))) for n in STATE_NAMES}
-    return Comparison(str(scenario_path), str(rig_file) if rig_file else None, source, rel,
+    return Comparison(str(scenario_path), str(rig_file) if rig_file else None, source,
+                      len(references) if references is not None else 0, rel,
                       {n: measured[n] for n in STATE_NAMES}, model, rms)
 
 
@@ -91,12 +118,14 @@ def figure(c: Comparison, label: str, out: Path, plt) -> Path:
         ax.grid(True, alpha=0.3)
     axes[0, 0].legend(loc="best", fontsize=8)
     for ax in axes[-1]:
-        ax.set_xlabel("t [s]")
-    rig = c.rig_file or "the scenario's rig file"
-    fig.suptitle(f"Run against model: {label}, model on {rig}")
+        ax.set_xlabel("t [s] from the plant's first sample")
+    rig = Path(c.rig_file).name if c.rig_file else "the scenario's rig file"
+    flown = (f"the run's {c.references} recorded references" if c.references
+             else "the scenario's references")
+    fig.suptitle(f"Run against model: {label}\nmodel on {rig}, from the run's "
+                 f"{c.initial_from}, through {flown}", fontsize=10)
     fig.tight_layout()
     path = out / "compare_sim.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
-

@@ -1,8 +1,15 @@
-"""`heli report RUN_DIR [--scenario NAME|FILE] [-o report.html]`: one self-contained
-HTML page of a recorded run, to hand in: the scenario and its configuration, the gains
-and poles in force, the lab's figures (heli analyze's, inlined), the step and
-estimation metrics, the rig constants (the rig file's, and those the run identifies),
-and the commands that reproduce it. Nothing on the page loads from elsewhere.
+"""`heli report RUN_DIR [--scenario NAME|FILE] [--rig FILE] [-o report.html]`: one
+self-contained HTML page of a recorded run, to hand in: the scenario and its
+configuration, the gains and poles in force, the lab's figures (heli analyze's,
+inlined), the step and estimation metrics, the rig constants (the rig file's, and those
+the run identifies), and the commands that reproduce it. Nothing on the page loads from
+elsewhere.
+
+A rig's run (heli_analysis.analyze.is_rig_run) is set against its model by default:
+the scenario flown offline from the run's recorded initial state through its recorded
+references (heli analyze --compare-sim; on --rig, e.g. an identified overlay), with
+the RMS difference per state; --compare-sim asks it of a simulator's run too,
+--no-compare-sim of none. The model is flown by heli_offline, which registers the verb.
 
 RUN_DIR is a bag directory, or a run directory holding one as `bag/` (as `heli demo`
 writes them). The scenario is `--scenario`, else the one named like the run (the
@@ -39,6 +46,9 @@ SCENARIO_SECTION = "heli_scenario"
 SIM_TIME_LIMIT_NS = 10**15
 FIGURE_CAPTIONS = {name: what for name, what, _ in analysis.FIGURES}
 FIGURE_CAPTIONS["compare.png"] = "two runs on shared axes"
+FIGURE_CAPTIONS["compare_sim.png"] = ("the run against its model: the scenario flown "
+                                      "offline from the run's initial state through its "
+                                      "recorded references")
 
 CSS = """
 body { font-family: system-ui, sans-serif; max-width: 60rem; margin: 2rem auto;
@@ -222,6 +232,17 @@ def figures_section(figures: list[Path], skipped: list[str]) -> str:
     return "\n".join(out)
 
 
+def model_section(comparison: dict | None) -> str:
+    """The RMS difference per state of the run against its model, if it was flown."""
+    if comparison is None:
+        return ""
+    rig = comparison["rig_file"] or "the scenario's rig file"
+    return (f"<p>The run against its model ({_e(analysis.compare_text(comparison))}); "
+            f"model on {_e(rig)}:</p>"
+            + _table(["state", "RMS difference, measured − model"],
+                     [[_e(k), _num(v)] for k, v in comparison["rms"].items()]))
+
+
 def metrics_section(metrics: dict) -> str:
     out = []
     rows = []
@@ -308,8 +329,12 @@ def reproduce_section(run_dir: Path, bag: Path, scenario: str | None,
 # -- the page ---------------------------------------------------------------------------
 
 def build_report(run_dir, out: Path, scenario: str | None = None, compare=None,
-                 identify: bool = True, enabled: bool | None = None) -> dict:
-    """Write the page to `out`; returns what it holds ({"figures": [...], ...})."""
+                 identify: bool = True, enabled: bool | None = None, fly=None,
+                 compare_sim: bool | None = None, rig_file: str | None = None) -> dict:
+    """Write the page to `out`; returns what it holds ({"figures": [...], ...}). fly (a
+    heli_analysis.compare_sim.Fly) flies the model: of a rig's run when compare_sim is
+    None, of any run when True, of none when False (or without fly); on rig_file if
+    given."""
     bag = find_bag(Path(run_dir))
     with Progress("heli report: reading", unit="msg", enabled=enabled) as bar:
         run = run_tables.read_run(bag, progress=bar.to)
@@ -329,7 +354,11 @@ def build_report(run_dir, out: Path, scenario: str | None = None, compare=None,
                       ("controller", "controller", "designed with"))
                   if (v := node_params(params, node).get("v_s0")) is not None]
     with tempfile.TemporaryDirectory(prefix="heli-report-") as tmp:
-        analysis_report = analysis.analyze(bag, tmp, compare=compare, echo=lambda _m: None)
+        analysis_report = analysis.analyze(
+            bag, tmp, compare=compare, echo=lambda _m: None,
+            compare_sim=fly if compare_sim is not False else None,
+            scenario=str(scenario_path) if scenario_path else None, rig_file=rig_file,
+            compare_sim_when="asked" if compare_sim else "rig")
         figures = [Path(f) for f in analysis_report["figures"]]
         figure_html = figures_section(figures, analysis_report["skipped"])
         figure_names = [f.name for f in figures]
@@ -348,6 +377,7 @@ def build_report(run_dir, out: Path, scenario: str | None = None, compare=None,
             "<h2>Gains and poles in force</h2>", gains_section(run),
             "<h2>Figures</h2>", figure_html,
             "<h2>Step and estimation metrics</h2>", metrics_section(metrics),
+            model_section(analysis_report.get("compare_sim")),
             "<h2>Rig constants</h2>", rig_section(rig, rig_source, result, refusal),
             *v_s0_notes,
             "<h2>Reproduce</h2>", reproduce_section(
@@ -361,7 +391,7 @@ def build_report(run_dir, out: Path, scenario: str | None = None, compare=None,
     return {"report": str(out), "figures": figure_names, "skipped": analysis_report["skipped"],
             "scenario": str(scenario_path) if scenario_path else None,
             "identified": sorted(result.fitted) if result else [],
-            "metrics": metrics}
+            "metrics": metrics, "compare_sim": analysis_report.get("compare_sim")}
 
 
 def _identify(run: run_tables.RunTables, rig: Rig, enabled: bool | None
@@ -394,21 +424,40 @@ def add_arguments(parser) -> None:
     parser.add_argument("--compare", metavar="BAG", help="a second run drawn on shared axes")
     parser.add_argument("--no-identify", dest="identify", action="store_false",
                         help="leave out the rig constants fitted to the run")
+    model = parser.add_mutually_exclusive_group()
+    model.add_argument("--compare-sim", dest="compare_sim", action="store_true",
+                       default=None, help="set the run against its model even if the "
+                       "simulator flew it (a rig's run is, by default)")
+    model.add_argument("--no-compare-sim", dest="compare_sim", action="store_false",
+                       help="leave out the run against its model")
+    parser.add_argument("--rig", "--rig-file", dest="rig_file", metavar="YAML",
+                        help="the model's rig file, e.g. the rig's own or heli identify's "
+                        "overlay (default: the scenario's)")
     parser.add_argument("-o", "--output", metavar="HTML",
                         help="the page (default: RUN_DIR/report.html; next to a bare bag "
                         "directory, <run>-report.html)")
 
 
-def run(args) -> int:
+def run(args, fly=None) -> int:
+    """The verb; fly (heli_analysis.compare_sim.Fly) flies the run's model."""
+    from heli_analysis.compare_sim import CompareError
+
     try:
+        if args.compare_sim and fly is None:
+            raise CompareError("--compare-sim needs the offline engine: run it as "
+                               "`heli report` (heli_offline registers the verb)")
         out = Path(args.output) if args.output else default_output(Path(args.run_dir))
-        made = build_report(args.run_dir, out, args.scenario, args.compare, args.identify)
-    except (ReportError, bagio.BagError, ParamsFileError, RigConfigError) as err:
+        made = build_report(args.run_dir, out, args.scenario, args.compare, args.identify,
+                            fly=fly, compare_sim=args.compare_sim, rig_file=args.rig_file)
+    except (ReportError, bagio.BagError, ParamsFileError, RigConfigError,
+            CompareError) as err:
         print(f"heli report: {err}", file=sys.stderr)
         return 2
     print(f"heli report: {out.resolve()}: figures {', '.join(made['figures']) or 'none'}"
           + (f"; rig constants identified: {', '.join(made['identified'])}"
              if made["identified"] else ""))
+    if made["compare_sim"]:
+        print(f"  {analysis.compare_text(made['compare_sim'])}")
     for s in made["skipped"]:
         print(f"  {s}")
     return 0

@@ -9,4 +9,3 @@ export = Verb("heli_analysis.export",
               "a bag as tables for MATLAB, Octave and notebooks (csv, mat, parquet)")
 identify = Verb("heli_analysis.identify",
                 "the rig's constants (V_s0, K1, K2, K3) fitted to a recorded run")
-report = Verb("heli_analysis.report", "one self-contained HTML page of a run")

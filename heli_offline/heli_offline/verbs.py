@@ -7,3 +7,5 @@ sim = Verb("heli_offline.sim",
 sweep = Verb("heli_offline.sweep",
              "fly many designs of a scenario offline: metrics table, CSV/Parquet, figures")
 analyze = Verb("heli_offline.analyze", "figures and step metrics of a bag")
+report = Verb("heli_offline.report", "one self-contained HTML page of a run; a rig's run "
+              "set against its model")
