@@ -14,8 +14,11 @@ and the p50/p99 differences and ratios. `run() -> dict` (flat, named numbers) jo
 What the viewers cost the loop, in the same run as the 500 Hz row without them: the
 same graph with the Foxglove bridge and one connected client subscribed to every
 channel (the protocol's reference client, test/foxglove_client, on this machine), and
-with `heli scope` open in a real X window (Xvfb). A row that cannot run here (no node,
-no Xvfb) says why instead of its figures.
+with `heli scope` open in a real X window (Xvfb) at its default CPU budget: the loop's
+deadlines beside the row without it (`..._with_scope_deadline_minus_plain_points`) and
+what the scope drew meanwhile, as it reports it (`..._scope_fps` over its last 2 s,
+`..._scope_frame_cpu_p50_ms`). A row that cannot run here (no node, no Xvfb) says why
+instead of its figures.
 
 The loop first (`heli up --rt`), in the same run: the 500 Hz graph with its loop nodes
 at SCHED_FIFO (memory locked, the recorder at nice 10) quiet, and beside two busy-loop
@@ -208,10 +211,27 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
     for name, pct in cpu.items():
         if not name.startswith("hog"):
             out[f"{tag}_cpu_{name}_pct"] = pct
+    scope = next((p for p in nodes if p.name == "scope"), None)
+    if scope is not None:
+        out.update(scope_figures(scope.output(), tag))
     refused = [ln for p in nodes for ln in p.lines if "--rt:" in ln and "refused" in ln]
     if refused:
         out[f"{tag}_rt_refused"] = refused[0]
     return out
+
+
+#: `heli scope --duration`'s closing line: its frame rate and frame CPU (FrameStats.summary).
+_SCOPE_DREW = re.compile(r"(?P<fps>[\d.]+) fps, frame [\d.]+ ms \(p95 [\d.]+; "
+                         r"CPU (?P<cpu>[\d.]+)\)")
+
+
+def scope_figures(output: str, tag: str) -> dict:
+    """The frame rate and frame CPU heli scope reported on closing, else its last words."""
+    found = _SCOPE_DREW.findall(output)
+    if not found:
+        return {f"{tag}_scope_report_missing": output[-300:]}
+    fps, cpu = found[-1]
+    return {f"{tag}_scope_fps": float(fps), f"{tag}_scope_frame_cpu_p50_ms": float(cpu)}
 
 
 def lockstep_graph(seconds: float = WINDOW_S, rt: int | None = None) -> dict:
@@ -335,7 +355,12 @@ def run() -> dict:
                                    f"ring_{rate:g}hz"))
     # the viewers' cost: beside the 500 Hz row above, in the same run
     out.update(realtime_graph(500.0, beside="foxglove"))
-    out.update(realtime_graph(500.0, beside="scope"))
+    with_scope = realtime_graph(500.0, beside="scope")
+    out.update(with_scope)
+    plain = out.get("realtime_500hz_deadline_met_pct")
+    if plain is not None and "realtime_500hz_with_scope_deadline_met_pct" in with_scope:
+        out["realtime_500hz_with_scope_deadline_minus_plain_points"] = (
+            with_scope["realtime_500hz_with_scope_deadline_met_pct"] - plain)
     if {0, 1} <= os.sched_getaffinity(0):
         out.update(realtime_graph(500.0, cpus=PINNED))
     # the loop first: quiet, and beside two CPU hogs without and with it

@@ -1,5 +1,6 @@
-"""Scope benchmark: the scope window offscreen, its 30 s window full from the first
-frame, while a realtime simulator publishes at 500 Hz answered by `echo`. Figures: the
+"""Scope benchmark: the scope window offscreen at heli scope's default CPU budget, its
+30 s window full from the first frame, while a realtime simulator publishes at 500 Hz
+answered by `echo`. Figures: the
 measurements/s the scope received (it reads best effort: a sample it is too slow for is
 not drawn), frames/s, each frame's CPU and wall time (p50, p95), and how far the
 picture's newest sample lags the wall clock (p95).
@@ -37,6 +38,7 @@ def run(seconds: float = SECONDS) -> dict:
     from heli_scope import window as sw
     from heli_scope.feed import ScopeFeed, ScopeStore
     from heli_scope.layouts import layout
+    from heli_scope.scope import DEFAULT_CPU_BUDGET
 
     sw.configure_pyqtgraph()
     app = sw.application()
@@ -47,7 +49,8 @@ def run(seconds: float = SECONDS) -> dict:
              processes.start_node("heli_plant", "sim", params={"mode": "realtime"})]
     feed = ScopeFeed(store)
     win = sw.ScopeWindow(store, feed, layout("lab"), window=WINDOW_S,
-                         v_max=load_rig().params.v_max)
+                         v_max=load_rig().params.v_max,
+                         cpu_budget=DEFAULT_CPU_BUDGET / 100.0)
     try:
         win.resize(1400, 900)
         feed.start()

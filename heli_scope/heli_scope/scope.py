@@ -23,6 +23,8 @@ from heli_common.command_line import RosArgs
 from heli_common.priority import POLICIES, run_below_the_loop
 from heli_scope.layouts import DEFAULT_LAYOUT, LAYOUTS
 
+#: % of one core the scope may use unless told (--cpu-budget).
+DEFAULT_CPU_BUDGET = 25.0
 NO_DISPLAY = ("heli scope: no display to open a window on (DISPLAY, WAYLAND_DISPLAY and "
               "QT_QPA_PLATFORM are all unset). Run it in a desktop session, forward X "
               "(ssh -X), or render a picture offscreen: heli scope --snapshot scope.png")
@@ -46,8 +48,10 @@ def add_arguments(parser) -> None:
                         help="--snapshot: wall-clock seconds to wait at most (default 15)")
     parser.add_argument("--fps", type=float, default=25.0,
                         help="frames per second to draw at most (default 25)")
-    parser.add_argument("--cpu-budget", type=float, default=25.0, metavar="PERCENT",
-                        help="CPU of one core the scope may use, 1-100 (default 25): it "
+    parser.add_argument("--cpu-budget", type=float, default=DEFAULT_CPU_BUDGET,
+                        metavar="PERCENT",
+                        help=f"CPU of one core the scope may use, 1-100 (default "
+                             f"{DEFAULT_CPU_BUDGET:g}): it "
                              "draws fewer frames rather than more, and says so")
     parser.add_argument("--priority", choices=POLICIES, default="idle",
                         help="idle (default): SCHED_IDLE, only CPU the loop leaves idle; "

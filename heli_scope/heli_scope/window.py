@@ -4,7 +4,8 @@ the left, the tuning panel of the controller and the estimator on the right.
 The ROS side (heli_scope.feed) fills ring buffers from its own thread; a Qt
 timer here copies each source's window out once per frame, decimates every visible
 curve to at most `max_points` points (min/max per bucket) and hands them to
-pyqtgraph. Pause (the button, or Space) freezes the picture while the buffers go on
+pyqtgraph. The time axis reads seconds before the newest sample (its stamp is on the
+status line): the view stays put and the curves move, so no axis is laid out anew. Pause (the button, or Space) freezes the picture while the buffers go on
 filling; dragging or wheeling in a plot pauses too, so a zoom stays put; Follow
 resumes. A click on a legend entry hides or shows that curve.
 """
@@ -23,6 +24,8 @@ from heli_scope.layouts import SOURCE_FIELDS, Layout
 from heli_scope.tuning import RemoteParameters, controller_status_text, estimator_status_text
 
 MIN_WINDOW = 10.0
+#: The voltage limits' lines span this many s either side of the origin.
+LIMIT_SPAN = 1e7
 #: How often the rates and frame times under the plots are rewritten, s.
 INFO_PERIOD = 0.5
 
@@ -43,6 +46,30 @@ class _PlotArea(pg.GraphicsLayoutWidget):
         result = super().paintEvent(ev)
         self._on_paint(time.perf_counter() - start, time.thread_time() - cpu)
         return result
+
+
+class _Curve(pg.PlotCurveItem):
+    """A curve whose bounds are worked out once, when its data are set. pyqtgraph works
+    them out again (nanmin, nanmax, the pen's width in pixels) each time the view moves,
+    which in a scrolling scope is every frame, several times per curve."""
+
+    _bounds: tuple = ((None, None), (None, None))
+
+    def setData(self, *args, **kwargs):
+        if len(args) == 2:   # (x, y), as redraw() sets them; else pyqtgraph's own forms
+            x, y = np.asarray(args[0], dtype=float), np.asarray(args[1], dtype=float)
+            finite = y[np.isfinite(y)]
+            self._bounds = ((float(x.min()), float(x.max())) if x.size else (None, None),
+                            (float(finite.min()), float(finite.max())) if finite.size
+                            else (None, None))
+            args = (x, y)
+        super().setData(*args, **kwargs)
+
+    def dataBounds(self, ax, frac=1.0, orthoRange=None):
+        return self._bounds[ax]
+
+    def pixelPadding(self):
+        return 0   # a 1-pixel pen: at most half a pixel outside the data's bounds
 
 
 class TuningPanel(QtWidgets.QWidget):
@@ -186,7 +213,9 @@ class ScopeWindow(QtWidgets.QMainWindow):
         self.process_share = 0.0   # of a core, the whole process, over the last INFO_PERIOD
         self.was_limited = False
         self._drawn: tuple | None = None   # (now, window, visible curves) last drawn
-        self.shown: tuple[float, float] | None = None  # x range of the last frame
+        #: The last frame's span, s from the origin (the curves' data are on that axis;
+        #: the plots show it as s before its right end).
+        self.shown: tuple[float, float] | None = None
         self._y_ranges: dict[int, tuple[float, float]] = {}
         self._interval = max(1, int(round(1000.0 / fps)))
         self.paused = False
@@ -228,26 +257,39 @@ class ScopeWindow(QtWidgets.QMainWindow):
             else:
                 plot.setXLink(first)
             if row == len(layout.panels) - 1:
-                plot.setLabel("bottom", "t (s, header stamps)")
-            else:  # x-linked: one row of time labels, at the bottom, is enough (and cheaper)
-                plot.getAxis("bottom").setStyle(showValues=False)
+                plot.setLabel("bottom", "s before the newest sample (its t: above)")
+            else:
+                # x-linked: one time axis, at the bottom, is enough; each one shown is
+                # laid out anew every frame as the window scrolls (~2 ms apiece)
+                plot.hideAxis("bottom")
             for sig in panel.signals:
                 # width 1: a wider pen costs ten times as much to draw (raster)
                 pen = pg.mkPen(sig.color, width=1,
                                style=QtCore.Qt.PenStyle.DashLine if sig.dashed
                                else QtCore.Qt.PenStyle.SolidLine)
-                curve = plot.plot(name=sig.label, pen=pen, antialias=False,
-                                  skipFiniteCheck=True)
+                # the curve itself, without PlotDataItem's layer over it (its setData
+                # costs twice the curve's, and it is called for every curve every frame)
+                curve = _Curve(name=sig.label, pen=pen, antialias=False,
+                                         skipFiniteCheck=True)
+                plot.addItem(curve)
                 self.curves.append((sig, curve))
                 self._plot_of[id(curve)] = row
             for kind, sign in panel.limits:
                 value = sign * (self.v_max if kind == "v_max" else float(kind))
-                curve = plot.plot(pen=pg.mkPen("#b00020", width=1,
-                                               style=QtCore.Qt.PenStyle.DotLine),
-                                  name=f"±{self.v_max:g} V limit" if sign > 0 else None)
+                curve = _Curve(pen=pg.mkPen("#b00020", width=1,
+                                                      style=QtCore.Qt.PenStyle.DotLine),
+                                         name=f"±{self.v_max:g} V limit" if sign > 0
+                                         else None)
+                plot.addItem(curve)
+                # drawn once, longer than any run: the view clips it as it scrolls
+                curve.setData([-LIMIT_SPAN, LIMIT_SPAN], [value, value])
                 self.limit_curves.append((curve, value))
                 self._plot_of[id(curve)] = row
         self.first_plot = first
+        # Every curve moves every frame: a BSP index of the scene would be rebuilt each
+        # time for nothing (Qt's advice for scenes of moving items).
+        self.plots.scene().setItemIndexMethod(
+            QtWidgets.QGraphicsScene.ItemIndexMethod.NoIndex)
         self._columns = {s: {f: i for i, f in enumerate(fields)}
                          for s, fields in SOURCE_FIELDS.items()}
 
@@ -374,11 +416,14 @@ class ScopeWindow(QtWidgets.QMainWindow):
                 td, yd = hold(td, yd, x_right)
                 td = np.maximum(td, x_left)
             curve.setData(td, yd, skipFiniteCheck=True)
+            if curve.x() != -x_right:
+                curve.setPos(-x_right, 0.0)
             self._extend(bounds, self._plot_of[id(curve)], yd)
         for curve, value in self.limit_curves:
-            curve.setData([x_left, x_right], [value, value])
             self._extend(bounds, self._plot_of[id(curve)], np.array([value]))
-        self.first_plot.setXRange(x_left, x_right, padding=0)
+        # The view stays put, the curves move under it: an x range that scrolls re-lays
+        # the time axis and every linked view out each frame (a third of a frame's CPU).
+        self.first_plot.setXRange(-self.window_s, 0.0, padding=0)
         self.shown = (x_left, x_right)
         for row, (lo, hi) in bounds.items():
             self._fit_y(row, lo, hi)
