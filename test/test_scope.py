@@ -94,6 +94,23 @@ def test_decimation_bounds_the_points_and_keeps_every_peak():
     assert np.array_equal(small_y, y[:500])
 
 
+def test_a_sources_columns_decimated_at_once_keep_each_columns_own_peaks():
+    from heli_scope.data import decimate_columns
+
+    rng = np.random.default_rng(4)
+    t = np.arange(14999) * 0.002                   # a partial last bucket
+    Y = 0.01 * rng.standard_normal((t.size, 3))
+    Y[100, 0], Y[9000, 1], Y[14998, 2] = 3.0, -2.0, 7.0
+    together = decimate_columns(t, Y, 600)
+    for j, (td, yd) in enumerate(together):
+        alone_t, alone_y = decimate(t, Y[:, j].copy(), 600)
+        assert np.array_equal(td, alone_t) and np.array_equal(yd, alone_y)
+        assert td.size <= 600 and np.all(np.diff(td) >= 0)
+        assert td[0] == t[0] and td[-1] == t[-1]
+    assert together[0][1].max() == 3.0 and together[1][1].min() == -2.0
+    assert together[2][1][-1] == 7.0
+
+
 def test_a_reference_is_drawn_held_from_its_stamp_until_the_next():
     x, y = hold(np.array([0.0, 7.0, 9.0]), np.array([0.0, 0.5, 0.0]), 12.0)
     assert list(zip(x, y)) == [(0.0, 0.0), (7.0, 0.0), (7.0, 0.5), (9.0, 0.5),
@@ -285,8 +302,8 @@ def test_the_scope_draws_a_lockstep_run_against_the_sim_clock(scope, processes, 
     assert now >= 2000 * 0.002 - 1e-6 and now < 60.0  # sim time, not the wall clock
     drawn = {}
     for sig, curve in win.curves:
-        x, y = curve.getData()
-        drawn[sig.key] = (x, y)
+        x, y = curve.getData()      # drawn as s before the newest sample shown
+        drawn[sig.key] = (x + win.shown[1], y)
     for key in ("measurement.pitch", "state_true.pitch", "reference.elevation_rate",
                 "measurement.elevation_rate", "measurement.travel_rate", "measurement.v_f",
                 "measurement.v_b", "voltages.v_f_cmd"):

@@ -108,20 +108,33 @@ def decimate(t: np.ndarray, y: np.ndarray, max_points: int) -> tuple[np.ndarray,
     """At most max_points of (t, y), keeping each bucket's minimum and maximum in time
     order, so a spike or the envelope of noise survives as a line would show it; the
     first and last samples stay, so the curve spans the same time."""
-    n = t.size
+    return decimate_columns(t, y[:, None], max_points)[0]
+
+
+def decimate_columns(t: np.ndarray, Y: np.ndarray, max_points: int
+                     ) -> list[tuple[np.ndarray, np.ndarray]]:
+    """decimate(t, Y[:, j], max_points) for every column j of Y, the buckets' minima and
+    maxima found for all columns at once (one pass over a source's window per frame)."""
+    n, m = t.size, Y.shape[1]
     if n <= max_points:
-        return t, y
+        return [(t, Y[:, j]) for j in range(m)]
     buckets = max(1, (max_points - 3) // 2)   # room for the first and a partial last bucket
     size = -(-n // buckets)          # ceil: every bucket but the last is full
     full = n // size
-    yb = y[:full * size].reshape(full, size)
-    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
-    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
-    idx = (np.stack((first, second), axis=1) + (np.arange(full) * size)[:, None]).ravel()
-    head = [0] if idx[0] != 0 else []
-    tail = [full * size, n - 1] if full * size < n else ([n - 1] if idx[-1] != n - 1 else [])
-    idx = np.concatenate((head, idx, tail)).astype(np.intp)
-    return t[idx], y[idx]
+    yb = Y[:full * size].reshape(full, size, m)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)                  # (full, m)
+    base = (np.arange(full) * size)[:, None]
+    pairs = np.stack((np.minimum(lo, hi) + base, np.maximum(lo, hi) + base), axis=1)
+    pairs = pairs.reshape(2 * full, m)                             # each bucket in time order
+    out = []
+    for j in range(m):
+        idx = pairs[:, j]
+        head = [0] if idx[0] != 0 else []
+        tail = [full * size, n - 1] if full * size < n else ([n - 1] if idx[-1] != n - 1
+                                                             else [])
+        idx = np.concatenate((head, idx, tail)).astype(np.intp)
+        out.append((t[idx], Y[idx, j]))
+    return out
 
 
 def hold(t: np.ndarray, y: np.ndarray, t_end: float) -> tuple[np.ndarray, np.ndarray]:

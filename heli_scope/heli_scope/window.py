@@ -5,9 +5,9 @@ The ROS side (heli_scope.feed) fills ring buffers from its own thread; a Qt
 timer here copies each source's window out once per frame, decimates every visible
 curve to at most `max_points` points (min/max per bucket) and hands them to
 pyqtgraph. The time axis reads seconds before the newest sample (its stamp is on the
-status line): the view stays put and the curves move, so no axis is laid out anew. Pause (the button, or Space) freezes the picture while the buffers go on
-filling; dragging or wheeling in a plot pauses too, so a zoom stays put; Follow
-resumes. A click on a legend entry hides or shows that curve.
+status line): the view stays put and the curves move, so no axis is laid out anew.
+Pause (the button, or Space) freezes the picture while the buffers go on filling;
+dragging or wheeling in a plot pauses too, so a zoom stays put; Follow resumes. A click on a legend entry hides or shows that curve.
 """
 
 from __future__ import annotations
@@ -18,7 +18,7 @@ import numpy as np
 import pyqtgraph as pg
 from PySide6 import QtCore, QtGui, QtWidgets
 
-from heli_scope.data import FrameBudget, FrameStats, decimate, hold
+from heli_scope.data import FrameBudget, FrameStats, decimate_columns, hold
 from heli_scope.feed import MAX_WINDOW, ScopeFeed, ScopeStore
 from heli_scope.layouts import SOURCE_FIELDS, Layout
 from heli_scope.tuning import RemoteParameters, controller_status_text, estimator_status_text
@@ -213,8 +213,8 @@ class ScopeWindow(QtWidgets.QMainWindow):
         self.process_share = 0.0   # of a core, the whole process, over the last INFO_PERIOD
         self.was_limited = False
         self._drawn: tuple | None = None   # (now, window, visible curves) last drawn
-        #: The last frame's span, s from the origin (the curves' data are on that axis;
-        #: the plots show it as s before its right end).
+        #: The last frame's span, s from the origin; the curves are drawn as s before
+        #: its right end.
         self.shown: tuple[float, float] | None = None
         self._y_ranges: dict[int, tuple[float, float]] = {}
         self._interval = max(1, int(round(1000.0 / fps)))
@@ -396,29 +396,30 @@ class ScopeWindow(QtWidgets.QMainWindow):
         x_right, x_left = now - origin, t_from - origin
         width = max(200, int(self.first_plot.getViewBox().width()))
         points = max(50, min(self.max_points, 2 * width))  # a min and a max per pixel
-        windows: dict[str, tuple[np.ndarray, np.ndarray]] = {}
         bounds: dict[int, list[float]] = {}
+        by_source: dict[str, list] = {}
         for sig, curve in self.curves:
-            if not curve.isVisible():
+            if curve.isVisible():
+                by_source.setdefault(sig.source, []).append((sig, curve))
+        for source, drawn in by_source.items():
+            held = drawn[0][0].held
+            t, y = self.store.buffers[source].window(t_from, keep_before=held)
+            # One instant for all: samples that came in after `now` was read, and
+            # references (sent up to a second ahead of the plant), wait for later.
+            end = int(np.searchsorted(t, now, side="right"))
+            if end == 0:
+                for _, curve in drawn:
+                    curve.setData([], [])
                 continue
-            if sig.source not in windows:
-                t, y = self.store.buffers[sig.source].window(t_from, keep_before=sig.held)
-                # One instant for all: samples that came in after `now` was read, and
-                # references (sent up to a second ahead of the plant), wait for later.
-                end = int(np.searchsorted(t, now, side="right"))
-                windows[sig.source] = (t[:end] - origin, y[:end])
-            t, y = windows[sig.source]
-            if t.size == 0:
-                curve.setData([], [])
-                continue
-            td, yd = decimate(t, y[:, self._columns[sig.source][sig.field]], points)
-            if sig.held:
-                td, yd = hold(td, yd, x_right)
-                td = np.maximum(td, x_left)
-            curve.setData(td, yd, skipFiniteCheck=True)
-            if curve.x() != -x_right:
-                curve.setPos(-x_right, 0.0)
-            self._extend(bounds, self._plot_of[id(curve)], yd)
+            columns = [self._columns[source][sig.field] for sig, _ in drawn]
+            decimated = decimate_columns(t[:end] - origin, y[:end, columns], points)
+            for (sig, curve), (td, yd) in zip(drawn, decimated):
+                if held:
+                    td, yd = hold(td, yd, x_right)
+                    td = np.maximum(td, x_left)
+                # drawn as s before the newest sample: the view never moves
+                curve.setData(td - x_right, yd, skipFiniteCheck=True)
+                self._extend(bounds, self._plot_of[id(curve)], yd)
         for curve, value in self.limit_curves:
             self._extend(bounds, self._plot_of[id(curve)], np.array([value]))
         # The view stays put, the curves move under it: an x range that scrolls re-lays
