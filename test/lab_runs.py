@@ -132,6 +132,7 @@ def write_bag(path: Path, flight: Flight, *, truth: bool = True, estimator: bool
             x = list(s.state)
             x[0] += 0.001
             put("/heli/state_estimate", t, State(hdr(t), s.seq, *x, RUN))
-        put("/heli/voltages", t, T["heli_msgs/msg/Voltages"](hdr(t), s.seq, v_s, v_d, RUN))
+        put("/heli/voltages", t, T["heli_msgs/msg/Voltages"](hdr(t), s.seq, v_s, v_d, RUN,
+                                                                 "/controller"))
     w.close()
     return path

@@ -129,7 +129,8 @@ def write_bag(path: Path, *, observer=True, truth=True, tau=0.25, gain=1.0,
         if observer:
             put("/heli/state_estimate", tk,
                 State(hdr(tk), k, 0.01, 0.0, 0.0, edot[k], 0.0, 0.0, RUN))
-        put("/heli/voltages", tk, T["heli_msgs/msg/Voltages"](hdr(tk), k, 6.6, 0.0, RUN))
+        put("/heli/voltages", tk, T["heli_msgs/msg/Voltages"](hdr(tk), k, 6.6, 0.0, RUN,
+                                                               "/controller"))
     w.close()
 
 
