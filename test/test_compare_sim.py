@@ -16,9 +16,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from heli_offline.replay import RecordedStream, fly_from, model_scenario
 
 from heli_analysis import analyze, compare_sim
-from heli_offline.replay import RecordedStream, fly_from, model_scenario
 from heli_common.scenario import load_scenario
 from heli_plant.model import default_rig_file, load_rig
 

@@ -7,7 +7,8 @@ curve to at most `max_points` points (min/max per bucket) and hands them to
 pyqtgraph. The time axis reads seconds before the newest sample (its stamp is on the
 status line): the view stays put and the curves move, so no axis is laid out anew.
 Pause (the button, or Space) freezes the picture while the buffers go on filling;
-dragging or wheeling in a plot pauses too, so a zoom stays put; Follow resumes. A click on a legend entry hides or shows that curve.
+dragging or wheeling in a plot pauses too, so a zoom stays put; Follow resumes. A
+click on a legend entry hides or shows that curve.
 """
 
 from __future__ import annotations
@@ -413,7 +414,7 @@ class ScopeWindow(QtWidgets.QMainWindow):
                 continue
             columns = [self._columns[source][sig.field] for sig, _ in drawn]
             decimated = decimate_columns(t[:end] - origin, y[:end, columns], points)
-            for (sig, curve), (td, yd) in zip(drawn, decimated):
+            for (_sig, curve), (td, yd) in zip(drawn, decimated):
                 if held:
                     td, yd = hold(td, yd, x_right)
                     td = np.maximum(td, x_left)
