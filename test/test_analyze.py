@@ -231,3 +231,18 @@ def test_the_demo_says_only_what_it_drew_and_each_figure_it_announces_exists(tmp
         assert report["figures"] and all(Path(f).is_file() for f in report["figures"])
     assert "estimates.png" in {Path(f).name for f in observed["figures"]}
     assert "estimates.png" not in {Path(f).name for f in plain["figures"]}
+
+
+def test_without_o_the_figures_go_to_analysis_of_the_runs_name(tmp_path, monkeypatch, capsys):
+    from heli_analysis.analyze import default_output
+    from heli_bringup.cli import main
+
+    run = tmp_path / "runs" / "p3i"
+    write_bag(run / "bag")
+    monkeypatch.chdir(tmp_path)
+    assert main(["analyze", str(run / "bag")]) == 0
+    assert f"figures in {tmp_path / 'analysis-p3i'}" in capsys.readouterr().out
+    assert (tmp_path / "analysis-p3i" / "metrics.json").is_file()
+    mcap = next((run / "bag").glob("*.mcap"))
+    assert default_output(mcap) == default_output(run) == "analysis-p3i"
+    assert default_output(tmp_path / "elsewhere") == "analysis-elsewhere"

@@ -385,3 +385,34 @@ def test_every_safety_promise_names_tests_that_exist():
     table = text.split("## Promises and the tests that keep them", 1)[1]
     assert TEST_REFERENCE.search(table), "the promises table names no test"
     assert missing_tests(table, ROOT / "test") == []
+
+
+# -- the commands the documents show -------------------------------------------------
+
+def test_a_command_heli_would_refuse_is_found():
+    from docs_commands import heli_commands, refused
+
+    text = ("```bash\nheli analyze --compare-sim      # no bag\nheli sim part2_pd \\\n"
+            "    --duration 5 > out.txt\n$ heli nosuchverb x &\n```\n\n"
+            "heli up ignored outside a block\n```\nheli check: FAIL (output)\n```\n")
+    commands = heli_commands(text)
+    assert commands == ["heli analyze --compare-sim", "heli sim part2_pd --duration 5",
+                        "heli nosuchverb x"]
+    assert [c for c, _ in refused(commands)] == ["heli analyze --compare-sim",
+                                                 "heli nosuchverb x"]
+
+
+def test_every_heli_command_the_documents_show_parses_as_typed():
+    """Each `heli ...` line of a shell block in README.md, the package and example
+    READMEs and docs/*.md is one heli's own parser takes (a verb that exists, its
+    required arguments given, no option it lacks)."""
+    from docs_commands import heli_commands, refused
+
+    files = documentation(ROOT) + sorted((ROOT / "examples").glob("*/README.md"))
+    bad, seen = [], 0
+    for f in files:
+        commands = heli_commands(f.read_text())
+        seen += len(commands)
+        bad += [f"{f.relative_to(ROOT)}: {c}: {why}" for c, why in refused(commands)]
+    assert seen > 50
+    assert not bad, "\n".join(bad)

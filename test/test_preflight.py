@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 import os
-import shlex
 import subprocess
 from pathlib import Path
 from types import SimpleNamespace
@@ -250,37 +249,10 @@ def test_an_identified_overlay_over_a_rig_file_flies_with_its_wiring(tmp_path):
 
 # -- docs/real-rig.md: every heli command in it can be typed ----------------------------------
 
-def heli_commands(text: str) -> list[str]:
-    """The `heli ...` lines of the shell blocks (```bash, or no language) of a Markdown
-    text."""
-    out, inside = [], False
-    for line in text.splitlines():
-        stripped = line.strip()
-        if stripped.startswith("```"):
-            inside = stripped in ("```bash", "```") if not inside else False
-            continue
-        if inside and stripped.startswith("heli "):
-            out.append(stripped)
-    return out
-
-
 def test_every_heli_command_of_the_rig_checklist_parses_as_typed():
-    from heli_bringup.cli import build_parser, find_verbs
+    from docs_commands import heli_commands, refused
 
     commands = heli_commands((CONFIG.parent / "docs" / "real-rig.md").read_text())
-    verbs = find_verbs()
     assert any(c.startswith("heli rig check") for c in commands), commands
     assert any("--board q8_usb:0" in c for c in commands), commands
-    refused = []
-    for command in commands:
-        argv = shlex.split(command)[1:]
-        if argv[0] in verbs and verbs[argv[0]].passthrough:
-            continue
-        try:
-            build_parser(verbs, argv[0]).parse_args(argv)
-        except SystemExit:
-            refused.append(command)
-    assert not refused, refused
-    bad = heli_commands("```bash\nheli rig chek --rig x.yaml\n```\n")
-    with pytest.raises(SystemExit):
-        build_parser(verbs, "rig").parse_args(shlex.split(bad[0])[1:])
+    assert refused(commands) == []

@@ -483,8 +483,22 @@ def add_arguments(parser) -> None:
     parser.add_argument("--rig", "--rig-file", dest="rig_file", metavar="YAML",
                         help="with --compare-sim: the model's rig file, e.g. the rig's "
                         "own or heli identify's overlay (default: the scenario's)")
-    parser.add_argument("-o", "--output", metavar="DIR", required=True,
-                        help="directory for the figures and metrics.json")
+    parser.add_argument("-o", "--output", metavar="DIR",
+                        help="directory for the figures and metrics.json (default: "
+                        "analysis-NAME here, NAME the run's: its bag directory's, or the "
+                        "directory above a bag named bag)")
+
+
+def default_output(bag) -> str:
+    """analysis-NAME: NAME the run's (a bag directory's name, or for a bag named bag its
+    directory's; a storage file's stem, or its bag's NAME)."""
+    path = Path(bag).resolve()
+    if path.is_file() and path.parent.name != "bag":
+        return f"analysis-{path.stem}"
+    if path.is_file():
+        path = path.parent
+    return f"analysis-{path.parent.name if path.name == 'bag' else path.name}"
+
 
 def run(args, fly=None) -> int:
     """The verb; fly (heli_analysis.compare_sim.Fly) flies --compare-sim's model."""
@@ -492,6 +506,8 @@ def run(args, fly=None) -> int:
     from heli_analysis.report import ReportError
     from heli_plant.model import RigConfigError
 
+    if args.output is None:
+        args.output = default_output(args.bag)
     try:
         if args.compare_sim and fly is None:
             raise CompareError("--compare-sim needs the offline engine: run it as "

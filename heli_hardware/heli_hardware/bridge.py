@@ -306,7 +306,7 @@ class Bridge(Node):
                 thread.join(timeout=1.0)
         problems = self.board.shutdown()
         if hasattr(self, "loop_delay"):
-            self.loop_delay.publish()
+            self.loop_delay.publish_last()
         if problems:
             raise RuntimeError("board shutdown: " + "; ".join(problems))
         held = (" (held there by the board's expired watchdog)"

@@ -30,6 +30,14 @@ class LoopDelayPublisher:
         self._timer = node.create_timer(PERIOD, self.publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    def publish_last(self) -> None:
+        """The figures once more at shutdown; a context already shut down (the node's
+        publisher gone) is said, not raised: the plant is already at 0 V."""
+        try:
+            self.publish()
+        except Exception as err:  # rclpy's InvalidHandle, RCLError: what a closed context raises
+            self._node.get_logger().warn(f"loop delay not published at shutdown: {err}")
+
     def publish(self) -> None:
         m = self._msg
         for name, value in self._latency.figures(self._last_seq()).items():

@@ -118,7 +118,7 @@ class Simulator(Node):
         for line in self.loop.report(time.monotonic() - self._started_at, self.resent):
             self.get_logger().info(line)
         if self.mode == "realtime":
-            self.loop_delay.publish()
+            self.loop_delay.publish_last()
 
     # -- parameters -------------------------------------------------------------------
 
