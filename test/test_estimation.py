@@ -1,4 +1,5 @@
-"""Part IV in lockstep on the nonlinear simulator, with the configs' encoder-sized
+"""Part IV in lockstep on the nonlinear simulator, flown by the offline engine (the
+lockstep graph's nodes as plain objects), with the configs' encoder-sized
 measurement noise: the observer's estimate converges to /heli/state_true from a
 wrong initial estimate, and dropping the pitch encoder (y = [e, travel]) amplifies
 the noise on the pitch estimate as the lab says, by the amount the observer's own
@@ -8,19 +9,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
-import pytest
-import rclpy
-from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
-from heli_common.runtime import PrivateContext
-from heli_estimator.estimator_node import Estimator
-from heli_msgs.msg import Measurement, State, Voltages
-from heli_plant.simulator import Simulator
+from heli_common.scenario import NodeSpec, Scenario, load_scenario, node_params
+from heli_control.interface import LawReport
+from heli_joystick.profile import parse_profile
+from heli_offline import engine, graph
 
-from graph import Collector, spin_until
 from observer_lab import (
     PART4_Q,
     RIG,
@@ -40,16 +37,16 @@ X0_TRUE = [0.05, 0.0, -0.1, 0.0, 0.3, 0.0]
 CONVERGED = int(1.0 / T)
 
 
-def wobble(m: Measurement) -> tuple[float, float]:
+def wobble(t: float, x) -> tuple[float, float]:
     """A test pilot that keeps the rig moving about the equilibrium: pitch PD
-    (omega0 = 2.5 rad/s, zeta = 1) and elevation PD on the measured angles and rates,
-    following slow sines (0.1 rad at 0.3 Hz and 0.2 Hz)."""
-    t = m.seq * T
+    (omega0 = 2.5 rad/s, zeta = 1) and elevation PD on the measured angles and rates
+    x = [p, p_dot, e, e_dot, ...] at t, following slow sines (0.1 rad at 0.3 Hz and
+    0.2 Hz)."""
     p_ref = 0.1 * math.sin(2 * math.pi * 0.3 * t)
     e_ref = 0.1 * math.sin(2 * math.pi * 0.2 * t)
     K_pp, K_pd = 2.5**2 / RIG.K1, 2 * 2.5 / RIG.K1
-    v_d = K_pp * (p_ref - m.pitch) - K_pd * m.pitch_rate
-    v_s = RIG.V_s_star + 15.0 * (e_ref - m.elevation) - 12.0 * m.elevation_rate
+    v_d = K_pp * (p_ref - x[0]) - K_pd * x[1]
+    v_s = RIG.V_s_star + 15.0 * (e_ref - x[2]) - 12.0 * x[3]
     return v_s, v_d
 
 
@@ -67,36 +64,46 @@ class Run:
         return np.sqrt(np.mean(self.errors(start) ** 2, axis=0))
 
 
+class Wobble:
+    """The wobble pilot as the controller's law, answering each measurement; it clips
+    nothing: the simulator saturates each motor, as it did the pilot's own messages."""
+
+    frozen = False
+    saturated = False
+
+    def __init__(self, _gains, _design):
+        pass
+
+    def step(self, x, r, t_ns):
+        return wobble(t_ns * 1e-9, x)
+
+    def reset(self) -> None:
+        pass
+
+    def report(self) -> LawReport:
+        return LawReport("wobble")
+
+
+#: The simulator, the estimator and the pilot (the controller node, flying Wobble).
+PILOTED = [NodeSpec("heli_plant", "sim", "sim"),
+           NodeSpec("heli_estimator", "estimator", "estimator"),
+           NodeSpec("heli_control", "controller", "controller")]
+
+
 def run_lockstep(samples: int, observer_params: dict, seed: int = 4,
                  x0: list[float] = X0_TRUE) -> Run:
-    """Simulator (lockstep, noise on), observer and the wobble pilot in one process,
-    in a Context of their own, for `samples` samples."""
-    with PrivateContext() as ros:
-        context, executor = ros.context, ros.executor
-        sim = Simulator(context=context, parameter_overrides=[
-            Parameter("mode", value="lockstep"), Parameter("noise_std", value=NOISE),
-            Parameter("noise_seed", value=seed), Parameter("initial_state", value=x0)])
-        obs = Estimator(context=context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in observer_params.items()])
-        pilot = rclpy.create_node("pilot", context=context)
-        pub = pilot.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
-
-        def answer(m):
-            v_s, v_d = wobble(m)
-            out = Voltages(seq=m.seq, v_s=v_s, v_d=v_d, run_id=m.run_id)
-            out.header.stamp = m.header.stamp
-            pub.publish(out)
-
-        pilot.create_subscription(Measurement, io.MEASUREMENT, answer, io.CONTROL_QOS)
-        truth = Collector(pilot, State, io.STATE_TRUE, io.CONTROL_QOS)
-        estimate = Collector(pilot, State, io.STATE_ESTIMATE, io.CONTROL_QOS)
-        for n in (sim, obs, pilot):
-            executor.add_node(n)
-        done = spin_until(executor, lambda: len(estimate) > samples and len(truth) > samples,
-                          timeout=40)
-        assert done, f"lockstep run stalled at {len(estimate)} estimates"
-        return Run({m.seq: io.state_from_msg(m) for m in truth.messages},
-                   {m.seq: io.state_from_msg(m) for m in estimate.messages}, obs.observer)
+    """Simulator (lockstep, noise on), observer and the wobble pilot for `samples`
+    samples after sample 0, flown by the offline engine (the lockstep graph's run)."""
+    sim = {"mode": "lockstep", "noise_std": list(NOISE), "noise_seed": seed,
+           "initial_state": [float(v) for v in x0]}
+    scenario = Scenario(Path("wobble.yaml"), PILOTED, "lockstep", samples * T,
+                        params={"sim": sim, "estimator": dict(observer_params)})
+    g = graph.build(scenario, law=Wobble)
+    flight = engine.fly(g)
+    assert flight.samples == samples + 1 and not any(flight.fallback)
+    truth = {k: np.array(x) for k, x in enumerate(flight.truth)}
+    estimate = {k: np.array(x) for k, x in enumerate(flight.estimates)}
+    return Run(truth, estimate, g.estimator.guard.estimator.observer)
 
 
 ANGLES = [0, 2, 4]
@@ -166,54 +173,21 @@ def test_the_labs_two_sensor_tuning_trades_the_noise_for_lag():
 # -- Part IV closed loop: the controller on estimates ------------------------------------
 
 def run_closed_loop(config: str, seconds: float, state_source: str = "estimate"):
-    """Simulator, observer and controller configured by a Part IV params file, the
-    file's reference profile published up front (each reference stamped with the time
-    from which it holds), in lockstep for `seconds` of sim time."""
-    controller_node = pytest.importorskip("heli_control.controller_node")
-    from pathlib import Path
-
-    from heli_bringup.scenario import read_params_file
-    from heli_joystick.profile import parse_profile
-    from heli_msgs.msg import Reference
-
-    params = read_params_file(Path(__file__).resolve().parents[1] / "config" / f"{config}.yaml")
-    as_overrides = lambda d: [Parameter(k, value=v) for k, v in d.items()]  # noqa: E731
-    with PrivateContext() as ros:
-        context, executor = ros.context, ros.executor
-        obs = Estimator(context=context, parameter_overrides=as_overrides(params["estimator"]))
-        # The profile's references are published once, at its breakpoints: each holds
-        # until the next however old (reference_timeout 0; the reference node instead
-        # sends 100 a second).
-        ctl = controller_node.Controller(context=context, parameter_overrides=as_overrides(
-            dict(params["controller"], state_source=state_source, reference_timeout=0.0)))
-        tester = rclpy.create_node("tester", context=context)
-        for n in (obs, ctl, tester):
-            executor.add_node(n)
-        truth = Collector(tester, State, io.STATE_TRUE, io.CONTROL_QOS)
-        estimate = Collector(tester, State, io.STATE_ESTIMATE, io.CONTROL_QOS)
-        voltages = Collector(tester, Voltages, io.VOLTAGES, io.CONTROL_QOS)
-        ref_pub = tester.create_publisher(Reference, io.REFERENCE, io.CONTROL_QOS)
-        profile = parse_profile(params["reference"]["profile"])
-        stamps = sorted({0, *profile.breakpoints_ns()})
-        assert spin_until(executor, lambda: ref_pub.get_subscription_count() >= 1, 10)
-        for t_ns in stamps:
-            ref = Reference(**profile.sample_ns(t_ns))
-            ref.header.stamp = io.stamp_from_nanoseconds(t_ns)
-            ref_pub.publish(ref)
-        assert spin_until(executor, lambda: ctl.references.received >= len(stamps), 10)
-        # The plant last, once the loop's nodes are up and know their references.
-        sim = Simulator(context=context, parameter_overrides=as_overrides(
-            dict(params["sim"], mode="lockstep")))
-        executor.add_node(sim)
-        n = int(round(seconds / T))
-        assert spin_until(executor, lambda: len(truth) > n, timeout=50), \
-            f"closed loop stalled at sample {len(truth)}"
-        x = np.array([io.state_from_msg(m) for m in truth.messages[:n]])
-        by_seq = {m.seq: io.state_from_msg(m) for m in estimate.messages}
-        est = np.array([by_seq[k] for k in range(n)]) if state_source == "estimate" else None
-        refs = np.array([[profile.sample_ns(int(k * T * 1e9))[f] for f in ("pitch",
-                          "elevation_rate")] for k in range(n)])
-        return x, est, refs, len(voltages), obs.skipped
+    """The Part IV scenario `config` (simulator, observer, controller, its scripted
+    reference) flown by the offline engine for `seconds` of sim time, the controller
+    on `state_source`: (truth, estimates, references in force per sample, samples the
+    law answered, samples the estimator skipped)."""
+    scenario = load_scenario(config)
+    g = graph.build(scenario, seconds, {"controller": {"state_source": state_source}})
+    flight = engine.fly(g)
+    n = int(round(seconds / T))
+    x = np.asarray(flight.truth)[:n]
+    est = np.asarray(flight.estimates)[:n] if state_source == "estimate" else None
+    profile = parse_profile(node_params(scenario.params, "reference")["profile"])
+    refs = np.array([[profile.sample_ns(int(k * T * 1e9))[f] for f in ("pitch",
+                      "elevation_rate")] for k in range(n)])
+    answered = flight.fallback.count(False)
+    return x, est, refs, answered, g.estimator.guard.estimator.skipped
 
 
 def window(a: np.ndarray, t0: float, t1: float) -> np.ndarray:

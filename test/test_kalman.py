@@ -1,17 +1,14 @@
-"""Beyond the lab (issue 8): the Kalman filter estimator. Its gain is python-control's
+"""Beyond the lab: the Kalman filter estimator. Its gain is python-control's
 dlqe on the same ZOH model, the time-varying filter converges to it, bad covariances
 are refused with the parameter named (at start and live, the filter in force kept);
 on the same seeded noisy lockstep run its estimate error is at most the lab's fr = 8
 observer's in every state; and with two sensors (y = [e, travel]) it holds the
 references for 30 s where the lab's two-sensor tuning ends on the elevation stop,
-both runs recorded with `heli up --record` and drawn by `heli analyze --compare`."""
+both runs written as bags by `heli sim --record` and drawn by `heli analyze --compare`."""
 
 from __future__ import annotations
 
 import math
-import os
-import signal
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -323,38 +320,12 @@ def test_with_two_sensors_the_kalman_filter_reconstructs_the_pitch_far_better():
 
 # -- the two-sensor closed loop, recorded ------------------------------------------------
 
-def heli_up(scenario: str, bag: Path, seconds: float, timeout: float = 58.0) -> str:
-    """`heli up <scenario> --duration S --record BAG` as a user runs it; every process
-    it started is gone when it returns (its own stop, or killed with its group)."""
-    proc = subprocess.Popen(["heli", "up", scenario, "--duration", str(seconds), "--record",
-                             str(bag)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-                            text=True, start_new_session=True)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"heli up {scenario} did not end within {timeout} s:\n{out[-3000:]}")
-    finally:
-        if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGKILL)
-            proc.wait()
-    if proc.returncode != 0:
-        # A node that crashes while being stopped (seen: the simulator's rclpy executor
-        # segfaulting at shutdown, now and then under load) ends `heli up` with status
-        # 1 after the run; the bag, closed last, holds the whole run all the same (the
-        # tests check its length). Anything else is a failed run.
-        stopped_late = (f"duration {seconds:g} s reached" in out or
-                        ("stopped, but node" in out and "closed " in out))
-        assert stopped_late and bag.exists(), out[-3000:]
-        print(f"\nheli up {scenario}: a node died while stopping: "
-              + next((ln for ln in out.splitlines() if "died" in ln), "")[:300])
-    return out
-
-
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory):
-    """The two scenarios' bags, each recorded on first use (so no one test pays both)."""
+    """The two scenarios' bags for 30 s, each written on first use by `heli sim
+    --record` (the offline engine's run, the bag `heli up --record` writes of it)."""
+    from heli_bringup.cli import main
+
     root = tmp_path_factory.mktemp("two_sensors")
     made = {}
 
@@ -363,7 +334,8 @@ def bags(tmp_path_factory):
             scenario = {"kalman": "part4_two_sensors_kalman", "lab": "part4_two_sensors"}[which]
             made[which] = root / which / "bag"
             made[which].parent.mkdir()
-            heli_up(scenario, made[which], 30.0)
+            assert main(["sim", scenario, "--duration", "30", "--record",
+                         str(made[which])]) == 0
         return made[which]
     return get
 
