@@ -5,7 +5,9 @@ second node) with random arrays, NaN, Inf, wrong lengths and wrong types (hypoth
 the node never crashes, never accepts a Q/R that is not semi-definite/definite nor an
 unobservable measured set, and a refused change leaves the gains in force as they were
 (the same design objects). Malformed params and scenario files give one clear line
-naming the file, key and problem, and exit status 2."""
+naming the file, key and problem, and exit status 2: checked in this process (the
+node's class as its executable runs it, `heli` through its main) and once per kind of
+refusal as the process a user starts."""
 
 from __future__ import annotations
 
@@ -368,10 +370,11 @@ SIM_RANGES = {"lockstep_timeout": (0.01, 3600.0), "lockstep_resend": (0.001, 360
 SIM_FIXED = {"command_timeout"}
 
 
-def one_at_a_time(node, names, state, taken) -> None:
+def one_at_a_time(node, names, state, taken, close=None) -> None:
     """Any value for any of names, one parameter per call: the node keeps every
     parameter; a refusal gives a reason and leaves state() as it was; what is taken
-    is checked by taken(name, value). The node is destroyed after."""
+    is checked by taken(name, value). The node is closed (close(), if given) and
+    destroyed after."""
     @SETTINGS
     @given(st.sampled_from(names), any_value())
     def check(name, value):
@@ -388,7 +391,11 @@ def one_at_a_time(node, names, state, taken) -> None:
     try:
         check()
     finally:
-        node.destroy_node()
+        try:
+            if close is not None:
+                close()
+        finally:
+            node.destroy_node()
 
 
 def test_the_simulator_refuses_bad_timeouts_and_keeps_its_own(context):
@@ -485,6 +492,10 @@ def test_bad_values_through_the_parameter_service_are_refused_and_the_node_keeps
 
 
 # -- malformed params and scenario files ---------------------------------------------------
+#
+# A refusal at start is checked in this process (the node class made as its executable
+# makes it, the `heli` verb through heli_bringup.cli.main), and once per kind of refusal
+# as the process a user starts.
 
 def run(*argv, timeout=60):
     env = dict(os.environ, HELI_CONFIG_PATH="")
@@ -492,12 +503,18 @@ def run(*argv, timeout=60):
                           env=env)
 
 
-def one_line(proc) -> str:
+def the_line(status: int, err: str) -> str:
     """The error: exit status 2 and one line on stderr, no traceback."""
-    lines = [ln for ln in proc.stderr.splitlines() if ln.strip()]
-    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
-    assert len(lines) == 1 and "Traceback" not in proc.stderr, proc.stderr
+    lines = [ln for ln in err.splitlines() if ln.strip()]
+    assert status == 2, (status, err)
+    assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
+
+
+def one_line(proc) -> str:
+    """The error of a process: exit status 2 and one line on stderr, no traceback."""
+    assert proc.returncode == 2, (proc.returncode, proc.stdout, proc.stderr)
+    return the_line(proc.returncode, proc.stderr)
 
 
 def node(package, executable, *ros_args):
@@ -505,23 +522,93 @@ def node(package, executable, *ros_args):
     return run(str(executable_path(package, executable)), "--ros-args", *ros_args)
 
 
+#: The class each node executable runs (its main() is heli_common.runtime.main_for(cls)).
+NODE_CLASSES = {("heli_control", "controller"): ("heli_control.controller_node", "Controller"),
+                ("heli_plant", "sim"): ("heli_plant.simulator", "Simulator"),
+                ("heli_estimator", "estimator"): ("heli_estimator.estimator_node", "Estimator"),
+                ("heli_joystick", "reference"): ("heli_joystick.reference",
+                                                 "ScriptedReference")}
+
+
+@pytest.fixture
+def start(monkeypatch, capfd):
+    """start(package, executable, *ros_args) -> (exit status, stderr): the executable's
+    main() on `--ros-args ros_args`, in this process (heli_common.runtime.run_nodes, as
+    its argv[0]), its node stopped as soon as it is made: a refusal at start comes from
+    its constructor, and a node that is not refused ends with status 0."""
+    import importlib
+    import signal
+    import sys
+
+    from heli_bringup.processes import executable_path
+    from heli_common.entry import STOP_SIGNALS
+    from heli_common.runtime import run_nodes
+
+    handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
+
+    def started(package, executable, *ros_args):
+        module, name = NODE_CLASSES[(package, executable)]
+        cls = getattr(importlib.import_module(module), name)
+
+        def made(context, stop):
+            node = cls(context=context, stop=stop)
+            stop.set()
+            return node
+        argv = [str(executable_path(package, executable)), "--ros-args", *ros_args]
+        monkeypatch.setattr(sys, "argv", argv)
+        capfd.readouterr()
+        try:
+            status = run_nodes([made], argv)
+        finally:
+            for sig, handler in handlers.items():
+                signal.signal(sig, handler)
+        return status, capfd.readouterr().err
+    return started
+
+
+@pytest.fixture
+def heli(monkeypatch, capfd):
+    """heli(*argv) -> (exit status, stdout, stderr): the `heli` command in this process
+    (heli_bringup.cli.main), with no HELI_CONFIG_PATH."""
+    from heli_bringup.cli import main
+
+    monkeypatch.setenv("HELI_CONFIG_PATH", "")
+
+    def command(*argv):
+        capfd.readouterr()
+        status = main([str(a) for a in argv])
+        out, err = capfd.readouterr()
+        return status, out, err
+    return command
+
+
 MALFORMED = "controller:\n  ros__parameters:\n    mode: [lqr\n"
 SCENARIO = ("heli_scenario:\n  ros__parameters:\n    nodes: {nodes}\n    duration: {duration}\n")
 
 
-def test_a_params_file_that_is_not_yaml_is_named_with_its_line(tmp_path):
+def not_yaml_named(line: str, who: str, bad) -> None:
+    assert line.startswith(who + ":") and str(bad) in line and "not valid YAML" in line \
+        and "line 3" in line, line
+
+
+def test_a_params_file_that_is_not_yaml_is_named_with_its_line(tmp_path, start, heli):
     bad = tmp_path / "broken.yaml"
     bad.write_text(MALFORMED)
-    for proc, who in ((run("heli", "up", str(bad)), "heli up"),
-                      (run("heli", "design", str(bad)), "heli design"),
-                      (node("heli_control", "controller", "--params-file", str(bad)),
-                       "controller")):
-        line = one_line(proc)
-        assert line.startswith(who + ":") and str(bad) in line and "not valid YAML" in line \
-            and "line 3" in line, line
+    for verb in ("up", "design"):
+        status, _, err = heli(verb, bad)
+        not_yaml_named(the_line(status, err), f"heli {verb}", bad)
+    not_yaml_named(the_line(*start("heli_control", "controller", "--params-file", str(bad))),
+                   "controller", bad)
 
 
-@pytest.mark.parametrize("nodes, duration, words", [
+def test_a_node_process_given_a_params_file_that_is_not_yaml_names_its_line(tmp_path):
+    bad = tmp_path / "broken.yaml"
+    bad.write_text(MALFORMED)
+    not_yaml_named(one_line(node("heli_control", "controller", "--params-file", str(bad))),
+                   "controller", bad)
+
+
+BAD_SCENARIOS = [
     ("heli_plant/sim", "1.0", "heli_scenario.nodes must be a list"),
     ("[heli_plant/sim]", "long", "heli_scenario.duration='long' must be a number"),
     ("[heli_plant/sim]", "-1", "heli_scenario.duration=-1 must be a number > 0"),
@@ -530,9 +617,22 @@ def test_a_params_file_that_is_not_yaml_is_named_with_its_line(tmp_path):
     ("[heli_plant/sim, nosuch_pkg/sim2]", "1.0", "package 'nosuch_pkg' not found"),
     ("[heli_plant]", "1.0", "entry 'heli_plant' must be 'package/executable'"),
     ("[heli_plant/sim, heli_plant/sim]", "1.0", "has a node name twice"),
-])
-def test_heli_up_refuses_a_bad_scenario_before_starting_anything(tmp_path, nodes, duration,
-                                                                 words):
+]
+
+
+@pytest.mark.parametrize("nodes, duration, words", BAD_SCENARIOS)
+def test_heli_up_refuses_a_bad_scenario_before_starting_anything(tmp_path, heli, nodes,
+                                                                 duration, words):
+    bad = tmp_path / "scenario.yaml"
+    bad.write_text(SCENARIO.format(nodes=nodes, duration=duration))
+    status, out, err = heli("up", bad)
+    line = the_line(status, err)
+    assert line.startswith("heli up: ") and str(bad) in line and words in line, line
+    assert "[heli up]" not in out  # nothing was started
+
+
+def test_the_heli_up_process_refuses_a_bad_scenario_before_starting_anything(tmp_path):
+    nodes, duration, words = BAD_SCENARIOS[0]
     bad = tmp_path / "scenario.yaml"
     bad.write_text(SCENARIO.format(nodes=nodes, duration=duration))
     proc = run("heli", "up", str(bad))
@@ -541,21 +641,21 @@ def test_heli_up_refuses_a_bad_scenario_before_starting_anything(tmp_path, nodes
     assert "[heli up]" not in proc.stdout  # nothing was started
 
 
-def test_heli_up_refuses_a_malformed_profile_before_starting_anything(tmp_path):
+def test_heli_up_refuses_a_malformed_profile_before_starting_anything(tmp_path, heli):
     bad = tmp_path / "scenario.yaml"
     bad.write_text(SCENARIO.format(nodes="[heli_plant/sim, heli_joystick/reference]",
                                    duration="1.0")
                    + "reference:\n  ros__parameters:\n"
                      "    profile: ['pitch step 1 2 0.1', 'elevation_rate step 7.0 nine 0.5']\n")
-    proc = run("heli", "up", str(bad))
-    line = one_line(proc)
-    assert proc.returncode == 2 and line.startswith("heli up: ") and str(bad) in line, line
+    status, out, err = heli("up", bad)
+    line = the_line(status, err)
+    assert status == 2 and line.startswith("heli up: ") and str(bad) in line, line
     assert "reference.profile: profile[1] 'elevation_rate step 7.0 nine 0.5': t_end='nine'" \
         in line, line
-    assert "[heli up]" not in proc.stdout  # nothing was started
+    assert "[heli up]" not in out  # nothing was started
 
 
-@pytest.mark.parametrize("section, words", [
+WRONG_VALUES = [
     ("controller:\n  ros__parameters:\n    omega0: fast\n",
      "refused configuration: omega0='fast' must be a number"),
     ("controller:\n  ros__parameters:\n    Q: ninety\n", "Q='ninety' must be an array"),
@@ -570,36 +670,60 @@ def test_heli_up_refuses_a_malformed_profile_before_starting_anything(tmp_path):
      "profile[0] 'elevation_rate stepp 7 9 0.5': kind 'stepp' must be one of"),
     ("reference:\n  ros__parameters:\n    profile: ['elevation_rate step 9 7 0.5']\n",
      "profile[0]"),
-])
-def test_a_node_started_with_a_wrong_value_says_which_and_exits_2(tmp_path, section, words):
+]
+#: The node each params file section is for.
+SECTION_NODES = {"controller": ("heli_control", "controller"), "sim": ("heli_plant", "sim"),
+                 "estimator": ("heli_estimator", "estimator"),
+                 "reference": ("heli_joystick", "reference")}
+
+
+@pytest.mark.parametrize("section, words", WRONG_VALUES)
+def test_a_node_started_with_a_wrong_value_says_which_and_exits_2(tmp_path, start, section,
+                                                                  words):
     name = section.split(":")[0]
-    package, executable = {"controller": ("heli_control", "controller"),
-                           "sim": ("heli_plant", "sim"),
-                           "estimator": ("heli_estimator", "estimator"),
-                           "reference": ("heli_joystick", "reference")}[name]
     f = tmp_path / "params.yaml"
     f.write_text(section)
-    line = one_line(node(package, executable, "--params-file", str(f)))
+    line = the_line(*start(*SECTION_NODES[name], "--params-file", str(f)))
     assert line.startswith(f"{name}: ") and words in line, line
 
 
-@pytest.mark.parametrize("rig, words", [
+def test_a_node_process_started_with_a_wrong_value_says_which_and_exits_2(tmp_path):
+    section, words = WRONG_VALUES[0]
+    f = tmp_path / "params.yaml"
+    f.write_text(section)
+    line = one_line(node(*SECTION_NODES["controller"], "--params-file", str(f)))
+    assert line.startswith("controller: ") and words in line, line
+
+
+BAD_RIGS = [
     ("rig:\n  g: [1\n", "not valid YAML"),
     ("rig:\n  g: heavy\n", "rig value g='heavy' must be a finite number > 0"),
     ("rig:\n  m_c: -1.92\n", "rig value m_c=-1.92 must be a finite number > 0"),
     ("something_else: 1\n", "needs a mapping 'rig:'"),
-])
-def test_a_bad_rig_file_is_named_by_every_node_and_by_heli_design(tmp_path, rig, words):
+]
+
+
+@pytest.mark.parametrize("rig, words", BAD_RIGS)
+def test_a_bad_rig_file_is_named_by_every_node_and_by_heli_design(tmp_path, start, heli,
+                                                                  rig, words):
     f = tmp_path / "rig.yaml"
     f.write_text(rig)
     design = tmp_path / "design.yaml"
     design.write_text(f"controller:\n  ros__parameters:\n    rig_file: {f}\n")
-    for proc in (node("heli_plant", "sim", "-p", f"rig_file:={f}"),
-                 node("heli_control", "controller", "-p", f"rig_file:={f}"),
-                 node("heli_estimator", "estimator", "-p", f"rig_file:={f}"),
-                 run("heli", "design", str(design))):
-        line = one_line(proc)
+    status, _, err = heli("design", design)
+    refusals = [(status, err)] + [start(*kind, "-p", f"rig_file:={f}") for kind in (
+        ("heli_plant", "sim"), ("heli_control", "controller"), ("heli_estimator", "estimator"))]
+    for status, err in refusals:
+        line = the_line(status, err)
         assert str(f) in line and words in line, line
+
+
+def test_a_node_process_given_a_bad_rig_file_names_it(tmp_path):
+    rig, words = BAD_RIGS[1]
+    f = tmp_path / "rig.yaml"
+    f.write_text(rig)
+    line = one_line(node("heli_plant", "sim", "-p", f"rig_file:={f}"))
+    assert str(f) in line and words in line, line
 
 
 # -- the bridge's and the recorder's parameters ----------------------------------------
@@ -674,12 +798,9 @@ def test_the_bridge_takes_no_safety_limit_live_and_keeps_its_own(context):
     def taken(name, value):  # only the value in force, sent back unchanged
         assert value == in_force[name], f"{name}={value!r} taken live"
 
-    try:
-        one_at_a_time(bridge, ["command_timeout", "board_watchdog", "board_watchdog_off"],
-                      lambda: (bridge.guard.command_timeout, bridge.fresh.window,
-                               bridge.config.watchdog_timeout), taken)
-    finally:
-        bridge.close()
+    one_at_a_time(bridge, ["command_timeout", "board_watchdog", "board_watchdog_off"],
+                  lambda: (bridge.guard.command_timeout, bridge.fresh.window,
+                           bridge.config.watchdog_timeout), taken, close=bridge.close)
 
 
 RECORDER_START = ["storage", "topics", "checkpoint_period", "discovery_period",
