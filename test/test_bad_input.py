@@ -604,8 +604,7 @@ def test_a_params_file_that_is_not_yaml_is_named_with_its_line(tmp_path, start, 
 def test_a_node_process_given_a_params_file_that_is_not_yaml_names_its_line(tmp_path):
     bad = tmp_path / "broken.yaml"
     bad.write_text(MALFORMED)
-    not_yaml_named(one_line(node("heli_control", "controller", "--params-file", str(bad))),
-                   "controller", bad)
+    not_yaml_named(one_line(node("heli_plant", "sim", "--params-file", str(bad))), "sim", bad)
 
 
 BAD_SCENARIOS = [
@@ -688,11 +687,11 @@ def test_a_node_started_with_a_wrong_value_says_which_and_exits_2(tmp_path, star
 
 
 def test_a_node_process_started_with_a_wrong_value_says_which_and_exits_2(tmp_path):
-    section, words = WRONG_VALUES[0]
+    section, words = WRONG_VALUES[3]  # rclpy's refusal of the type, as the runtime words it
     f = tmp_path / "params.yaml"
     f.write_text(section)
-    line = one_line(node(*SECTION_NODES["controller"], "--params-file", str(f)))
-    assert line.startswith("controller: ") and words in line, line
+    line = one_line(node(*SECTION_NODES["sim"], "--params-file", str(f)))
+    assert line.startswith("sim: ") and words in line, line
 
 
 BAD_RIGS = [
