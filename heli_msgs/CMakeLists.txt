@@ -6,6 +6,9 @@ find_package(ament_cmake REQUIRED)
 find_package(rosidl_default_generators REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(builtin_interfaces REQUIRED)
+# What rosidl adds to a service's generated Event message; found here, before the
+# targets are repointed below, so that its targets are repointed too.
+find_package(service_msgs REQUIRED)
 
 # Known wart of the PyPI ROS wheels: their exported *__rosidl_generator_py targets
 # name the include directory of the interpreter the wheels were built with
@@ -28,6 +31,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/ControllerStatus.msg"
   "msg/EstimatorStatus.msg"
   "msg/LoopDelay.msg"
+  "srv/RecorderStatus.srv"
   DEPENDENCIES std_msgs builtin_interfaces
 )
 

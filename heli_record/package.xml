@@ -11,7 +11,7 @@
   <exec_depend>heli_bag</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
-  <exec_depend>std_srvs</exec_depend>
+  <exec_depend>heli_msgs</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

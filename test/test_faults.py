@@ -334,18 +334,18 @@ CHECKPOINT = 1.0  # s, the recorder's default checkpoint_period
 
 
 def recorder_service(watch):
-    """A call of the recorder's ~/matched service: {"matched": {topic: publishers},
-    "counts": {topic: messages taken}}."""
-    import json
-
-    from std_srvs.srv import Trigger
-    client = watch.node.create_client(Trigger, "/record/matched")
+    """A call of the recorder's ~/status service (heli_msgs/srv/RecorderStatus):
+    {"matched": {topic: publishers}, "counts": {topic: messages taken}}."""
+    from heli_msgs.srv import RecorderStatus
+    client = watch.node.create_client(RecorderStatus, "/record/status")
 
     def call() -> dict[str, dict[str, int]]:
         assert client.wait_for_service(timeout_sec=10.0)
-        future = client.call_async(Trigger.Request())
+        future = client.call_async(RecorderStatus.Request())
         watch.executor.spin_until_future_complete(future, timeout_sec=10.0)
-        return json.loads(future.result().message)
+        status = future.result()
+        return {"matched": dict(zip(status.topics, status.publishers)),
+                "counts": dict(zip(status.topics, status.messages))}
     return call
 
 

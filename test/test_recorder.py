@@ -250,8 +250,6 @@ def test_a_new_heli_topic_is_found_and_recorded_with_receive_times(tmp_path, con
 
 def test_the_recording_rules_hold_without_ros(tmp_path):
     """Which topics, which new ones, the take loop's stamps, the counts heli up reads."""
-    import json
-
     from heli_bag import bagio
     from heli_record.recording import RESTAMP_EVERY, Recording, TopicSelection
 
@@ -293,8 +291,7 @@ def test_the_recording_rules_hold_without_ros(tmp_path):
     clock = iter([5_000, 6_000, 6_000, 6_000])
     assert rec.write_all("/heli/stamped", lambda: next(stamped, None), lambda: next(clock),
                          horizon=2_000) == 6
-    assert json.loads(rec.report({"/heli/note": 1})) == {
-        "matched": {"/heli/note": 1}, "counts": {"/heli/note": 40, "/heli/stamped": 6}}
+    assert rec.status({"/heli/note": 1}) == [("/heli/note", 1, 40), ("/heli/stamped", 0, 6)]
     rec.close()
     assert rec.summary(0) == "46 messages (/heli/note 40, /heli/stamped 6; 0 taken at close)"
     series, _ = bagio.read_bag(tmp_path / "bag")

@@ -162,21 +162,24 @@ class _Watcher:
                    for i in self.node.get_subscriptions_info_by_topic(self.io.MEASUREMENT))
 
     def recorder_state(self) -> dict | None:
-        """The recorder's {"matched": {topic: publishers}, "counts": {topic: n}}, or
-        None while it does not answer."""
-        import json
-
-        from std_srvs.srv import Trigger
+        """The recorder's {"matched": {topic: publishers}, "counts": {topic: n}}
+        (heli_msgs/srv/RecorderStatus), or None while it does not answer."""
+        from heli_msgs.srv import RecorderStatus
 
         if self._matched_client is None:
-            self._matched_client = self.node.create_client(Trigger, f"/{RECORDER.name}/matched")
+            self._matched_client = self.node.create_client(RecorderStatus,
+                                                           f"/{RECORDER.name}/status")
         if not self._matched_client.service_is_ready():
             return None
-        future = self._matched_client.call_async(Trigger.Request())
+        future = self._matched_client.call_async(RecorderStatus.Request())
         deadline = time.monotonic() + 2.0
         while not future.done() and time.monotonic() < deadline:
             self.spin(0.02)
-        return json.loads(future.result().message) if future.done() else None
+        if not future.done():
+            return None
+        status = future.result()
+        return {"matched": dict(zip(status.topics, status.publishers)),
+                "counts": dict(zip(status.topics, status.messages))}
 
     def recorder_matched_all(self) -> tuple[bool, list[str]]:
         """Whether the recorder's readers have matched every publisher this process

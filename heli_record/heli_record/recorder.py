@@ -108,8 +108,8 @@ class Recorder(Node):
                             else io.RECORD_QOS)
         for topic, msgtype, latched in self.recording.initial_topics():
             self._subscribe(topic, msgtype, latched_qos if latched else self._record_qos)
-        from std_srvs.srv import Trigger
-        self._matched_srv = self.create_service(Trigger, "~/matched", self._on_matched)
+        from heli_msgs.srv import RecorderStatus
+        self._status_srv = self.create_service(RecorderStatus, "~/status", self._on_status)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._discover()
         self._discovery = self.create_timer(gp("discovery_period"), self._discover, clock=wall)
@@ -202,13 +202,15 @@ class Recorder(Node):
         """{topic: publishers this recorder's reader has matched}."""
         return {t: s.get_publisher_count() for t, s in self.subscriptions_by_topic.items()}
 
-    def _on_matched(self, _request, response):
+    def _on_status(self, _request, response):
         # `heli up` compares the matched publishers with those it sees before it starts
         # the simulator (then nothing published from sample 0 on is missed), and the
         # counts with the simulator's last sample before it stops it (the simulator
         # leaving takes with it what the recorder has not taken yet).
-        response.success = True
-        response.message = self.recording.report(self.matched())
+        rows = self.recording.status(self.matched())
+        response.topics = [topic for topic, _, _ in rows]
+        response.publishers = [matched for _, matched, _ in rows]
+        response.messages = [n for _, _, n in rows]
         return response
 
     # -- closing ----------------------------------------------------------------------

@@ -308,9 +308,10 @@ class Recording:
             self.counts[topic] += taken
         return taken
 
-    def report(self, matched: dict[str, int]) -> str:
-        """JSON {"matched": {topic: publishers matched}, "counts": {topic: messages}}."""
-        return json.dumps({"matched": matched, "counts": self.counts})
+    def status(self, matched: dict[str, int]) -> list[tuple[str, int, int]]:
+        """(topic, publishers its reader has matched, messages taken) per recorded
+        topic, from {topic: publishers matched}: heli_msgs/srv/RecorderStatus."""
+        return [(topic, matched.get(topic, 0), n) for topic, n in self.counts.items()]
 
     def checkpoint(self) -> None:
         if not self.closed:
