@@ -15,8 +15,8 @@ import rclpy
 import yaml
 from rclpy.parameter import Parameter
 
+from heli_bringup.plan import BRIDGE, Plan, UpError
 from heli_bringup.rig import load_rig_file
-from heli_bringup.up import BRIDGE, Bringup, UpError
 from heli_common import interfaces as io
 from heli_common.command_line import param_text
 from heli_common.parameter_values import ParamError, parse_override, parse_overrides
@@ -92,22 +92,22 @@ def _on_rig(tmp_path, plant="emulated", **kw):
     rig_file.write_text(f"base: {CONFIG / 'helicopter.yaml'}\nrig: {{v_s0: 7.2}}\n"
                         "hardware:\n  board_identifier: '2'\n  encoder_signs: [1, -1, 1]\n"
                         "  emulated: {v_s0: 7.0}\n")
-    return Bringup(load_scenario("part3_lqr_integral"), plant=plant,
-                   rig=load_rig_file(rig_file), echo=None, **kw), rig_file
+    return Plan(load_scenario("part3_lqr_integral"), plant=plant,
+                rig=load_rig_file(rig_file), **kw), rig_file
 
 
 def test_on_the_rig_the_bridge_takes_the_simulators_place_with_the_rig_files_wiring(tmp_path):
-    up, rig_file = _on_rig(tmp_path, extra_params={"bridge": {"board_watchdog": 1.0}})
-    assert [s.name for s in up.scenario.nodes] == ["bridge", "controller", "reference"]
-    assert up.scenario.nodes[0] == BRIDGE and up.mode == "realtime"
-    bridge = up.extra_params["bridge"]
+    plan, rig_file = _on_rig(tmp_path, extra_params={"bridge": {"board_watchdog": 1.0}})
+    assert [s.name for s in plan.scenario.nodes] == ["bridge", "controller", "reference"]
+    assert plan.scenario.nodes[0] == BRIDGE and plan.mode == "realtime"
+    bridge = plan.extra_params["bridge"]
     assert bridge["board_type"] == "emulated" and bridge["board_identifier"] == "2"
     assert bridge["encoder_signs"] == [1, -1, 1] and bridge["emulated.v_s0"] == 7.0
     assert bridge["board_watchdog"] == 1.0  # the run's -p over the rig file
     # every node designs on this rig's constants
     for name in ("bridge", "controller", "reference"):
-        assert up.extra_params[name]["rig_file"] == str(rig_file.resolve())
-    assert "mode" not in up._params(BRIDGE) and "stop_at" not in up._params(BRIDGE)
+        assert plan.extra_params[name]["rig_file"] == str(rig_file.resolve())
+    assert "mode" not in plan.params(BRIDGE) and "stop_at" not in plan.params(BRIDGE)
     on_q8, _ = _on_rig(tmp_path, plant="q8_usb")
     assert on_q8.extra_params["bridge"]["board_type"] == "q8_usb"
 
@@ -388,13 +388,14 @@ def test_the_first_ctrl_c_lands_the_rig_and_a_second_cuts_the_motors_at_once(
                                                 for ln in lines), timeout=30), "".join(lines)
         high = ms.last.elevation
         proc.send_signal(signal.SIGINT)
-        code, _ = _finish(proc, timeout=60)
+        # the reader thread and communicate() share the pipe: the end is in either
+        code, rest = _finish(proc, timeout=60)
     finally:
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             proc.wait()
     reader.join(timeout=5)
-    out = "".join(lines)
+    out = "".join(lines) + rest
     assert code == 0, out
     assert "landing cut short by a second signal: motors cut" in out, out
     board = json.loads(record.read_text())

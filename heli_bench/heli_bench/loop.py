@@ -103,7 +103,7 @@ def _scheduling_env(name: str, rt: int | None) -> dict | None:
     """As heli up --rt: the loop's nodes at SCHED_FIFO rt, the recorder beside them."""
     if rt is None:
         return None
-    from heli_bringup.up import BESIDE_NICE
+    from heli_bringup.plan import BESIDE_NICE
     from heli_common.priority import NICE_ENV, RT_ENV
 
     env = dict(os.environ)

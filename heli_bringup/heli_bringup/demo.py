@@ -17,8 +17,9 @@ from datetime import datetime
 from pathlib import Path
 
 from heli_analysis import analyze as analysis
+from heli_bringup.plan import UpError
 from heli_bringup.scenario import ScenarioError, load_scenario
-from heli_bringup.up import Bringup, UpError
+from heli_bringup.up import Bringup
 
 SCENARIOS = ("part3_lqr", "part3_lqr_integral", "part4_observer")
 #: (name, run, run compared with): drawn on shared axes.

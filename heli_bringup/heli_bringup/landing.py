@@ -1,6 +1,7 @@
 """Landing the rig as a lab does at the end of a run: the references ramp the elevation
 down to the lower stop (head level, no travel), then the motors go to 0 V. Plain
-Python, no ROS: `heli up` on the rig publishes what `reference()` says until `landed()`.
+Python, no ROS: `heli up` on the rig publishes what `reference()` says until `landed()`
+(fly_down, through its heli_bringup.probe.Probe).
 
 The stop is where the run took off: sample 0's elevation, the rig at rest on its lower
 stop (the encoders are zeroed there).
@@ -8,6 +9,8 @@ stop (the encoders are zeroed there).
 
 from __future__ import annotations
 
+import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 #: rad/s: the elevation rate of the descent (from level, -0.54 rad, in 3.6 s).
@@ -16,6 +19,8 @@ LAND_RATE = 0.15
 LANDED_MARGIN = 0.03
 #: s the descent may take beyond what the ramp needs, before the motors are cut anyway.
 LAND_SLACK = 5.0
+#: s between two landing references.
+PERIOD = 0.02
 
 
 @dataclass(frozen=True)
@@ -56,3 +61,24 @@ class Landing:
     def overdue(self, t: float) -> bool:
         """Whether the descent took LAND_SLACK s longer than the ramp: cut the motors."""
         return t - self.t_start > self.ramp_s + LAND_SLACK
+
+
+def fly_down(landing: Landing, probe, plant_ended: Callable[[], bool],
+             cut: Callable[[], bool]) -> str:
+    """Publish the landing's references through probe (its newest elevation, its
+    publish_reference and spin) until the rig is on the stop and the ramp is over; what
+    ended it. cut(): a second signal came; plant_ended(): the bridge is gone."""
+    while True:
+        now = time.monotonic()
+        if cut():
+            return "landing cut short by a second signal: motors cut"
+        if plant_ended():
+            return "the bridge ended during the landing"
+        if landing.landed(probe.elevation) and now - landing.t_start >= landing.ramp_s:
+            return (f"landed after {now - landing.t_start:.1f} s at elevation "
+                    f"{probe.elevation:.3f} rad: motors to 0 V")
+        if landing.overdue(now):
+            return (f"not on the stop {now - landing.t_start:.1f} s into the landing "
+                    f"(elevation {probe.elevation:.3f} rad): motors cut")
+        probe.publish_reference(landing.reference(now))
+        probe.spin(PERIOD)

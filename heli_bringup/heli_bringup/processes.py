@@ -154,6 +154,19 @@ def stop(procs: Sequence[NodeProcess], grace: float = 5.0,
     return codes
 
 
+def died_text(codes: dict[str, int], procs: Sequence[NodeProcess]) -> str:
+    """How each named process ended (exit status, or the signal that killed it), with
+    its last three lines of output."""
+    parts = []
+    for name, code in codes.items():
+        how = (f"killed by {signal.Signals(-code).name}" if code < 0
+               else f"exit status {code}")
+        proc = next((p for p in procs if p.name == name), None)
+        last = [ln for ln in (proc.lines if proc else []) if ln.strip()][-3:]
+        parts.append(f"node {name!r} died ({how})" + (": " + " | ".join(last) if last else ""))
+    return "; ".join(parts)
+
+
 def wait_any(procs: Sequence[NodeProcess], timeout: float | None = None,
              poll: float = 0.05) -> NodeProcess | None:
     """The first process to exit within timeout, else None."""
