@@ -14,7 +14,7 @@ import rclpy
 from rclpy.parameter import Parameter
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.runtime import NodeExit, StopFlag
 from heli_hardware.board import BoardConfig, HilBoard, SdkMissing
 from heli_hardware.bridge import Bridge
@@ -46,9 +46,9 @@ class Answerer:
         #: How the answer is sent: (seq, run_id) of the measurement answered -> those
         #: it carries (a late queue, another graph's controller).
         self.address = lambda seq, run_id: (seq, run_id)
-        self.pub = node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
-        self.sub = node.create_subscription(Measurement, io.MEASUREMENT, self.answer,
-                                            io.CONTROL_QOS)
+        self.pub = node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.PUBLISH_QOS)
+        self.sub = node.create_subscription(Measurement, interfaces.MEASUREMENT, self.answer,
+                                            interfaces.CONTROL_QOS)
         self.measurements = []
         self.arrivals = []
 
@@ -78,7 +78,7 @@ def assert_samples_in_order(ms, delivered=0.9):
     seqs = [m.seq for m in ms]
     assert all(b > a for a, b in zip(seqs, seqs[1:]))
     assert len(seqs) >= delivered * (seqs[-1] - seqs[0] + 1)
-    stamps = [io.stamp_to_nanoseconds(m.header.stamp) for m in ms]
+    stamps = [interfaces.stamp_to_nanoseconds(m.header.stamp) for m in ms]
     assert all(tb - ta == 2_000_000 * (sb - sa)
                for ta, tb, sa, sb in zip(stamps, stamps[1:], seqs, seqs[1:]))
 
@@ -365,7 +365,7 @@ def test_measurements_count_from_zero_at_the_sample_rate_with_the_voltages_writt
     ms = answer.measurements
     first = ms[0]  # the samples before the tester matched are gone (volatile QoS)
     # seq counts from 0 at the start of the board's task: stamp = t_0 + seq * dt.
-    t0 = io.stamp_to_nanoseconds(first.header.stamp) - first.seq * 2_000_000
+    t0 = interfaces.stamp_to_nanoseconds(first.header.stamp) - first.seq * 2_000_000
     assert started <= t0 <= started + 0.5e9
     assert first.seq < 250 and (first.v_f, first.v_b) == (0.0, 0.0)
     assert (first.pitch, first.elevation, first.travel) == pytest.approx((0.0, OFFSET, 0.0))
@@ -680,9 +680,9 @@ def test_the_real_controller_flies_the_emulated_rig_through_the_bridge(
         "reference_timeout": 0.0})  # one climb reference, held for 1.5 s
     processes += [bridge, controller]
     node = rclpy.create_node("tester", context=context)
-    ms = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
-    vs = Collector(node, Voltages, io.VOLTAGES, io.CONTROL_QOS)
-    ref_pub = node.create_publisher(Reference, io.REFERENCE, io.CONTROL_QOS)
+    ms = Collector(node, Measurement, interfaces.MEASUREMENT, interfaces.CONTROL_QOS)
+    vs = Collector(node, Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
+    ref_pub = node.create_publisher(Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     executor.add_node(node)
     assert spin_until(executor, lambda: len(vs) > 100, timeout=25), (
         bridge.output() + "\n" + controller.output())

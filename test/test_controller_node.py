@@ -13,7 +13,7 @@ from rcl_interfaces.srv import GetParameters, SetParameters, SetParametersAtomic
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.runtime import NodeExit
 from heli_control.controller_node import Controller
 from heli_msgs.msg import ControllerStatus, Measurement, Reference, State, Voltages
@@ -36,11 +36,15 @@ class Bench:
         executor.add_node(self.controller)
         executor.add_node(self.node)
         n = self.node
-        self.voltages = Collector(n, Voltages, io.VOLTAGES, io.RECORD_QOS)
-        self.status = Collector(n, ControllerStatus, io.CONTROLLER_STATUS, io.STATUS_QOS)
-        self.measurement_pub = n.create_publisher(Measurement, io.MEASUREMENT, io.CONTROL_QOS)
-        self.estimate_pub = n.create_publisher(State, io.STATE_ESTIMATE, io.CONTROL_QOS)
-        self.reference_pub = n.create_publisher(Reference, io.REFERENCE, io.CONTROL_QOS)
+        self.voltages = Collector(n, Voltages, interfaces.VOLTAGES, interfaces.RECORD_QOS)
+        self.status = Collector(n, ControllerStatus, interfaces.CONTROLLER_STATUS,
+                                interfaces.STATUS_QOS)
+        self.measurement_pub = n.create_publisher(Measurement, interfaces.MEASUREMENT,
+                                                  interfaces.CONTROL_QOS)
+        self.estimate_pub = n.create_publisher(State, interfaces.STATE_ESTIMATE,
+                                               interfaces.CONTROL_QOS)
+        self.reference_pub = n.create_publisher(Reference, interfaces.REFERENCE,
+                                                interfaces.CONTROL_QOS)
         self.set_client = n.create_client(SetParameters, "/controller/set_parameters")
         self.atomic_client = n.create_client(SetParametersAtomically,
                                              "/controller/set_parameters_atomically")
@@ -61,7 +65,7 @@ class Bench:
         """Publish measurement seq at t, wait for the answer to it."""
         m = Measurement()
         m.seq = seq
-        m.header.stamp = io.stamp_from_seconds(t)
+        m.header.stamp = interfaces.stamp_from_seconds(t)
         for k, v in fields.items():
             setattr(m, k, float(v))
         before = len(self.voltages)
@@ -71,7 +75,7 @@ class Bench:
 
     def reference(self, t_from, **fields):
         msg = Reference()
-        msg.header.stamp = io.stamp_from_seconds(t_from)
+        msg.header.stamp = interfaces.stamp_from_seconds(t_from)
         for k, v in fields.items():
             setattr(msg, k, float(v))
         before = self.controller.references.received
@@ -111,7 +115,7 @@ def bench(context, executor, request):
 
 
 def matrix(m) -> np.ndarray:
-    return io.matrix_from_msg(m)
+    return interfaces.matrix_from_msg(m)
 
 
 # -- answering samples ---------------------------------------------------------------------
@@ -201,7 +205,7 @@ def test_a_reference_that_is_not_finite_is_dropped_and_the_one_in_force_stays(be
     P = bench.controller.design.lqr.P
     bench.reference(0.0, pitch=0.2)
     bad = Reference(pitch=math.nan, elevation_rate=math.inf)
-    bad.header.stamp = io.stamp_from_seconds(0.001)
+    bad.header.stamp = interfaces.stamp_from_seconds(0.001)
     bench.reference_pub.publish(bad)
     bench.reference(0.003, pitch=0.1)  # after the bad one: it came and went
     assert bench.controller.references.received == 2
@@ -232,7 +236,7 @@ def test_state_source_estimate_answers_each_estimate_by_its_seq(bench):
                       lambda: bench.estimate_pub.get_subscription_count() >= 1, TIMEOUT)
     st = State()
     st.seq = 0
-    st.header.stamp = io.stamp_from_seconds(0.0)
+    st.header.stamp = interfaces.stamp_from_seconds(0.0)
     st.pitch = 0.05
     before = len(bench.voltages)
     bench.estimate_pub.publish(st)
@@ -246,14 +250,14 @@ def test_state_source_estimate_answers_each_estimate_by_its_seq(bench):
     for seq in range(1, 6):
         m = Measurement()
         m.seq = seq
-        m.header.stamp = io.stamp_from_seconds(seq * 0.002)
+        m.header.stamp = interfaces.stamp_from_seconds(seq * 0.002)
         bench.measurement_pub.publish(m)
     spin_until(bench.executor, lambda: len(bench.voltages) > count, 0.3)
     assert len(bench.voltages) == count and not bench.controller.watch.stale
     # Beyond it: stale; each such measurement is answered with 0 V on both motors.
     m = Measurement()
     m.seq = 6
-    m.header.stamp = io.stamp_from_seconds(0.012)
+    m.header.stamp = interfaces.stamp_from_seconds(0.012)
     bench.measurement_pub.publish(m)
     assert spin_until(bench.executor, lambda: bench.controller.watch.stale_samples >= 1, TIMEOUT)
     assert spin_until(bench.executor, lambda: len(bench.voltages) > count, TIMEOUT)
@@ -261,7 +265,7 @@ def test_state_source_estimate_answers_each_estimate_by_its_seq(bench):
     assert (safe.seq, safe.v_s, safe.v_d) == (6, 0.0, 0.0) and bench.controller.watch.stale
     assert bench.controller.law.z == z  # the law is not stepped without an estimate
     # The next estimate is controlled again.
-    st.seq, st.header.stamp = 7, io.stamp_from_seconds(0.014)
+    st.seq, st.header.stamp = 7, interfaces.stamp_from_seconds(0.014)
     bench.estimate_pub.publish(st)
     assert spin_until(bench.executor, lambda: bench.voltages.last.seq == 7, TIMEOUT)
     assert bench.voltages.last.v_s == pytest.approx(6.6, abs=0.5)
@@ -284,7 +288,7 @@ def test_status_tells_the_gains_in_force_to_late_joiners(bench, context):
     late = Node("late_reader", context=context)
     bench.executor.add_node(late)
     try:
-        got = Collector(late, ControllerStatus, io.CONTROLLER_STATUS, io.STATUS_QOS)
+        got = Collector(late, ControllerStatus, interfaces.CONTROLLER_STATUS, interfaces.STATUS_QOS)
         assert spin_until(bench.executor, lambda: len(got) >= 1, TIMEOUT)
     finally:
         bench.executor.remove_node(late)
@@ -437,7 +441,8 @@ def test_the_executable_takes_each_lab_params_file_as_it_stands(name, context, e
     reader = Node("status_reader", context=context)
     executor.add_node(reader)
     try:
-        got = Collector(reader, ControllerStatus, io.CONTROLLER_STATUS, io.STATUS_QOS)
+        got = Collector(reader, ControllerStatus, interfaces.CONTROLLER_STATUS,
+                        interfaces.STATUS_QOS)
         assert spin_until(executor, lambda: len(got) >= 1 or proc.poll() is not None, 20.0)
         assert proc.poll() is None, proc.output()
         assert len(got) >= 1, proc.output()

@@ -14,7 +14,7 @@ from rclpy.parameter import Parameter
 from rclpy.parameter_client import AsyncParameterClient
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.runtime import NodeExit
 from heli_estimator.design import arc_poles
 from heli_estimator.estimator_node import Estimator
@@ -40,9 +40,12 @@ class Rig:
         self.node = rclpy.create_node("tester", context=context)
         self.executor = executor
         executor.add_node(self.node)
-        self.pub = self.node.create_publisher(Measurement, io.MEASUREMENT, io.CONTROL_QOS)
-        self.estimates = Collector(self.node, State, io.STATE_ESTIMATE, io.CONTROL_QOS)
-        self.status = Collector(self.node, EstimatorStatus, io.ESTIMATOR_STATUS, io.STATUS_QOS)
+        self.pub = self.node.create_publisher(Measurement, interfaces.MEASUREMENT,
+                                              interfaces.CONTROL_QOS)
+        self.estimates = Collector(self.node, State, interfaces.STATE_ESTIMATE,
+                                   interfaces.CONTROL_QOS)
+        self.status = Collector(self.node, EstimatorStatus, interfaces.ESTIMATOR_STATUS,
+                                interfaces.STATUS_QOS)
 
     def connect(self):
         assert spin_until(self.executor, lambda: self.pub.get_subscription_count() >= 1
@@ -50,13 +53,13 @@ class Rig:
 
     def send(self, seq, angles=(0.01, 0.02, 0.03), v_f=3.3, v_b=3.3, expect=True):
         m = Measurement(seq=seq, v_f=v_f, v_b=v_b)
-        m.header.stamp = io.stamp_from_seconds(seq * RIG.params.sample_time)
+        m.header.stamp = interfaces.stamp_from_seconds(seq * RIG.params.sample_time)
         m.pitch, m.elevation, m.travel = angles
         before = len(self.estimates)
         self.pub.publish(m)
         if expect:
             assert spin_until(self.executor, lambda: len(self.estimates) > before, timeout=5)
-            return io.state_from_msg(self.estimates.last), self.estimates.last
+            return interfaces.state_from_msg(self.estimates.last), self.estimates.last
         # Nothing should come: give the message time to arrive and be handled.
         spin_until(self.executor, lambda: len(self.estimates) > before, timeout=0.3)
         assert len(self.estimates) == before
@@ -164,7 +167,7 @@ def test_the_status_tells_measured_set_gain_and_poles(rig_and_observer):
     s = rig.status.last
     assert s.method == "luenberger" and list(s.measured) == ["pitch", "elevation", "travel"]
     assert s.observability_rank == 6 and list(s.unobservable) == []
-    L = io.matrix_from_msg(s.l)
+    L = interfaces.matrix_from_msg(s.l)
     poles = np.array(s.poles_real) + 1j * np.array(s.poles_imag)
     achieved = np.linalg.eigvals(obs.designer.A - L @ obs.observer.design.C)
     np.testing.assert_allclose(np.sort_complex(achieved), np.sort_complex(poles), rtol=1e-6)
@@ -250,10 +253,10 @@ def test_it_follows_the_controllers_poles_and_waits_until_it_has_them(context, e
     assert obs.observer is None
     rig.send(0, expect=False)
     assert obs.waiting >= 1
-    status_pub = rig.node.create_publisher(ControllerStatus, io.CONTROLLER_STATUS,
-                                           io.STATUS_QOS)
+    status_pub = rig.node.create_publisher(ControllerStatus, interfaces.CONTROLLER_STATUS,
+                                           interfaces.STATUS_QOS)
     status = ControllerStatus(mode="lqr_integral", state_source="estimate")
-    status.poles_real, status.poles_imag = io.poles_to_lists(CONTROLLER_POLES)
+    status.poles_real, status.poles_imag = interfaces.poles_to_lists(CONTROLLER_POLES)
     status_pub.publish(status)
     assert spin_until(executor, lambda: len(rig.status) >= 1, timeout=10)
     poles = np.array(rig.status.last.poles_real) + 1j * np.array(rig.status.last.poles_imag)
@@ -262,7 +265,7 @@ def test_it_follows_the_controllers_poles_and_waits_until_it_has_them(context, e
     x, _ = rig.send(0)  # the resent sample is now estimated
     assert np.all(np.isfinite(x))
     # A retuned controller moves the observer with it.
-    status.poles_real, status.poles_imag = io.poles_to_lists(CONTROLLER_POLES * 2)
+    status.poles_real, status.poles_imag = interfaces.poles_to_lists(CONTROLLER_POLES * 2)
     status_pub.publish(status)
     assert spin_until(executor, lambda: len(rig.status) >= 2, timeout=10)
     poles = np.array(rig.status.last.poles_real) + 1j * np.array(rig.status.last.poles_imag)
@@ -278,7 +281,7 @@ def test_it_follows_only_the_poles_of_its_own_runs_controller(context):
     obs = observer_node(context, run_id=7)
     try:
         status = ControllerStatus(mode="lqr_integral", state_source="estimate")
-        status.poles_real, status.poles_imag = io.poles_to_lists(CONTROLLER_POLES)
+        status.poles_real, status.poles_imag = interfaces.poles_to_lists(CONTROLLER_POLES)
         for foreign in (9, 0):
             status.run_id = foreign
             obs._on_controller_status(status)

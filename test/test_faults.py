@@ -19,7 +19,7 @@ import rclpy
 
 from heli_bench import flood
 from heli_bringup.processes import start_node
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_msgs.msg import ControllerStatus, EstimatorStatus, Measurement, State, Voltages
 
 from graph import spin_until
@@ -32,7 +32,7 @@ START = 30.0
 
 
 def ns_of(msg) -> int:
-    return io.stamp_to_nanoseconds(msg.header.stamp)
+    return interfaces.stamp_to_nanoseconds(msg.header.stamp)
 
 
 class Watch:
@@ -46,20 +46,20 @@ class Watch:
         self.measurements: list[tuple[float, Measurement]] = []
         self.voltages: list[tuple[float, Voltages]] = []
         self.estimates: list[tuple[float, State]] = []
-        kept = [(Measurement, io.MEASUREMENT, self.measurements),
-                (Voltages, io.VOLTAGES, self.voltages)]
+        kept = [(Measurement, interfaces.MEASUREMENT, self.measurements),
+                (Voltages, interfaces.VOLTAGES, self.voltages)]
         if estimates:
-            kept.append((State, io.STATE_ESTIMATE, self.estimates))
+            kept.append((State, interfaces.STATE_ESTIMATE, self.estimates))
         for msg_type, topic, into in kept:
             self.node.create_subscription(
                 msg_type, topic, lambda m, into=into: into.append((time.monotonic(), m)),
-                io.RECORD_QOS)
+                interfaces.RECORD_QOS)
         self.status: dict[str, object] = {}
-        for msg_type, topic in ((ControllerStatus, io.CONTROLLER_STATUS),
-                                (EstimatorStatus, io.ESTIMATOR_STATUS)):
+        for msg_type, topic in ((ControllerStatus, interfaces.CONTROLLER_STATUS),
+                                (EstimatorStatus, interfaces.ESTIMATOR_STATUS)):
             self.node.create_subscription(
                 msg_type, topic, lambda m, topic=topic: self.status.__setitem__(topic, m),
-                io.STATUS_QOS)
+                interfaces.STATUS_QOS)
 
     def until(self, predicate, timeout: float, what: str, procs=()) -> None:
         def done():
@@ -99,7 +99,7 @@ def test_a_killed_controller_leaves_0_V_within_command_timeout_and_a_restarted_o
     # rig climbing back from where it sank to.
     ctrl = start_node("heli_control", "controller", params={"mode": "pd"})
     processes.append(ctrl)
-    watch.until(lambda: io.CONTROLLER_STATUS in watch.status, START, "the controller up",
+    watch.until(lambda: interfaces.CONTROLLER_STATUS in watch.status, START, "the controller up",
                 [ctrl])
     sim = start_node("heli_plant", "sim", params={"mode": "realtime",
                                                    "command_timeout": COMMAND_TIMEOUT})
@@ -192,11 +192,11 @@ def test_a_second_controller_of_the_run_refuses_to_answer_it_naming_the_first(
     sim = start_node("heli_plant", "sim", params={"mode": "realtime"}, env=env)
     processes += [ctrl, sim]
     watch.until(lambda: sum(powered(m) for _, m in watch.measurements) > 500
-                and io.CONTROLLER_STATUS in watch.status, START,
+                and interfaces.CONTROLLER_STATUS in watch.status, START,
                 "the graph's controller flying the rig for a second, its status heard",
                 [ctrl, sim])
-    assert watch.status[io.CONTROLLER_STATUS].run_id == run
-    assert watch.status[io.CONTROLLER_STATUS].node == "/controller"
+    assert watch.status[interfaces.CONTROLLER_STATUS].run_id == run
+    assert watch.status[interfaces.CONTROLLER_STATUS].node == "/controller"
     second = start_node("heli_control", "controller", name="controller2",
                         params={"mode": "lqr"},
                         env=dict(os.environ, HELI_RUN_ID="0"))
@@ -233,7 +233,7 @@ def test_a_restarted_observer_reinitializes_and_meanwhile_the_controller_command
     ctrl = start_node("heli_control", "controller", params=PART4)
     obs = start_node("heli_estimator", "estimator")
     processes += [ctrl, obs]
-    watch.until(lambda: io.ESTIMATOR_STATUS in watch.status, START,
+    watch.until(lambda: interfaces.ESTIMATOR_STATUS in watch.status, START,
                 "the observer placed on the controller's poles", [ctrl, obs])
     sim = start_node("heli_plant", "sim", params={"mode": "realtime"})
     processes.append(sim)
@@ -365,12 +365,12 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_that_reads_up_to_its_last_checkp
     processes += [rec, ctrl]
     # The readers of the measurement: this test, the recorder (its last subscription)
     # and the controller; the simulator starts sample 0 once it has matched all three.
-    watch.until(lambda: watch.node.count_subscribers(io.MEASUREMENT) >= 3, START,
+    watch.until(lambda: watch.node.count_subscribers(interfaces.MEASUREMENT) >= 3, START,
                 "the recorder and the controller in the graph", [rec, ctrl])
     # ...and, as `heli up` waits, the recorder has matched the controller's voltages
     # (a simulator started before that match leaves the bag's first voltages out).
     recorder = recorder_service(watch)
-    watch.until(lambda: recorder()["matched"][io.VOLTAGES] >= 1, START,
+    watch.until(lambda: recorder()["matched"][interfaces.VOLTAGES] >= 1, START,
                 "the recorder matched to the controller's voltages", [rec, ctrl])
     sim = start_node("heli_plant", "sim", params={
         "mode": "lockstep", "lockstep_min_subscribers": 3,
@@ -382,7 +382,7 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_that_reads_up_to_its_last_checkp
                 "2.5 s of lockstep", [rec, ctrl, sim])
     # How far the recorder itself has got (on a busy machine it may lag the loop): what
     # it holds now must be in the bag once a checkpoint has passed.
-    held = recorder()["counts"][io.MEASUREMENT]
+    held = recorder()["counts"][interfaces.MEASUREMENT]
     t_held = time.monotonic()
     watch.until(lambda: time.monotonic() - t_held > CHECKPOINT + 0.3, 10.0,
                 "a checkpoint period", [rec, ctrl, sim])
@@ -392,7 +392,7 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_that_reads_up_to_its_last_checkp
     seen_at_kill = max(m.seq for t, m in watch.measurements if t <= t_kill)
 
     series, notes = bagio.read_bag(bag)
-    meas = series[io.MEASUREMENT].messages
+    meas = series[interfaces.MEASUREMENT].messages
     seqs = unique_seqs(meas)
     # This test's own reader may lag the loop on a busy machine (seen: 920 samples
     # behind the recorder): it catches up to the bag's last sample before comparing.
@@ -412,11 +412,11 @@ def test_a_recorder_killed_mid_run_leaves_a_bag_that_reads_up_to_its_last_checkp
             (p.pitch, p.elevation, p.travel, p.v_f, p.v_b)
         assert (m.header.stamp.sec, m.header.stamp.nanosec) == \
             (p.header.stamp.sec, p.header.stamp.nanosec)
-    volts = unique_seqs(series[io.VOLTAGES].messages)
+    volts = unique_seqs(series[interfaces.VOLTAGES].messages)
     assert volts[0] == 0 and not gaps(volts) and volts[-1] >= seqs[-1] - 1000
-    truth = unique_seqs(series[io.STATE_TRUE].messages)
+    truth = unique_seqs(series[interfaces.STATE_TRUE].messages)
     assert truth[0] == 0 and not gaps(truth) and truth[-1] >= seqs[-1] - 1000
-    assert io.CONTROLLER_STATUS in series  # the gains in force are in the bag too
+    assert interfaces.CONTROLLER_STATUS in series  # the gains in force are in the bag too
 
 
 # -- voltages at 10 times the rate ------------------------------------------------------------
@@ -441,7 +441,7 @@ def test_a_simulator_flooded_with_voltages_at_10x_its_rate_keeps_its_memory_and_
     """Commands numbered as heli_bench.flood numbers them (how fresh the applied one is,
     and the commands/s sent: `make bench`)."""
     watch = Watch(context, executor)
-    pub = watch.node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
+    pub = watch.node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.PUBLISH_QOS)
     # The flood answers the newest sample this process has seen; on a loaded machine
     # that lags by more than the default 0.1 s, and the simulator rightly drops such
     # stale answers: a command_timeout above the lag, as heli_bench.flood sets.

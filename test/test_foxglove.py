@@ -157,12 +157,12 @@ def publish_while(executor, proc: subprocess.Popen, rate_hz: float = 200.0,
     """Publish measurement(k) at rate_hz until the client process ends."""
     from rclpy.node import Node
 
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_msgs.msg import Measurement
 
     node = Node("fake_plant", context=executor.context)
     executor.add_node(node)
-    pub = node.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
+    pub = node.create_publisher(Measurement, interfaces.MEASUREMENT, interfaces.PUBLISH_QOS)
     sent = {}
     k = 0
     deadline = time.monotonic() + timeout

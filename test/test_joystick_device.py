@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_joystick.device import DeviceError, VirtualPad
 
 from graph import spin_until
@@ -38,9 +38,9 @@ def test_a_virtual_pad_through_sdl_is_published_while_connected_and_unplugging_i
         listener = Node("listener", context=context)
         executor.add_node(listener)
         got = []
-        listener.create_subscription(Joy, io.JOY, lambda m: got.append(
+        listener.create_subscription(Joy, interfaces.JOY, lambda m: got.append(
             (list(m.axes), list(m.buttons), m.header.stamp.sec * 10**9 + m.header.stamp.nanosec)),
-            io.CONTROL_QOS)
+            interfaces.CONTROL_QOS)
         assert spin_until(executor, lambda: joy.publisher.get_subscription_count() >= 1, 10.0)
         assert not joy.state.connected
 
@@ -96,8 +96,8 @@ def test_a_recorded_pad_replayed_by_the_real_node_goes_neutral_when_unplugged(
     listener = Node("listener", context=context)
     executor.add_node(listener)
     got = []
-    listener.create_subscription(Joy, io.JOY, lambda m: got.append(
-        (list(m.axes), list(m.buttons))), io.CONTROL_QOS)
+    listener.create_subscription(Joy, interfaces.JOY, lambda m: got.append(
+        (list(m.axes), list(m.buttons))), interfaces.CONTROL_QOS)
     assert spin_until(executor, lambda: ([pytest.approx(0.0), pytest.approx(0.6)],
                                          [0, 0, 0, 0, 1]) in got, 10.0), (got[-1:],
                                                                           node.output())

@@ -17,7 +17,7 @@ import pytest
 from rclpy.node import Node
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_msgs.msg import Reference
 
 from graph import Collector, spin_until
@@ -117,7 +117,7 @@ def keyboard_in_terminal(context, executor, processes, shell: bool = False):
     The caller makes it leave; then it must have exited 0 with the terminal as before."""
     listener = Node("listener", context=context)
     executor.add_node(listener)
-    refs = Collector(listener, Reference, io.REFERENCE, io.CONTROL_QOS)
+    refs = Collector(listener, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     proc, master, slave = start_in_terminal(processes, shell)
     try:
         before = termios.tcgetattr(slave)

@@ -9,7 +9,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_joystick.profile import parse_profile
 from heli_joystick.reference import ScriptedReference
 from heli_msgs.msg import Reference
@@ -41,20 +41,20 @@ def test_the_part_iii_step_follows_sim_time_ahead_by_the_lead(tmp_path, context,
     processes.append(node)
     test = Node("sim_clock", context=context)
     executor.add_node(test)
-    clock_pub = test.create_publisher(Clock, io.CLOCK, io.CLOCK_QOS)
+    clock_pub = test.create_publisher(Clock, interfaces.CLOCK, interfaces.CLOCK_QOS)
     received = []  # (stamp ns, elevation_rate, pitch, sim time when it arrived)
     now = [0]
-    test.create_subscription(Reference, io.REFERENCE, lambda m: received.append(
-        (io.stamp_to_nanoseconds(m.header.stamp), m.elevation_rate, m.pitch, now[0])),
-        io.CONTROL_QOS)
+    test.create_subscription(Reference, interfaces.REFERENCE, lambda m: received.append(
+        (interfaces.stamp_to_nanoseconds(m.header.stamp), m.elevation_rate, m.pitch, now[0])),
+        interfaces.CONTROL_QOS)
     assert spin_until(executor, lambda: clock_pub.get_subscription_count() >= 1
-                      and test.count_publishers(io.REFERENCE) >= 1, 15.0), node.output()
+                      and test.count_publishers(interfaces.REFERENCE) >= 1, 15.0), node.output()
 
     lead_ns, step_ns = int(lead * NS), NS // 10
     for k in range(0, 101):  # sim time 0 .. 10 s in steps of 0.1 s
         now[0] = k * step_ns
         msg = Clock()
-        msg.clock = io.stamp_from_nanoseconds(now[0])
+        msg.clock = interfaces.stamp_from_nanoseconds(now[0])
         clock_pub.publish(msg)
         # The node keeps `lead` ahead of the clock: wait for the sample at now + lead.
         assert spin_until(executor, lambda: any(r[0] >= now[0] + lead_ns for r in received),
@@ -92,14 +92,14 @@ def test_it_waits_for_its_readers_then_sends_each_sample_once_from_sim_time_0(co
     executor.add_node(ref)
     reader = Node("reader", context=context)
     executor.add_node(reader)
-    first = Collector(reader, Reference, io.REFERENCE, io.REFERENCE_QOS)
+    first = Collector(reader, Reference, interfaces.REFERENCE, interfaces.REFERENCE_QOS)
     spin_until(executor, lambda: False, 0.5)
     assert len(first) == 0  # one reader of the two it waits for
-    second = Collector(reader, Reference, io.REFERENCE, io.REFERENCE_QOS)
+    second = Collector(reader, Reference, interfaces.REFERENCE, interfaces.REFERENCE_QOS)
     assert spin_until(executor, lambda: len(first) >= 6 and len(second) >= 6, 10.0)
     spin_until(executor, lambda: False, 0.3)
     for got in (first, second):
-        stamps = [io.stamp_to_nanoseconds(m.header.stamp) for m in got.messages]
+        stamps = [interfaces.stamp_to_nanoseconds(m.header.stamp) for m in got.messages]
         assert stamps == [k * NS // 10 for k in range(6)]  # 0 .. lead, each once
         assert [m.pitch for m in got.messages] == pytest.approx([0.1, 0.1, 0.1, 0.2, 0.2, 0.2])
 

@@ -14,7 +14,7 @@ from sensor_msgs.msg import Joy
 
 from heli_bringup import processes as procs
 from heli_bringup.scenario import load_scenario, node_params, read_params_file
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_joystick.joy import Joystick
 from heli_joystick.keyboard import KeyboardTeleop
 from heli_joystick.profile import parse_profile
@@ -88,10 +88,10 @@ def start(processes, scenario, *names, **extra):
 def pilot_and_measurements(context, executor):
     pilot = Node("pilot", context=context)
     executor.add_node(pilot)
-    joy_pub = pilot.create_publisher(Joy, io.JOY, io.CONTROL_QOS)
+    joy_pub = pilot.create_publisher(Joy, interfaces.JOY, interfaces.CONTROL_QOS)
     latest = []
-    pilot.create_subscription(Measurement, io.MEASUREMENT, lambda m: (
-        latest.clear(), latest.append(m)), io.CONTROL_QOS)
+    pilot.create_subscription(Measurement, interfaces.MEASUREMENT, lambda m: (
+        latest.clear(), latest.append(m)), interfaces.CONTROL_QOS)
     return pilot, joy_pub, latest
 
 

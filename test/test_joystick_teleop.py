@@ -6,7 +6,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_joystick.teleop import Teleop
 from heli_msgs.msg import Measurement, Reference, Voltages
 from heli_plant.model import load_rig
@@ -35,7 +35,7 @@ def start_teleop(context, executor, pilot, **params):
         Parameter(k, value=v) for k, v in params.items()])
     executor.add_node(teleop)
     executor.add_node(pilot)
-    joy_pub = pilot.create_publisher(Joy, io.JOY, io.CONTROL_QOS)
+    joy_pub = pilot.create_publisher(Joy, interfaces.JOY, interfaces.CONTROL_QOS)
     assert spin_until(executor, lambda: teleop.joy_sub.get_publisher_count() >= 1, TIMEOUT)
     return teleop, joy_pub
 
@@ -61,7 +61,7 @@ def send_until(executor, pub, msg, collector, predicate, timeout=TIMEOUT):
 
 def test_dead_zone_and_gain_shape_the_stick_into_the_reference(context, executor, pilot):
     teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=4)
-    refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
+    refs = Collector(pilot, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     held = [0, 0, 0, 0, 1]
     # Inside the dead zone: nothing, although the stick is off centre.
     r = send_until(executor, joy_pub, joy([0.08, -0.09], held), refs, lambda m: True)
@@ -84,7 +84,7 @@ def test_releasing_the_dead_man_gives_the_neutral_reference(context, executor, p
     teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=1,
                                    **{"pitch.scale": 0.3, "pitch.invert": False,
                                       "elevation_rate.axis": 2})
-    refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
+    refs = Collector(pilot, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     r = send_until(executor, joy_pub, joy([1.0, 0.0, 1.0], [0, 1]), refs,
                    lambda m: m.pitch != 0.0)
     assert r.pitch == pytest.approx(0.3) and r.elevation_rate == pytest.approx(0.5)
@@ -95,7 +95,7 @@ def test_releasing_the_dead_man_gives_the_neutral_reference(context, executor, p
 
 def test_closing_in_reference_mode_sends_the_neutral_reference(context, executor, pilot):
     teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1)
-    refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
+    refs = Collector(pilot, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     send_until(executor, joy_pub, joy([0.5, 0.5], []), refs, lambda m: m.pitch != 0.0)
     n = len(refs.messages)
     teleop.close()  # what the runtime does on SIGINT, SIGTERM or its supervisor's death
@@ -106,12 +106,12 @@ def test_closing_in_reference_mode_sends_the_neutral_reference(context, executor
 
 def test_the_reference_is_stamped_now(context, executor, pilot):
     teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1)
-    refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
+    refs = Collector(pilot, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     before = teleop.get_clock().now().nanoseconds
     r = send_until(executor, joy_pub, joy([0.0, 0.5], []), refs,
                    lambda m: m.elevation_rate != 0.0)
     after = teleop.get_clock().now().nanoseconds
-    assert before <= io.stamp_to_nanoseconds(r.header.stamp) <= after
+    assert before <= interfaces.stamp_to_nanoseconds(r.header.stamp) <= after
 
 
 def test_a_bad_mapping_change_is_refused_and_the_running_one_kept(context, executor, pilot):
@@ -128,8 +128,8 @@ def test_a_bad_mapping_change_is_refused_and_the_running_one_kept(context, execu
 def test_manual_mode_answers_each_measurement_with_open_loop_voltages(context, executor, pilot):
     rig = load_rig()
     teleop, joy_pub = start_teleop(context, executor, pilot, mode="manual", enable_button=0)
-    volts = Collector(pilot, Voltages, io.VOLTAGES, io.CONTROL_QOS)
-    meas_pub = pilot.create_publisher(Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+    volts = Collector(pilot, Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
+    meas_pub = pilot.create_publisher(Measurement, interfaces.MEASUREMENT, interfaces.CONTROL_QOS)
     assert spin_until(executor, lambda: teleop.measurement_sub.get_publisher_count() >= 1,
                       TIMEOUT)
 
@@ -145,7 +145,7 @@ def test_manual_mode_answers_each_measurement_with_open_loop_voltages(context, e
         seq[0] += 1
         m = Measurement()
         m.seq = seq[0]
-        m.header.stamp = io.stamp_from_seconds(seq[0] * 0.002)
+        m.header.stamp = interfaces.stamp_from_seconds(seq[0] * 0.002)
         meas_pub.publish(m)
         assert spin_until(executor, lambda: any(v.seq == seq[0] for v in volts.messages),
                           TIMEOUT)
@@ -169,8 +169,8 @@ def test_manual_mode_gives_0_v_before_any_joystick_speaks(context, executor, pil
     teleop = Teleop(context=context, parameter_overrides=[Parameter("mode", value="manual")])
     executor.add_node(teleop)
     executor.add_node(pilot)
-    volts = Collector(pilot, Voltages, io.VOLTAGES, io.CONTROL_QOS)
-    meas_pub = pilot.create_publisher(Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+    volts = Collector(pilot, Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
+    meas_pub = pilot.create_publisher(Measurement, interfaces.MEASUREMENT, interfaces.CONTROL_QOS)
     assert spin_until(executor, lambda: teleop.measurement_sub.get_publisher_count() >= 1,
                       TIMEOUT)
     m = Measurement()
@@ -188,7 +188,7 @@ def test_a_silent_joystick_gives_the_neutral_reference_after_joy_timeout(
     timeout = 0.1
     teleop, joy_pub = start_teleop(context, executor, pilot, enable_button=-1,
                                    joy_timeout=timeout)
-    refs = Collector(pilot, Reference, io.REFERENCE, io.CONTROL_QOS)
+    refs = Collector(pilot, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
     send_until(executor, joy_pub, joy([1.0, 1.0], []), refs, lambda m: m.elevation_rate > 0.4)
     # No more /joy: neutral.
     assert spin_until(executor, lambda: refs.last.elevation_rate == 0.0, 2.0)
@@ -197,6 +197,6 @@ def test_a_silent_joystick_gives_the_neutral_reference_after_joy_timeout(
     neutral = refs.last
     # Each /joy answered with a reference stamped on arrival: the last one stamps the
     # last /joy; the neutral one is stamped when the watchdog saw the silence.
-    late = (io.stamp_to_nanoseconds(neutral.header.stamp)
-            - io.stamp_to_nanoseconds(flown[-1].header.stamp)) * 1e-9
+    late = (interfaces.stamp_to_nanoseconds(neutral.header.stamp)
+            - interfaces.stamp_to_nanoseconds(flown[-1].header.stamp)) * 1e-9
     assert timeout <= late <= timeout + 0.05 + 0.15, late

@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 from test_estimation import CONTROLLER_POLES, run_lockstep
 from test_estimator_node import Rig, observer_node, set_parameters
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_estimator.kalman import KalmanDesignError, design_kalman, measurement_variance, van_loan
 from heli_estimator.observer import zoh
 from heli_plant.model import output_matrix, part4_model
@@ -229,9 +229,10 @@ def test_the_status_carries_method_kalman_gain_and_covariances(rig_and_filter):
     s = rig.status.last
     d = obs.observer.design
     assert s.method == "kalman" and list(s.measured) == ALL
-    np.testing.assert_allclose(io.matrix_from_msg(s.l), d.L)
-    np.testing.assert_allclose(io.matrix_from_msg(s.q), d.Q)
-    np.testing.assert_allclose(io.matrix_from_msg(s.r), np.diag(measurement_variance(COUNTS, ALL)))
+    np.testing.assert_allclose(interfaces.matrix_from_msg(s.l), d.L)
+    np.testing.assert_allclose(interfaces.matrix_from_msg(s.q), d.Q)
+    np.testing.assert_allclose(interfaces.matrix_from_msg(s.r),
+                               np.diag(measurement_variance(COUNTS, ALL)))
     poles = np.array(s.poles_real) + 1j * np.array(s.poles_imag)
     np.testing.assert_allclose(np.exp(poles * T), np.exp(d.poles * T), atol=1e-12)
     # Samples in, estimates out: the filter's own update.
@@ -259,7 +260,8 @@ def test_live_covariance_changes_are_swapped_whole_and_bad_ones_refused(rig_and_
     (result,) = set_parameters(rig, [Parameter("measurement_noise", value=[1e-6, 1e-6, 1e-7])])
     assert result.successful
     assert spin_until(rig.executor, lambda: len(rig.status) > statuses, timeout=5)
-    np.testing.assert_allclose(io.matrix_from_msg(rig.status.last.r), np.diag([1e-6, 1e-6, 1e-7]))
+    np.testing.assert_allclose(interfaces.matrix_from_msg(rig.status.last.r),
+                               np.diag([1e-6, 1e-6, 1e-7]))
     assert obs.observer is not in_force
     # Back to the lab's observer, then a bad covariance: refused though not in use
     # (a later `method: kalman` must not find it).

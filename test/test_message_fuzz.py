@@ -18,7 +18,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_control.controller_node import Controller
 from heli_control.safety import HOLD_SAMPLES
 from heli_estimator.estimator_node import Estimator
@@ -119,7 +119,7 @@ def within_motor_limits(v_s: float, v_d: float) -> bool:
 def good_measurement(seq: int, run_id: int) -> Measurement:
     m = Measurement(seq=seq, run_id=run_id, pitch=0.02, elevation=0.05, travel=0.1,
                     v_f=3.3, v_b=3.3)
-    m.header.stamp = io.stamp_from_seconds(seq * DT)
+    m.header.stamp = interfaces.stamp_from_seconds(seq * DT)
     return m
 
 
@@ -153,14 +153,14 @@ def test_the_controller_survives_any_measurement_and_reference_and_recovers(cont
             del out.messages[:]
             first = base + 1000
             good = Reference(run_id=7)
-            good.header.stamp = io.stamp_from_seconds(first * DT)
+            good.header.stamp = interfaces.stamp_from_seconds(first * DT)
             c._on_reference(good)
             for k in range(HOLD_SAMPLES + 2):
                 c._on_sample(good_measurement(first + k, 7))
             assert len(out.messages) == HOLD_SAMPLES + 2
             seq, v_s, v_d, _ = out.messages[-1]
             assert seq == first + HOLD_SAMPLES + 1 and within_motor_limits(v_s, v_d)
-            later = any(isinstance(m, Reference) and io.stamp_to_nanoseconds(m.header.stamp)
+            later = any(isinstance(m, Reference) and interfaces.stamp_to_nanoseconds(m.header.stamp)
                         >= round(first * DT * 1e9) for m in messages)
             assert not c.guard.failing
             if not later:  # else a fuzzed reference is in force now, rightly

@@ -14,7 +14,7 @@ import pytest
 import rclpy
 
 from heli_bringup.processes import start, start_node, stop
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.runs import alone_message, hand_started_refusal
 from heli_msgs.msg import Measurement, Voltages
 from heli_plant.clocking import Answer, LockstepLoop
@@ -120,11 +120,11 @@ class Watch:
         executor.add_node(self.node)
         self.measurements: list[tuple[float, Measurement]] = []
         self.voltages: list[tuple[float, Voltages]] = []
-        for msg_type, topic, into in ((Measurement, io.MEASUREMENT, self.measurements),
-                                      (Voltages, io.VOLTAGES, self.voltages)):
+        for msg_type, topic, into in ((Measurement, interfaces.MEASUREMENT, self.measurements),
+                                      (Voltages, interfaces.VOLTAGES, self.voltages)):
             self.node.create_subscription(
                 msg_type, topic, lambda m, into=into: into.append((time.monotonic(), m)),
-                io.RECORD_QOS)
+                interfaces.RECORD_QOS)
 
     def until(self, predicate, timeout: float, what: str, procs=()) -> None:
         def done():

@@ -73,13 +73,13 @@ def _watch(context):
     import rclpy
     from rclpy.experimental import EventsExecutor
 
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_msgs.msg import Measurement
 
     node = rclpy.create_node("watch", context=context)
     ex = EventsExecutor(context=context)
     ex.add_node(node)
-    col = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+    col = Collector(node, Measurement, interfaces.MEASUREMENT, interfaces.CONTROL_QOS)
     return node, ex, col
 
 
@@ -467,7 +467,7 @@ def test_each_topic_keeps_its_publishers_qos_in_the_bag(tmp_path, context, execu
 
     from heli_analysis.analyze import load_run
     from heli_bag import bagio
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_msgs.msg import ControllerStatus, Measurement
     from heli_record.recorder import Recorder
 
@@ -476,18 +476,19 @@ def test_each_topic_keeps_its_publishers_qos_in_the_bag(tmp_path, context, execu
         Parameter("output", value=str(bag)), Parameter("storage", value=storage),
         Parameter("discovery_period", value=0.1)])
     node = rclpy.create_node("publishers", context=context)
-    profiles = {io.CONTROLLER_STATUS: io.STATUS_QOS, io.MEASUREMENT: io.LOCKSTEP_PUBLISH_QOS,
-                "/heli/debug/scope": io.SCOPE_QOS}
-    pubs = {io.CONTROLLER_STATUS: node.create_publisher(ControllerStatus, io.CONTROLLER_STATUS,
-                                                        io.STATUS_QOS),
-            io.MEASUREMENT: node.create_publisher(Measurement, io.MEASUREMENT,
-                                                  io.LOCKSTEP_PUBLISH_QOS),
+    profiles = {interfaces.CONTROLLER_STATUS: interfaces.STATUS_QOS,
+                interfaces.MEASUREMENT: interfaces.LOCKSTEP_PUBLISH_QOS,
+                "/heli/debug/scope": interfaces.SCOPE_QOS}
+    pubs = {interfaces.CONTROLLER_STATUS: node.create_publisher(
+                ControllerStatus, interfaces.CONTROLLER_STATUS, interfaces.STATUS_QOS),
+            interfaces.MEASUREMENT: node.create_publisher(
+                Measurement, interfaces.MEASUREMENT, interfaces.LOCKSTEP_PUBLISH_QOS),
             "/heli/debug/scope": node.create_publisher(String, "/heli/debug/scope",
-                                                       io.SCOPE_QOS)}
+                                                       interfaces.SCOPE_QOS)}
     executor.add_node(rec)
     executor.add_node(node)
-    messages = {io.CONTROLLER_STATUS: ControllerStatus(), io.MEASUREMENT: Measurement(),
-                "/heli/debug/scope": String(data="x")}
+    messages = {interfaces.CONTROLLER_STATUS: ControllerStatus(),
+                interfaces.MEASUREMENT: Measurement(), "/heli/debug/scope": String(data="x")}
 
     def recorded():
         for topic, pub in pubs.items():
@@ -521,8 +522,8 @@ def test_each_topic_keeps_its_publishers_qos_in_the_bag(tmp_path, context, execu
         assert one["durability"] == published.durability.name.lower(), topic
         assert one["liveliness"] == "automatic" and one["deadline"]["sec"] == 9223372036
         assert one["history"] in ("unknown", published.history.name.lower())
-    assert run.offered_qos[io.CONTROLLER_STATUS][0]["durability"] == "transient_local"
-    assert run.offered_qos[io.MEASUREMENT][0]["durability"] == "volatile"
+    assert run.offered_qos[interfaces.CONTROLLER_STATUS][0]["durability"] == "transient_local"
+    assert run.offered_qos[interfaces.MEASUREMENT][0]["durability"] == "volatile"
     # The storage file says the same: a metadata.yaml rebuilt from it keeps the profiles.
     (bag / "metadata.yaml").unlink()
     series, notes = bagio.read_bag(bag)
@@ -540,7 +541,7 @@ def test_on_the_wall_clock_each_message_is_stamped_with_its_reception_not_its_ta
     from rclpy.parameter import Parameter
 
     from heli_bag import bagio
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_msgs.msg import Reference
     from heli_record.recorder import Recorder
 
@@ -548,7 +549,7 @@ def test_on_the_wall_clock_each_message_is_stamped_with_its_reception_not_its_ta
     rec = Recorder(context=context, parameter_overrides=[
         Parameter("output", value=str(bag)), Parameter("take_period", value=0.1)])
     pub_node = rclpy.create_node("talker", context=context)
-    pub = pub_node.create_publisher(Reference, io.REFERENCE, io.PUBLISH_QOS)
+    pub = pub_node.create_publisher(Reference, interfaces.REFERENCE, interfaces.PUBLISH_QOS)
     executor.add_node(rec)
     executor.add_node(pub_node)
     assert spin_until(executor, lambda: pub.get_subscription_count() >= 1, timeout=15)
@@ -557,9 +558,9 @@ def test_on_the_wall_clock_each_message_is_stamped_with_its_reception_not_its_ta
         pub.publish(Reference())
         sent.append(time.time_ns())
         time.sleep(0.02)
-    assert spin_until(executor, lambda: rec.recording.counts[io.REFERENCE] >= 5, timeout=15)
+    assert spin_until(executor, lambda: rec.recording.counts[interfaces.REFERENCE] >= 5, timeout=15)
     rec.close()
-    times = bagio.read_bag(bag)[0][io.REFERENCE].times
+    times = bagio.read_bag(bag)[0][interfaces.REFERENCE].times
     # five stamps, each its own (a take's time would be one stamp for those it took)
     assert len(times) == 5 and times == sorted(times) and len(set(times)) == 5, times
     for t, s in zip(times, sent):  # each after its sending, within a generous bound

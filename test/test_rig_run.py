@@ -17,7 +17,7 @@ from rclpy.parameter import Parameter
 
 from heli_bringup.plan import BRIDGE, Plan, UpError
 from heli_bringup.rig import load_rig_file
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.command_line import param_text
 from heli_common.parameter_values import ParamError, parse_override, parse_overrides
 from heli_common.runtime import PrivateContext, StopFlag
@@ -148,11 +148,11 @@ def test_the_bridge_starts_its_sample_task_only_once_the_graph_has_matched(conte
         spin_until(executor, lambda: time.monotonic() > end, timeout=2)
         assert bridge._thread is None and bridge.hardware.seq == 0  # nobody reads: no task
         # deep enough that a loaded machine loses none of the first samples
-        ms = Collector(node, Measurement, io.MEASUREMENT, io.REFERENCE_QOS)
+        ms = Collector(node, Measurement, interfaces.MEASUREMENT, interfaces.REFERENCE_QOS)
         end = time.monotonic() + 0.5
         spin_until(executor, lambda: time.monotonic() > end, timeout=2)
         assert ms.messages == [] and bridge._thread is None  # a reader, but nobody answers
-        node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
+        node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.PUBLISH_QOS)
         assert spin_until(executor, lambda: len(ms.messages) > 50, timeout=10)
         assert ms.messages[0].seq == 0  # the first reader gets the first sample
     finally:
@@ -188,19 +188,19 @@ def test_a_wall_clock_profile_counts_from_the_plants_first_sample(context, execu
     try:
         executor.add_node(ref)
         executor.add_node(node)
-        refs = Collector(node, Reference, io.REFERENCE, io.CONTROL_QOS)
-        pub = node.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
+        refs = Collector(node, Reference, interfaces.REFERENCE, interfaces.CONTROL_QOS)
+        pub = node.create_publisher(Measurement, interfaces.MEASUREMENT, interfaces.PUBLISH_QOS)
         assert spin_until(executor, lambda: pub.get_subscription_count() > 0, timeout=5)
         end = time.monotonic() + 0.5
         spin_until(executor, lambda: time.monotonic() > end, timeout=2)
         assert refs.messages == []  # before the plant's first sample: no t = 0 yet
         t0 = node.get_clock().now().nanoseconds - 100_000_000  # sample 0, 0.1 s on its way
         m = Measurement(seq=0)
-        m.header.stamp = io.stamp_from_nanoseconds(t0)
+        m.header.stamp = interfaces.stamp_from_nanoseconds(t0)
         pub.publish(m)
         assert spin_until(executor, lambda: any(r.elevation_rate > 0 for r in refs.messages),
                           timeout=5)
-        stamps = [io.stamp_to_nanoseconds(r.header.stamp) - t0 for r in refs.messages]
+        stamps = [interfaces.stamp_to_nanoseconds(r.header.stamp) - t0 for r in refs.messages]
         step = next(s for s, r in zip(stamps, refs.messages) if r.elevation_rate > 0)
         assert step == 500_000_000  # the step edge at 0.5 s of the run, exactly
         assert all(s % 10_000_000 == 0 for s in stamps)  # on the 100 Hz grid from t = 0
@@ -252,12 +252,13 @@ def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_
     assert min(measured) == 0 and len(measured) > 1000, sorted(measured)[:5]
     assert len(measured) == max(measured) + 1  # every sample of the bridge's
     assert not sorted(answered - measured)
-    t0 = min(io.stamp_to_nanoseconds(m.header.stamp) for m in ms)
+    t0 = min(interfaces.stamp_to_nanoseconds(m.header.stamp) for m in ms)
     refs = series["/heli/reference"].messages
-    step = min(io.stamp_to_nanoseconds(r.header.stamp) for r in refs if r.elevation_rate > 0)
+    step = min(interfaces.stamp_to_nanoseconds(r.header.stamp) for r in refs
+               if r.elevation_rate > 0)
     assert step - t0 == 1_000_000_000  # the -p profile's step at 1 s of the run
     # the rig climbed off its stop once the step came
-    late = [m.elevation for m in ms if io.stamp_to_nanoseconds(m.header.stamp) - t0 > 2.5e9]
+    late = [m.elevation for m in ms if interfaces.stamp_to_nanoseconds(m.header.stamp) - t0 > 2.5e9]
     assert max(late) > ms[0].elevation + 0.05
     # and the bag says how late the loop answered, from the bridge's own figures
     delay = assert_loop_delay_recorded(bag, series, ms[0].run_id)
@@ -354,8 +355,8 @@ def test_on_the_rig_a_run_ends_by_landing_on_the_stop_then_0_V(tmp_path):
     refs = series["/heli/reference"].messages
     landing = [r for r in refs if r.elevation_rate < 0]
     assert landing and all(r.pitch == 0.0 and r.travel_rate == 0.0 for r in landing)
-    t_land = io.stamp_to_nanoseconds(landing[0].header.stamp)
-    after = [m for m in ms if io.stamp_to_nanoseconds(m.header.stamp) >= t_land]
+    t_land = interfaces.stamp_to_nanoseconds(landing[0].header.stamp)
+    after = [m for m in ms if interfaces.stamp_to_nanoseconds(m.header.stamp) >= t_land]
     # the descent is a ramp, not a drop: no faster than the rig falls at 0 V
     assert min(m.elevation_rate for m in after) > -0.6
     assert after[-1].elevation < stop + 0.05
@@ -379,7 +380,7 @@ def test_the_first_ctrl_c_lands_the_rig_and_a_second_cuts_the_motors_at_once(
     try:
         node = rclpy.create_node("watch", context=context)
         executor.add_node(node)
-        ms = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
+        ms = Collector(node, Measurement, interfaces.MEASUREMENT, interfaces.CONTROL_QOS)
         # flying: well above the stop it took off from
         assert spin_until(executor, lambda: len(ms.messages) > 1 and ms.last.elevation
                           > ms.messages[0].elevation + 0.25, timeout=90), "".join(lines)
@@ -412,12 +413,12 @@ def test_another_runs_plant_is_not_this_runs_t0(context, executor):
     try:
         executor.add_node(ref)
         executor.add_node(node)
-        pub = node.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
+        pub = node.create_publisher(Measurement, interfaces.MEASUREMENT, interfaces.PUBLISH_QOS)
         assert spin_until(executor, lambda: pub.get_subscription_count() > 0, timeout=5)
         now = node.get_clock().now().nanoseconds
         for run_id, stamp in ((8, now - 5_000_000_000), (7, now)):
             m = Measurement(seq=0, run_id=run_id)
-            m.header.stamp = io.stamp_from_nanoseconds(stamp)
+            m.header.stamp = interfaces.stamp_from_nanoseconds(stamp)
             pub.publish(m)
         assert spin_until(executor, lambda: ref.origin_ns is not None, timeout=5)
         assert ref.origin_ns == now  # its own run's sample 0, not the other graph's

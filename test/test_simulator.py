@@ -12,7 +12,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.runtime import PrivateContext
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant.model import load_rig
@@ -29,9 +29,9 @@ class Answerer:
 
     def __init__(self, node, law):
         self.law = law
-        self.pub = node.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
-        self.sub = node.create_subscription(Measurement, io.MEASUREMENT, self.answer,
-                                            io.CONTROL_QOS)
+        self.pub = node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
+        self.sub = node.create_subscription(Measurement, interfaces.MEASUREMENT, self.answer,
+                                            interfaces.CONTROL_QOS)
         self.measurements = []
 
     def answer(self, m):
@@ -52,8 +52,8 @@ def test_level_rig_at_the_hover_voltage_rests_ten_seconds_in_lockstep(context, e
     sim = lockstep_sim(context)
     node = rclpy.create_node("tester", context=context)
     answer = Answerer(node, lambda m: (RIG.V_s_star, 0.0))
-    truth = Collector(node, State, io.STATE_TRUE, io.CONTROL_QOS)
-    clock = Collector(node, Clock, io.CLOCK, io.CLOCK_QOS)
+    truth = Collector(node, State, interfaces.STATE_TRUE, interfaces.CONTROL_QOS)
+    clock = Collector(node, Clock, interfaces.CLOCK, interfaces.CLOCK_QOS)
     executor.add_node(sim)
     executor.add_node(node)
     assert spin_until(executor, lambda: len(answer.measurements) > 5000 and len(truth) > 5000,
@@ -61,11 +61,11 @@ def test_level_rig_at_the_hover_voltage_rests_ten_seconds_in_lockstep(context, e
     ms = answer.measurements
     # seq counts samples from 0; the stamp is the sample time in sim time.
     assert [m.seq for m in ms[:5001]] == list(range(5001))
-    assert io.stamp_to_nanoseconds(ms[5000].header.stamp) == 5000 * 2_000_000
-    assert io.stamp_to_nanoseconds(clock.messages[0].clock) == 0
+    assert interfaces.stamp_to_nanoseconds(ms[5000].header.stamp) == 5000 * 2_000_000
+    assert interfaces.stamp_to_nanoseconds(clock.messages[0].clock) == 0
     last = truth.messages[5000]
     assert last.seq == 5000
-    assert max(abs(v) for v in io.state_from_msg(last)) < 1e-9
+    assert max(abs(v) for v in interfaces.state_from_msg(last)) < 1e-9
     assert ms[5000].v_f == pytest.approx(RIG.V_s_star / 2)
 
 
@@ -109,8 +109,8 @@ def test_realtime_watchdog_cuts_the_motors_and_commands_resume(context, executor
     sim = Simulator(context=context, parameter_overrides=[
         Parameter("mode", value="realtime"), Parameter("command_timeout", value=0.05)])
     node = rclpy.create_node("tester", context=context)
-    meas = Collector(node, Measurement, io.MEASUREMENT, io.CONTROL_QOS)
-    pub = node.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
+    meas = Collector(node, Measurement, interfaces.MEASUREMENT, interfaces.CONTROL_QOS)
+    pub = node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
     executor.add_node(sim)
     executor.add_node(node)
 
@@ -144,7 +144,7 @@ def test_the_command_timeout_fires_after_its_own_value_by_the_sample_stamps(cont
     sim = Simulator(context=context, parameter_overrides=[
         Parameter("mode", value="realtime"), Parameter("command_timeout", value=timeout)])
     node = rclpy.create_node("tester", context=context)
-    pub = node.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
+    pub = node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
     seen, answered, on = [], [], [True]
 
     def answer(m):
@@ -152,7 +152,7 @@ def test_the_command_timeout_fires_after_its_own_value_by_the_sample_stamps(cont
         if on[0]:
             pub.publish(Voltages(seq=m.seq, run_id=m.run_id, v_s=7.0, v_d=0.0))
             answered.append(m)
-    node.create_subscription(Measurement, io.MEASUREMENT, answer, io.CONTROL_QOS)
+    node.create_subscription(Measurement, interfaces.MEASUREMENT, answer, interfaces.CONTROL_QOS)
     executor.add_node(sim)
     executor.add_node(node)
     assert spin_until(executor, lambda: sum(m.v_f == 3.5 for m in seen) > 200, 20)
@@ -161,8 +161,8 @@ def test_the_command_timeout_fires_after_its_own_value_by_the_sample_stamps(cont
     assert spin_until(executor, lambda: any(m.v_f == 0.0 for m in seen[n:]), 5)
     last = answered[-1]
     first_off = next(m for m in seen if m.seq > last.seq and m.v_f == 0.0)
-    reaction = (io.stamp_to_nanoseconds(first_off.header.stamp)
-                - io.stamp_to_nanoseconds(last.header.stamp)) * 1e-9
+    reaction = (interfaces.stamp_to_nanoseconds(first_off.header.stamp)
+                - interfaces.stamp_to_nanoseconds(last.header.stamp)) * 1e-9
     assert timeout - 2 * DT <= reaction <= timeout + 0.04, reaction
 
 
@@ -173,7 +173,7 @@ def test_in_realtime_only_fresh_commands_of_its_own_run_drive_the_rig(context, e
     sim = Simulator(context=context, parameter_overrides=[
         Parameter("mode", value="realtime"), Parameter("command_timeout", value=0.05)])
     node = rclpy.create_node("tester", context=context)
-    pub = node.create_publisher(Voltages, io.VOLTAGES, io.CONTROL_QOS)
+    pub = node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
     seen = []
     address = {"late": 0, "run": 0}
 
@@ -181,7 +181,7 @@ def test_in_realtime_only_fresh_commands_of_its_own_run_drive_the_rig(context, e
         seen.append(m)
         pub.publish(Voltages(seq=max(0, m.seq - address["late"]),
                              run_id=m.run_id ^ address["run"], v_s=7.0, v_d=0.0))
-    node.create_subscription(Measurement, io.MEASUREMENT, answer, io.CONTROL_QOS)
+    node.create_subscription(Measurement, interfaces.MEASUREMENT, answer, interfaces.CONTROL_QOS)
     executor.add_node(sim)
     executor.add_node(node)
     assert spin_until(executor, lambda: seen and seen[-1].v_f == 3.5, 10)
@@ -247,7 +247,7 @@ def _lockstep_run(processes, run_env, samples=1500):
         node = ros.node("tester")
         # Keep-all, as the recorder on sim time: a test reader that lags the loop holds it
         # back rather than losing samples past a finite history.
-        meas = Collector(node, Measurement, io.MEASUREMENT, io.LOCKSTEP_RECORD_QOS)
+        meas = Collector(node, Measurement, interfaces.MEASUREMENT, interfaces.LOCKSTEP_RECORD_QOS)
         echo = procs.start_node("heli_bench", "echo", params={
             "gain_pitch": 8.0, "gain_rate": 3.0, "v_s": RIG.V_s_star + 0.3}, env=run_env)
         sim = procs.start_node("heli_plant", "sim", params={

@@ -20,7 +20,7 @@ import rclpy
 from test_bridge import WATCHDOG, Answerer
 
 from heli_bringup import processes as procs
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.command_line import ros_args
 from heli_msgs.msg import Voltages
 
@@ -157,7 +157,7 @@ def test_the_simulator_and_the_controller_stop_cleanly_on_sighup_and_sigquit(
     controller = procs.start_node("heli_control", "controller", params={"mode": "lqr"})
     processes += [sim, controller]
     node = rclpy.create_node("tester", context=context)
-    voltages = Collector(node, Voltages, io.VOLTAGES, io.CONTROL_QOS)
+    voltages = Collector(node, Voltages, interfaces.VOLTAGES, interfaces.CONTROL_QOS)
     executor.add_node(node)
     assert spin_until(executor, lambda: len(voltages) > 50, timeout=TIMEOUT), (
         sim.output() + "\n" + controller.output())

@@ -66,7 +66,7 @@ def bench_realtime(rate_hz: float = 500.0, seconds: float = 10.0) -> dict:
     measurements that arrive (achieved rate); the simulator reports how late each
     publishing tick came after the one before, against the sample period (period jitter)."""
     from heli_bringup import processes as procs
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_msgs.msg import Measurement
 
@@ -74,8 +74,8 @@ def bench_realtime(rate_hz: float = 500.0, seconds: float = 10.0) -> dict:
     seqs: list[int] = []
     try:
         node = ros.node("bench_realtime")
-        node.create_subscription(Measurement, io.MEASUREMENT, lambda m: seqs.append(m.seq),
-                                 io.RECORD_QOS)
+        node.create_subscription(Measurement, interfaces.MEASUREMENT, lambda m: seqs.append(m.seq),
+                                 interfaces.RECORD_QOS)
         ex = ros.executor
         echo = procs.start_node("heli_bench", "echo")
         sim = procs.start_node("heli_plant", "sim", params={"rate_hz": rate_hz})

@@ -20,7 +20,7 @@ WINDOW_S = 8.0
 
 
 def emulated_loop(window_s: float = WINDOW_S) -> dict:
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_msgs.msg import Measurement
 
@@ -28,8 +28,10 @@ def emulated_loop(window_s: float = WINDOW_S) -> dict:
     seen: list[tuple[int, int, float]] = []  # (seq, stamp ns, arrival s)
     try:
         node = ros.node("bench_bridge")
-        node.create_subscription(Measurement, io.MEASUREMENT, lambda m: seen.append(
-            (m.seq, io.stamp_to_nanoseconds(m.header.stamp), time.monotonic())), io.RECORD_QOS)
+        node.create_subscription(
+            Measurement, interfaces.MEASUREMENT, lambda m: seen.append(
+                (m.seq, interfaces.stamp_to_nanoseconds(m.header.stamp), time.monotonic())),
+            interfaces.RECORD_QOS)
         ex = ros.executor
         echo = processes.start_node("heli_bench", "echo",
                                     params={"gain_pitch": 8.0, "gain_rate": 3.0})

@@ -36,7 +36,7 @@ def _percentiles(ns: list[int]) -> tuple[float, float]:
 
 
 def _callback_times(node, samples: int) -> list[int]:
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_msgs.msg import Measurement
 
     callback = node._on_sample  # the measurement's callback (state_source measurement)
@@ -44,7 +44,7 @@ def _callback_times(node, samples: int) -> list[int]:
     for k in range(samples + WARMUP):
         m = Measurement()
         m.seq = k
-        m.header.stamp = io.stamp_from_nanoseconds(k * 2_000_000)
+        m.header.stamp = interfaces.stamp_from_nanoseconds(k * 2_000_000)
         # A gentle, changing state so that every branch of the law runs.
         m.pitch = 0.1 * math.sin(k * 1e-3)
         m.pitch_rate = 0.1 * math.cos(k * 1e-3)
@@ -91,7 +91,7 @@ def measure() -> dict:
     """The measurement itself, in this process (see run())."""
     from rclpy.parameter import Parameter
 
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_control.controller_node import Controller
     from heli_control.design import LAB_Q, MODES
@@ -108,7 +108,7 @@ def measure() -> dict:
                 # A reference schedule like the scripted reference node's (100 Hz, ahead).
                 for j in range((SAMPLES + WARMUP) // 5 + 1):
                     r = Reference()
-                    r.header.stamp = io.stamp_from_nanoseconds(j * 10_000_000)
+                    r.header.stamp = interfaces.stamp_from_nanoseconds(j * 10_000_000)
                     r.pitch = 0.05 if (j // 100) % 2 else 0.0
                     r.elevation_rate = 0.1 if (j // 300) % 2 else 0.0
                     node._on_reference(r)

@@ -12,7 +12,7 @@ import time
 
 from rclpy.node import Node
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import descriptor
 from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import StopFlag, main_for
@@ -33,9 +33,9 @@ class Echo(Node):
         self.kd = float(self.get_parameter("gain_rate").value)
         self.run = RunFollower(declare_run_id(self, "answers"))
         self._out = Voltages(controller=self.get_fully_qualified_name())
-        self.pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
-        self.sub = self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement,
-                                            io.CONTROL_QOS)
+        self.pub = self.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.PUBLISH_QOS)
+        self.sub = self.create_subscription(Measurement, interfaces.MEASUREMENT,
+                                            self._on_measurement, interfaces.CONTROL_QOS)
 
     def _on_measurement(self, m: Measurement) -> None:
         if self.run.follow(m.run_id, time.monotonic()) is Follow.FOREIGN:

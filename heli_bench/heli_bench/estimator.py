@@ -124,7 +124,7 @@ def bench_node(samples: int = SAMPLES) -> dict[str, float]:
     in a Context of its own; and the redesign after a live change of `fr`."""
     from rclpy.parameter import Parameter
 
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_estimator.estimator_node import Estimator
     from heli_msgs.msg import Measurement
@@ -137,7 +137,7 @@ def bench_node(samples: int = SAMPLES) -> dict[str, float]:
         msgs = []
         for k in range(samples + WARMUP):
             m = Measurement(seq=k, v_f=3.3, v_b=3.3)
-            m.header.stamp = io.stamp_from_seconds(k * 0.002)
+            m.header.stamp = interfaces.stamp_from_seconds(k * 0.002)
             m.pitch, m.elevation, m.travel = (float(v) for v in rng.normal(0, 0.01, 3))
             msgs.append(m)
         times = []

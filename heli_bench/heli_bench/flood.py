@@ -86,7 +86,7 @@ def _percentile(values: list[int], q: float) -> int:
 
 def run(seconds: float = SECONDS) -> dict:
     from heli_bringup import processes
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_msgs.msg import Measurement, Voltages
 
@@ -94,9 +94,9 @@ def run(seconds: float = SECONDS) -> dict:
     measurements: list = []
     try:
         node = ros.node("bench_flood")
-        node.create_subscription(Measurement, io.MEASUREMENT, measurements.append,
-                                 io.RECORD_QOS)
-        pub = node.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
+        node.create_subscription(Measurement, interfaces.MEASUREMENT, measurements.append,
+                                 interfaces.RECORD_QOS)
+        pub = node.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.PUBLISH_QOS)
         ex = ros.executor
         sim = processes.start_node("heli_plant", "sim", params={
             "mode": "realtime", "rate_hz": RATE_HZ, "command_timeout": COMMAND_TIMEOUT,
@@ -118,7 +118,7 @@ def run(seconds: float = SECONDS) -> dict:
         ros.close()
     powered = [m for m in measurements if m.v_f != 0.0 or m.v_b != 0.0]
     start = measurements.index(powered[0]) if powered else len(measurements)
-    taken = [(io.stamp_to_nanoseconds(m.header.stamp), code_of(m.v_f, m.v_b))
+    taken = [(interfaces.stamp_to_nanoseconds(m.header.stamp), code_of(m.v_f, m.v_b))
              for m in measurements[start:] if m.v_f != 0.0 or m.v_b != 0.0]
     behind = [b for _, _, b in applied(taken, sent)] or [0]
     return {"flood_commands_per_s": len(sent) / wall,

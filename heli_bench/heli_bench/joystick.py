@@ -33,7 +33,7 @@ def connected_pad(seconds: float = SECONDS) -> dict:
     from rclpy.parameter import Parameter
     from sensor_msgs.msg import Joy
 
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_joystick.device import VirtualPad
     from heli_joystick.joy import Joystick
@@ -45,8 +45,8 @@ def connected_pad(seconds: float = SECONDS) -> dict:
                        parameter_overrides=[Parameter("hotplug_period", value=0.1)])
         listener = ros.node("bench_joy_listener", spin=False)
         got: list[tuple[float, list[float]]] = []
-        listener.create_subscription(Joy, io.JOY, lambda m: got.append(
-            (time.monotonic(), list(m.axes))), io.CONTROL_QOS)
+        listener.create_subscription(Joy, interfaces.JOY, lambda m: got.append(
+            (time.monotonic(), list(m.axes))), interfaces.CONTROL_QOS)
         ex.add_node(joy)
         ex.add_node(listener)
         pad = VirtualPad()

@@ -35,7 +35,7 @@ def _spin(executor, stop_at: float) -> None:
 
 
 def serve(role: str, rate_hz: float, seconds: float) -> int:
-    from heli_common import interfaces as io
+    from heli_common import interfaces
     from heli_common.runtime import PrivateContext
     from heli_common.timing import LatencyHistogram
     from heli_msgs.msg import Measurement, State, Voltages
@@ -45,27 +45,27 @@ def serve(role: str, rate_hz: float, seconds: float) -> int:
     executor = ros.executor
     try:
         if role == "estimate":
-            out = node.create_publisher(State, TOPICS[1], io.PUBLISH_QOS)
+            out = node.create_publisher(State, TOPICS[1], interfaces.PUBLISH_QOS)
             msg = State()
 
             def relay_state(m):
                 msg.header.stamp, msg.seq = m.header.stamp, m.seq
                 out.publish(msg)
-            node.create_subscription(Measurement, TOPICS[0], relay_state, io.CONTROL_QOS)
+            node.create_subscription(Measurement, TOPICS[0], relay_state, interfaces.CONTROL_QOS)
             _spin(executor, time.monotonic() + seconds + 60)
             return 0
         if role == "control":
-            out = node.create_publisher(Voltages, TOPICS[2], io.PUBLISH_QOS)
+            out = node.create_publisher(Voltages, TOPICS[2], interfaces.PUBLISH_QOS)
             volts = Voltages()
 
             def relay_voltages(m):
                 volts.header.stamp, volts.seq = m.header.stamp, m.seq
                 out.publish(volts)
-            node.create_subscription(State, TOPICS[1], relay_voltages, io.CONTROL_QOS)
+            node.create_subscription(State, TOPICS[1], relay_voltages, interfaces.CONTROL_QOS)
             _spin(executor, time.monotonic() + seconds + 60)
             return 0
         # the source: waits for both relays, then runs the timer
-        pub = node.create_publisher(Measurement, TOPICS[0], io.PUBLISH_QOS)
+        pub = node.create_publisher(Measurement, TOPICS[0], interfaces.PUBLISH_QOS)
         sent = [0] * 4096
         latency = LatencyHistogram()
         state = {"seq": -1, "answered": -1, "first": None, "counting": False}
@@ -78,7 +78,7 @@ def serve(role: str, rate_hz: float, seconds: float) -> int:
                 if state["first"] is None:
                     state["first"] = m.seq
                 latency.add((clock.now().nanoseconds - sent[m.seq % len(sent)]) * 1e-9)
-        node.create_subscription(Voltages, TOPICS[2], on_answer, io.CONTROL_QOS)
+        node.create_subscription(Voltages, TOPICS[2], on_answer, interfaces.CONTROL_QOS)
 
         def tick():
             state["seq"] += 1

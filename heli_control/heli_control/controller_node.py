@@ -18,8 +18,7 @@ import time
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
-from heli_common import runs, sequence
+from heli_common import interfaces, runs, sequence
 from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for
@@ -79,26 +78,27 @@ class Controller(Node):
         self._out = Voltages(run_id=self.run.run or 0, controller=me)
         self._safe = Voltages(run_id=self.run.run or 0, controller=me)  # v_s = v_d = 0
         self._say = self._sayings()
-        self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES,
-                                                 io.publish_qos(self._sim_time()))
-        self.status_pub = self.create_publisher(ControllerStatus, io.CONTROLLER_STATUS,
-                                                io.STATUS_QOS)
-        self.create_subscription(Reference, io.REFERENCE, self._on_reference, io.REFERENCE_QOS)
+        self.voltage_pub = self.create_publisher(Voltages, interfaces.VOLTAGES,
+                                                 interfaces.publish_qos(self._sim_time()))
+        self.status_pub = self.create_publisher(ControllerStatus, interfaces.CONTROLLER_STATUS,
+                                                interfaces.STATUS_QOS)
+        self.create_subscription(Reference, interfaces.REFERENCE, self._on_reference,
+                                 interfaces.REFERENCE_QOS)
         self._rivals = OneController(self.get_fully_qualified_name())
         self._refused = False
         self._run_since = self.get_clock().now()
         if self.run.run:
             self._rivals.follow(self.run.run, self._run_since.nanoseconds)
-        self.create_subscription(ControllerStatus, io.CONTROLLER_STATUS,
-                                 self._on_controller_status, io.STATUS_QOS)
+        self.create_subscription(ControllerStatus, interfaces.CONTROLLER_STATUS,
+                                 self._on_controller_status, interfaces.STATUS_QOS)
         if self.state_source == "measurement":
-            self.create_subscription(Measurement, io.MEASUREMENT, self._on_sample,
-                                     io.CONTROL_QOS)
+            self.create_subscription(Measurement, interfaces.MEASUREMENT, self._on_sample,
+                                     interfaces.CONTROL_QOS)
         else:
             if self._watching():
                 self._watch_measurements(context)
-            self.create_subscription(State, io.STATE_ESTIMATE, self._on_sample,
-                                     io.CONTROL_QOS)
+            self.create_subscription(State, interfaces.STATE_ESTIMATE, self._on_sample,
+                                     interfaces.CONTROL_QOS)
         self.publish_status()
         self.get_logger().info(f"{self._describe()} from the {self.state_source}")
 
@@ -186,13 +186,13 @@ class Controller(Node):
 
     def _on_reference(self, msg: Reference) -> None:
         self._reply(msg, Reply.NONE, self.loop.reference(
-            io.stamp_to_nanoseconds(msg.header.stamp),
+            interfaces.stamp_to_nanoseconds(msg.header.stamp),
             (msg.pitch, msg.elevation_rate, msg.travel_rate, msg.elevation), msg.run_id))
 
     def _on_sample(self, msg: Measurement | State) -> None:
         """A measurement or a state estimate (state_source): the state to answer."""
         self._reply(msg, *self.loop.sample(
-            msg.run_id, msg.seq, io.stamp_to_nanoseconds(msg.header.stamp),
+            msg.run_id, msg.seq, interfaces.stamp_to_nanoseconds(msg.header.stamp),
             (msg.pitch, msg.pitch_rate, msg.elevation, msg.elevation_rate, msg.travel,
              msg.travel_rate), time.monotonic()))
 
@@ -200,12 +200,13 @@ class Controller(Node):
         """state_source=estimate: a measurement too far ahead of the newest estimate is
         answered with the safe output (heli_control.loop)."""
         self._reply(msg, *self.loop.measurement(
-            msg.run_id, msg.seq, io.stamp_to_nanoseconds(msg.header.stamp), time.monotonic()))
+            msg.run_id, msg.seq, interfaces.stamp_to_nanoseconds(msg.header.stamp),
+            time.monotonic()))
 
     def _on_controller_status(self, msg: ControllerStatus) -> None:
         """Another controller's status: one controller per run (OneController)."""
         self._refuse(self._rivals.heard(msg.node, msg.run_id,
-                                        io.stamp_to_nanoseconds(msg.run_since)))
+                                        interfaces.stamp_to_nanoseconds(msg.run_since)))
 
     def _refuse(self, why: str | None) -> None:
         """Never answer again, and end the process with status 1 saying why."""
@@ -220,8 +221,8 @@ class Controller(Node):
         the voltages on the domain (heli_common.runs.hand_started_refusal)."""
         me = self.get_fully_qualified_name()
         publishers = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
-                      for i in self.get_publishers_info_by_topic(io.VOLTAGES)]
-        why = runs.hand_started_refusal(me, publishers, self.run.run, io.VOLTAGES)
+                      for i in self.get_publishers_info_by_topic(interfaces.VOLTAGES)]
+        why = runs.hand_started_refusal(me, publishers, self.run.run, interfaces.VOLTAGES)
         if why is None:
             self.get_logger().info(runs.alone_message(me, self.run.run))
         self._refuse(why)
@@ -271,7 +272,8 @@ class Controller(Node):
         from rclpy.clock import Clock, ClockType
 
         self._taken = TakenReaders(self, context)
-        self._measurements = self._taken.subscribe(Measurement, io.MEASUREMENT, io.WATCH_QOS)
+        self._measurements = self._taken.subscribe(Measurement, interfaces.MEASUREMENT,
+                                                   interfaces.WATCH_QOS)
         self.create_timer(WATCH_PERIOD, self._take_measurements,
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
 

@@ -13,7 +13,7 @@ import time
 
 from rclpy.node import Node
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import descriptor
 from heli_common.runs import Follow, RunFollower, declare_run_id
 from heli_common.runtime import StopFlag, main_for
@@ -34,9 +34,9 @@ class OpenLoop(Node):
         self._take([])
         self.answered = 0
         self._out = Voltages(controller=self.get_fully_qualified_name())
-        self.pub = self.create_publisher(Voltages, io.VOLTAGES, io.PUBLISH_QOS)
-        self.sub = self.create_subscription(Measurement, io.MEASUREMENT, self._on_measurement,
-                                            io.CONTROL_QOS)
+        self.pub = self.create_publisher(Voltages, interfaces.VOLTAGES, interfaces.PUBLISH_QOS)
+        self.sub = self.create_subscription(Measurement, interfaces.MEASUREMENT,
+                                            self._on_measurement, interfaces.CONTROL_QOS)
 
     def _take(self, _params) -> None:
         self.v_s = float(self.get_parameter("v_s").value)

@@ -3,7 +3,7 @@
 
 from __future__ import annotations
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_control.interface import LawReport
 from heli_msgs.msg import ControllerStatus
 
@@ -23,9 +23,9 @@ def controller_status(report: LawReport, state_source: str, stamp, run_id: int =
     for name in ("k", "p", "q", "r"):
         matrix = getattr(report, name.upper())
         if matrix is not None:
-            setattr(msg, name, io.matrix_to_msg(matrix))
+            setattr(msg, name, interfaces.matrix_to_msg(matrix))
     msg.controllability_rank = report.controllability_rank
-    msg.poles_real, msg.poles_imag = io.poles_to_lists(report.poles)
+    msg.poles_real, msg.poles_imag = interfaces.poles_to_lists(report.poles)
     (msg.k_pp, msg.k_pd, msg.k_rp, msg.rho, msg.k_ep, msg.k_ei, msg.k_ed) = (
         float(v) for v in (report.K_pp, report.K_pd, report.K_rp, report.rho,
                            report.K_ep, report.K_ei, report.K_ed))

@@ -26,8 +26,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
-from heli_common import runs, sequence
+from heli_common import interfaces, runs, sequence
 from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.runs import RunFollower, declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -86,14 +85,15 @@ class Estimator(Node):
         # Loop publishers offer a deep history (PUBLISH_QOS; keep-all on sim time) so
         # that a reader that was descheduled for a moment loses nothing.
         self.estimate_pub = self.create_publisher(
-            State, io.STATE_ESTIMATE,
-            io.publish_qos(bool(self.get_parameter("use_sim_time").value)))
-        self.status_pub = self.create_publisher(EstimatorStatus, io.ESTIMATOR_STATUS,
-                                                io.STATUS_QOS)
+            State, interfaces.STATE_ESTIMATE,
+            interfaces.publish_qos(bool(self.get_parameter("use_sim_time").value)))
+        self.status_pub = self.create_publisher(EstimatorStatus, interfaces.ESTIMATOR_STATUS,
+                                                interfaces.STATUS_QOS)
         self.measurement_sub = self.create_subscription(
-            Measurement, io.MEASUREMENT, self._on_measurement, io.CONTROL_QOS)
+            Measurement, interfaces.MEASUREMENT, self._on_measurement, interfaces.CONTROL_QOS)
         self.controller_sub = self.create_subscription(
-            ControllerStatus, io.CONTROLLER_STATUS, self._on_controller_status, io.STATUS_QOS)
+            ControllerStatus, interfaces.CONTROLLER_STATUS, self._on_controller_status,
+            interfaces.STATUS_QOS)
 
         self._estimate = State(run_id=self.run.run or 0)
         self._say = self._sayings()
@@ -102,8 +102,9 @@ class Estimator(Node):
             self._log_design("estimator")
         else:
             self.get_logger().info(
-                f"measured {list(self.designer.config['measured'])}: waiting for the controller's "
-                f"closed-loop poles on {io.CONTROLLER_STATUS} to place the observer by the arc")
+                f"measured {list(self.designer.config['measured'])}: waiting for the "
+                f"controller's closed-loop poles on {interfaces.CONTROLLER_STATUS} to place "
+                "the observer by the arc")
 
     def _sayings(self) -> dict:
         """How each kind of note is logged: its level and throttle, one line each (rclpy
@@ -215,7 +216,7 @@ class Estimator(Node):
             observer = self.designer.build()
         except ObserverDesignError as err:
             self.get_logger().error(
-                f"controller poles from {io.CONTROLLER_STATUS} refused: {err}; keeping the "
+                f"controller poles from {interfaces.CONTROLLER_STATUS} refused: {err}; keeping the "
                 "observer in force")
             return
         self._swap(observer, f"controller {msg.mode} poles")

@@ -26,7 +26,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from heli_bag import bagio
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import descriptor
 from heli_common.priority import POLICIES, run_below_the_loop
 from heli_common.runtime import NodeExit, StopFlag, main_for, taking
@@ -118,7 +118,8 @@ class FoxgloveBridge(Node):
         self.tuning.clear = lambda key: self.server.remove_status([key])
         from rcl_interfaces.msg import ParameterEvent
         if not self.tuning.read_only:   # viewers get no parameters at all
-            self.create_subscription(ParameterEvent, io.PARAMETER_EVENTS, self._on_event, 100)
+            self.create_subscription(ParameterEvent, interfaces.PARAMETER_EVENTS,
+                                     self._on_event, 100)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._discovery = self.create_timer(1.0, self._discover, clock=wall)
         self._taker = self.create_timer(gp("take_period"), self._take_all, clock=wall)
@@ -206,9 +207,9 @@ class FoxgloveBridge(Node):
         for topic in set(self.readers) - wanted:
             self._readers.destroy_subscription(self.readers.pop(topic))
         for topic in wanted - set(self.readers):
-            qos = io.SCOPE_QOS
+            qos = interfaces.SCOPE_QOS
             if topic in channels.LATCHED:
-                qos = QoSProfile(depth=io.STATUS_QOS.depth,
+                qos = QoSProfile(depth=interfaces.STATUS_QOS.depth,
                                  reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
             cls = channels.message_class(self.types[topic])

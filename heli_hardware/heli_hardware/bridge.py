@@ -27,7 +27,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -154,9 +154,10 @@ class Bridge(Node):
         log = self.get_logger()  # each kind from a line of its own: rclpy keys the level by it
         self._say = {ANSWERING: lambda text: log.info(text),
                      OTHER_CONTROLLER: lambda text: log.warn(text)}
-        self.measurement_pub = self.create_publisher(Measurement, io.MEASUREMENT, io.PUBLISH_QOS)
-        self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
-                                                    io.CONTROL_QOS)
+        self.measurement_pub = self.create_publisher(Measurement, interfaces.MEASUREMENT,
+                                                     interfaces.PUBLISH_QOS)
+        self.voltage_sub = self.create_subscription(Voltages, interfaces.VOLTAGES,
+                                                    self._on_voltages, interfaces.CONTROL_QOS)
         self.hardware = HardwareRig(board, self.encoders, self.guard, rate_filter_bandwidth,
                                     clock_ns=lambda: self.get_clock().now().nanoseconds)
         self.loop_delay = LoopDelayPublisher(self, self.run_id, self.latency,
@@ -167,7 +168,7 @@ class Bridge(Node):
             self.get_logger().info(
                 f"{self.config.board_type} board {self.config.identifier!r} open, motors at "
                 f"0 V; its sample task starts once {min_readers} readers of "
-                f"{io.MEASUREMENT} and a publisher of {io.VOLTAGES} have matched")
+                f"{interfaces.MEASUREMENT} and a publisher of {interfaces.VOLTAGES} have matched")
             self._gate_watch = self.create_timer(
                 0.01, self._start_when_ready, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -180,7 +181,8 @@ class Bridge(Node):
         graph = GraphCounts(self.measurement_pub.get_subscription_count(),
                             self.voltage_sub.get_publisher_count(), 0, 0)
         waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
-                                      io.MEASUREMENT, io.VOLTAGES, io.STATE_TRUE)
+                                      interfaces.MEASUREMENT, interfaces.VOLTAGES,
+                                      interfaces.STATE_TRUE)
         if waited is Waiting.WAITING:
             return False
         if self._gate_watch is not None:
@@ -207,7 +209,7 @@ class Bridge(Node):
 
     def _reader_nodes(self) -> tuple[str, ...]:
         return tuple(sorted({i.node_name for i in
-                             self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
+                             self.get_subscriptions_info_by_topic(interfaces.MEASUREMENT)}))
 
     # -- parameters -------------------------------------------------------------------
 
@@ -252,7 +254,7 @@ class Bridge(Node):
                     log.error(s.fault.message)
                 if s.state != s.previous_state:
                     self._log_transition(s.previous_state, s.state)
-                msg.header.stamp = io.stamp_from_nanoseconds(s.stamp_ns)
+                msg.header.stamp = interfaces.stamp_from_nanoseconds(s.stamp_ns)
                 msg.seq = s.seq
                 msg.pitch, msg.elevation, msg.travel = s.angles
                 msg.pitch_rate, msg.elevation_rate, msg.travel_rate = s.rates

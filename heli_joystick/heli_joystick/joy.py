@@ -14,7 +14,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import Joy
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.interfaces import PUBLISH_QOS
 from heli_common.parameters import descriptor
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -74,7 +74,7 @@ class Joystick(Node):
                 raise NodeExit(2, f"record_file={gp('record_file')!r}: cannot write "
                                   f"({err.strerror})") from None
         self.state = JoyState()
-        self.publisher = self.create_publisher(Joy, io.JOY, PUBLISH_QOS)
+        self.publisher = self.create_publisher(Joy, interfaces.JOY, PUBLISH_QOS)
         self._msg = Joy()
         self._msg.header.frame_id = gp("frame_id")
         self.published = 0
@@ -119,7 +119,7 @@ class Joystick(Node):
                 s = self.state
                 self.get_logger().info(
                     f"joystick {s.name!r} connected: {len(s.axes)} axes, {len(s.buttons)} "
-                    f"buttons; publishing {io.JOY} at {self.rate_hz:g} Hz")
+                    f"buttons; publishing {interfaces.JOY} at {self.rate_hz:g} Hz")
 
     def _look_for_device(self) -> None:
         self._poll()

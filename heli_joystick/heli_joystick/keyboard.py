@@ -23,7 +23,7 @@ import tty
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.interfaces import PUBLISH_QOS
 from heli_common.parameters import descriptor
 from heli_common.runs import declare_run_id
@@ -72,7 +72,7 @@ class KeyboardTeleop(Node):
                               "`heli run heli_joystick keyboard`), not a pipe or a file")
         self.values = dict.fromkeys(FIELDS, 0.0)
         self.decoder = KeyDecoder()
-        self.publisher = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
+        self.publisher = self.create_publisher(Reference, interfaces.REFERENCE, PUBLISH_QOS)
         self._msg = Reference(run_id=declare_run_id(self, "reference"))
         self._period = 1.0 / float(self.get_parameter("rate_hz").value)
         self._since_publish = 0.0

@@ -23,7 +23,7 @@ from rclpy.exceptions import InvalidParameterTypeException, ParameterUninitializ
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import descriptor
 from heli_common.runs import declare_run_id
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -98,14 +98,15 @@ class ScriptedReference(Node):
         if origin == "plant":
             self.origin_ns: int | None = None
             self._first_sample = self.create_subscription(
-                Measurement, io.MEASUREMENT, self._on_first_sample, io.CONTROL_QOS)
+                Measurement, interfaces.MEASUREMENT, self._on_first_sample, interfaces.CONTROL_QOS)
         else:
             self.origin_ns = 0 if origin == "clock" else now_ns
             # From the origin on; but the system clock's 0 lies decades back: from now.
             self._begin(now_ns if origin == "clock" and not sim_time else None)
         self.run_id = declare_run_id(self, "reference")
 
-        self.publisher = self.create_publisher(Reference, io.REFERENCE, io.publish_qos(sim_time))
+        self.publisher = self.create_publisher(Reference, interfaces.REFERENCE,
+                                               interfaces.publish_qos(sim_time))
         self._listened = False
         self._last_now: int | None = None
         self.published = 0
@@ -127,7 +128,7 @@ class ScriptedReference(Node):
     def _on_first_sample(self, msg: Measurement) -> None:
         if self.stream is not None or (self.run_id and msg.run_id != self.run_id):
             return  # another graph's plant on this ROS domain is not this run's t = 0
-        stamp_ns = io.stamp_to_nanoseconds(msg.header.stamp)
+        stamp_ns = interfaces.stamp_to_nanoseconds(msg.header.stamp)
         self.origin_ns = stamp_ns
         self._begin()
         text = (f"t = 0 at the plant's first sample (seq {msg.seq}, stamp "
@@ -172,7 +173,7 @@ class ScriptedReference(Node):
 
     def _publish(self, stamp_ns: int, values: dict) -> None:
         msg = Reference(run_id=self.run_id)
-        msg.header.stamp = io.stamp_from_nanoseconds(stamp_ns)
+        msg.header.stamp = interfaces.stamp_from_nanoseconds(stamp_ns)
         for f in FIELDS:
             setattr(msg, f, values[f])
         self.publisher.publish(msg)

@@ -19,8 +19,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import Joy
 
-from heli_common import interfaces as io
-from heli_common import runs
+from heli_common import interfaces, runs
 from heli_common.interfaces import JOY_QOS, PUBLISH_QOS
 from heli_common.parameters import ParameterError, accepted, refused
 from heli_common.runs import Follow, RunFollower, declare_run_id
@@ -69,25 +68,26 @@ class Teleop(Node):
             runs.FOREIGN_RUN: lambda text: log.warn(text, throttle_duration_sec=1.0),
             runs.NEW_RUN: lambda text: log.info(text),
         }
-        self.joy_sub = self.create_subscription(Joy, io.JOY, self._on_joy, JOY_QOS)
+        self.joy_sub = self.create_subscription(Joy, interfaces.JOY, self._on_joy, JOY_QOS)
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self._watchdog = self.create_timer(0.05, self._check_joy, clock=wall)
         if self.mode == "reference":
-            self.reference_pub = self.create_publisher(Reference, io.REFERENCE, PUBLISH_QOS)
+            self.reference_pub = self.create_publisher(Reference, interfaces.REFERENCE, PUBLISH_QOS)
             self._reference = Reference(run_id=self.run.run or 0)
             self.get_logger().info(
-                f"reference mode: {io.JOY} -> {io.REFERENCE}; hold button "
+                f"reference mode: {interfaces.JOY} -> {interfaces.REFERENCE}; hold button "
                 f"{self.shaping.enable_button} to fly" if self.shaping.enable_button >= 0
-                else f"reference mode: {io.JOY} -> {io.REFERENCE}; no dead-man button")
+                else f"reference mode: {interfaces.JOY} -> {interfaces.REFERENCE}; no dead-man "
+                "button")
         else:
-            self.voltage_pub = self.create_publisher(Voltages, io.VOLTAGES, PUBLISH_QOS)
+            self.voltage_pub = self.create_publisher(Voltages, interfaces.VOLTAGES, PUBLISH_QOS)
             self.measurement_sub = self.create_subscription(
-                Measurement, io.MEASUREMENT, self._on_measurement, io.CONTROL_QOS)
+                Measurement, interfaces.MEASUREMENT, self._on_measurement, interfaces.CONTROL_QOS)
             self._voltages = Voltages(run_id=self.run.run or 0,
                                       controller=self.get_fully_qualified_name())
             self.seq = SeqRule()
             self.get_logger().info(
-                f"manual mode (open loop): {io.JOY} -> {io.VOLTAGES}, V_s = "
+                f"manual mode (open loop): {interfaces.JOY} -> {interfaces.VOLTAGES}, V_s = "
                 f"{self.manual.v_s_offset:g} V + {self.manual.v_s.scale:g} V * stick "
                 f"axis {self.manual.v_s.axis}, V_d = {self.manual.v_d.scale:g} V * stick axis "
                 f"{self.manual.v_d.axis}; 0 V unless button {self.shaping.enable_button} is held")

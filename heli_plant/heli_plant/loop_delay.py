@@ -9,7 +9,7 @@ from collections.abc import Callable
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_msgs.msg import LoopDelay
 from heli_plant.clocking import LoopLatency
 
@@ -25,7 +25,7 @@ class LoopDelayPublisher:
         self._node = node
         self._latency = latency
         self._last_seq = last_seq
-        self._pub = node.create_publisher(LoopDelay, io.LOOP_DELAY, io.STATUS_QOS)
+        self._pub = node.create_publisher(LoopDelay, interfaces.LOOP_DELAY, interfaces.STATUS_QOS)
         self._msg = LoopDelay(run_id=run_id)
         self._timer = node.create_timer(PERIOD, self.publish,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -23,7 +23,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import ParameterError, accepted, positive, refuse_fixed, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
 from heli_common.runtime import NodeExit, StopFlag, main_for
@@ -74,11 +74,12 @@ class Simulator(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
 
-        pub_qos = io.LOCKSTEP_PUBLISH_QOS if self.mode == "lockstep" else io.PUBLISH_QOS
-        self.measurement_pub = self.create_publisher(Measurement, io.MEASUREMENT, pub_qos)
-        self.state_pub = self.create_publisher(State, io.STATE_TRUE, pub_qos)
-        self.voltage_sub = self.create_subscription(Voltages, io.VOLTAGES, self._on_voltages,
-                                                    io.CONTROL_QOS)
+        pub_qos = (interfaces.LOCKSTEP_PUBLISH_QOS if self.mode == "lockstep"
+                   else interfaces.PUBLISH_QOS)
+        self.measurement_pub = self.create_publisher(Measurement, interfaces.MEASUREMENT, pub_qos)
+        self.state_pub = self.create_publisher(State, interfaces.STATE_TRUE, pub_qos)
+        self.voltage_sub = self.create_subscription(Voltages, interfaces.VOLTAGES,
+                                                    self._on_voltages, interfaces.CONTROL_QOS)
         self._say = self._sayings()
         self._measurement = Measurement(run_id=self.run_id)
         self._state = State(run_id=self.run_id)
@@ -91,7 +92,7 @@ class Simulator(Node):
             self.gate = StartGate(self.min_subscribers, True, self.lockstep_timeout)
             self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = LockstepLoop(self.plant, self._publish_step, self.run_id, last_seq)
-            self.clock_pub = self.create_publisher(ClockMsg, io.CLOCK, pub_qos)
+            self.clock_pub = self.create_publisher(ClockMsg, interfaces.CLOCK, pub_qos)
             self._clock = ClockMsg()
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self._watch = self.create_timer(0.01, self._lockstep_watch, clock=wall)
@@ -100,7 +101,7 @@ class Simulator(Node):
             self.gate = StartGate(min_readers, min_readers > 0, float(gp("start_timeout")))
             self.wait = StartWait(self.gate, self.mode, self._started_at)
             self.loop = RealtimeLoop(self.plant, lambda stamp_ns: self._publish_sample(
-                io.stamp_from_nanoseconds(stamp_ns)), self.run_id, self.command_timeout)
+                interfaces.stamp_from_nanoseconds(stamp_ns)), self.run_id, self.command_timeout)
             self.loop_delay = LoopDelayPublisher(self, self.run_id, self.loop.latency,
                                                  lambda: self.plant.seq)
             self._timer = None
@@ -161,14 +162,14 @@ class Simulator(Node):
             st = self._state
             st.header.stamp = stamp
             st.seq = s.seq
-            io.state_to_msg(st, s.state)
+            interfaces.state_to_msg(st, s.state)
             self.state_pub.publish(st)
         self._last_send = time.monotonic()
 
     def _publish_step(self) -> None:
         """Lockstep: the loop moved on to a new sample; publish it at its sim time."""
         self._last_progress = time.monotonic()
-        self._publish_sample(io.stamp_from_seconds(self.plant.t))
+        self._publish_sample(interfaces.stamp_from_seconds(self.plant.t))
 
     # -- commands ---------------------------------------------------------------------
 
@@ -200,18 +201,19 @@ class Simulator(Node):
         return GraphCounts(self.measurement_pub.get_subscription_count(),
                            self.voltage_sub.get_publisher_count(),
                            self.state_pub.get_subscription_count(),
-                           self.count_subscribers(io.STATE_TRUE))
+                           self.count_subscribers(interfaces.STATE_TRUE))
 
     def _reader_nodes(self) -> tuple[str, ...]:
         return tuple(sorted({i.node_name for i in
-                             self.get_subscriptions_info_by_topic(io.MEASUREMENT)}))
+                             self.get_subscriptions_info_by_topic(interfaces.MEASUREMENT)}))
 
     def _gate_open(self) -> bool | None:
         """Whether the graph is ready for sample 0 (the start rule of both modes); None
         once the wait has timed out (the run then fails, naming what is short)."""
         graph = self._graph()
         waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
-                                      io.MEASUREMENT, io.VOLTAGES, io.STATE_TRUE)
+                                      interfaces.MEASUREMENT, interfaces.VOLTAGES,
+                                      interfaces.STATE_TRUE)
         if waited is Waiting.READY:
             self._truth_read = graph.truth_readers > 0
             self._started_at = time.monotonic()
@@ -236,7 +238,7 @@ class Simulator(Node):
             self.destroy_timer(self._gate_watch)
             self.get_logger().info(
                 f"realtime: graph ready after {waited:.2f} s ({self.gate.min_readers} "
-                f"readers of {io.MEASUREMENT}): sample 0 out")
+                f"readers of {interfaces.MEASUREMENT}): sample 0 out")
         self._timer = self.create_timer(self.dt, self._realtime_tick)
         return True
 
@@ -261,8 +263,9 @@ class Simulator(Node):
             self._publish_sample(self._measurement.header.stamp)
         if waited > self.lockstep_timeout:
             self._stop.fail(1, (
-                f"lockstep stalled at seq {self.plant.seq}: no answer on {io.VOLTAGES} within "
-                f"{self.lockstep_timeout:g} s ({self.count_publishers(io.VOLTAGES)} publishers)"))
+                f"lockstep stalled at seq {self.plant.seq}: no answer on "
+                f"{interfaces.VOLTAGES} within {self.lockstep_timeout:g} s "
+                f"({self.count_publishers(interfaces.VOLTAGES)} publishers)"))
 
 
 def main(args=None) -> None:

@@ -27,7 +27,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
-from heli_common import interfaces as io
+from heli_common import interfaces
 from heli_common.parameters import descriptor
 from heli_common.runtime import NodeExit, StopFlag, TakenReaders, main_for, take_all, taking
 from heli_record.recording import (
@@ -75,7 +75,7 @@ class Recorder(Node):
             gp(name)
 
         try:
-            check_take_period(float(gp("take_period")), io.RECORD_QOS.depth)
+            check_take_period(float(gp("take_period")), interfaces.RECORD_QOS.depth)
             self.recording = Recording(Path(gp("output") or default_output()), gp("storage"),
                                        TopicSelection.from_parameter(gp("topics")),
                                        overwrite=gp("overwrite"))
@@ -98,14 +98,15 @@ class Recorder(Node):
         if self._sim_time:
             from rosgraph_msgs.msg import Clock as ClockMsg
             self._clock_reader = self._readers.subscribe(
-                ClockMsg, io.CLOCK, QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
+                ClockMsg, interfaces.CLOCK,
+                QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT))
 
-        latched_qos = QoSProfile(depth=io.RECORD_QOS.depth,
+        latched_qos = QoSProfile(depth=interfaces.RECORD_QOS.depth,
                                  reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.TRANSIENT_LOCAL)
         # On sim time (lockstep) nothing may be lost whatever the load: keep all.
-        self._record_qos = (io.LOCKSTEP_RECORD_QOS if self._clock_reader is not None
-                            else io.RECORD_QOS)
+        self._record_qos = (interfaces.LOCKSTEP_RECORD_QOS if self._clock_reader is not None
+                            else interfaces.RECORD_QOS)
         for topic, msgtype, latched in self.recording.initial_topics():
             self._subscribe(topic, msgtype, latched_qos if latched else self._record_qos)
         from heli_msgs.srv import RecorderStatus
@@ -130,8 +131,8 @@ class Recorder(Node):
             i.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL for i in infos)
         return QoSProfile(
             history=self._record_qos.history if reliable and not latched
-            else io.RECORD_QOS.history,
-            depth=io.RECORD_QOS.depth,
+            else interfaces.RECORD_QOS.history,
+            depth=interfaces.RECORD_QOS.depth,
             reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
             durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
@@ -193,7 +194,7 @@ class Recorder(Node):
                 self._clock_reader = None
                 taken = []
             if taken:
-                self._clock_ns = io.stamp_to_nanoseconds(taken[-1][0].clock)
+                self._clock_ns = interfaces.stamp_to_nanoseconds(taken[-1][0].clock)
             if self._clock_ns is not None:
                 return self._clock_ns
         return self.get_clock().now().nanoseconds

@@ -82,7 +82,7 @@ class ScopeFeed:
     def __init__(self, store: ScopeStore, tune: tuple[str, ...] = ("controller", "estimator"),
                  node_name: str = "scope", spin_timeout: float = 0.02,
                  args: list[str] | None = None):
-        from heli_common import interfaces as io
+        from heli_common import interfaces
         from heli_msgs.msg import (
             ControllerStatus,
             EstimatorStatus,
@@ -106,18 +106,18 @@ class ScopeFeed:
                                       enable_rosout=False, use_global_arguments=False)
         self.readers = []   # (subscription, cdr.Reader, what to do with a sample)
         for msg_type, topic, add in (
-                (Measurement, io.MEASUREMENT, self._add_measurement),
-                (State, io.STATE_TRUE, self._add_state("state_true")),
-                (State, io.STATE_ESTIMATE, self._add_state("state_estimate")),
-                (Reference, io.REFERENCE, self._add_reference),
-                (Voltages, io.VOLTAGES, self._add_voltages)):
+                (Measurement, interfaces.MEASUREMENT, self._add_measurement),
+                (State, interfaces.STATE_TRUE, self._add_state("state_true")),
+                (State, interfaces.STATE_ESTIMATE, self._add_state("state_estimate")),
+                (Reference, interfaces.REFERENCE, self._add_reference),
+                (Voltages, interfaces.VOLTAGES, self._add_voltages)):
             sub = self._readers.create_subscription(msg_type, topic, _never_called,
-                                                    io.SCOPE_QOS, raw=True)
+                                                    interfaces.SCOPE_QOS, raw=True)
             self.readers.append((sub, cdr.Reader(msg_type.__name__), add))
-        n.create_subscription(ControllerStatus, io.CONTROLLER_STATUS,
-                              lambda m: store.set_status("controller", m), io.STATUS_QOS)
-        n.create_subscription(EstimatorStatus, io.ESTIMATOR_STATUS,
-                              lambda m: store.set_status("estimator", m), io.STATUS_QOS)
+        n.create_subscription(ControllerStatus, interfaces.CONTROLLER_STATUS,
+                              lambda m: store.set_status("controller", m), interfaces.STATUS_QOS)
+        n.create_subscription(EstimatorStatus, interfaces.ESTIMATOR_STATUS,
+                              lambda m: store.set_status("estimator", m), interfaces.STATUS_QOS)
         self.tuning = {name: RemoteParameters(n, name) for name in tune}
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
