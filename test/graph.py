@@ -30,3 +30,22 @@ class Collector:
     @property
     def last(self):
         return self.messages[-1] if self.messages else None
+
+
+def finish(proc, timeout: float, what: str = "heli up") -> tuple[int, str]:
+    """(exit status, output) of a process started in a session of its own with its
+    output piped, once it ends; past timeout s its whole session is killed and the
+    test fails with what it said."""
+    import os
+    import signal
+    import subprocess
+
+    import pytest
+
+    try:
+        out, _ = proc.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        os.killpg(proc.pid, signal.SIGKILL)
+        out, _ = proc.communicate()
+        pytest.fail(f"{what} did not end within {timeout} s:\n{out}")
+    return proc.returncode, out

@@ -246,3 +246,28 @@ def test_without_o_the_figures_go_to_analysis_of_the_runs_name(tmp_path, monkeyp
     mcap = next((run / "bag").glob("*.mcap"))
     assert default_output(mcap) == default_output(run) == "analysis-p3i"
     assert default_output(tmp_path / "elsewhere") == "analysis-elsewhere"
+
+
+def test_a_realtime_bags_loop_delay_is_printed_from_its_metadata(tmp_path, capsys):
+    """The plant's figures as the recorder keeps them in metadata.yaml's custom_data
+    (heli.loop_delay); a bag without them (lockstep) prints none."""
+    import json
+
+    import yaml
+
+    from heli_bringup.cli import main
+
+    write_bag(tmp_path / "bag")
+    assert main(["analyze", str(tmp_path / "bag"), "-o", str(tmp_path / "a")]) == 0
+    assert "loop delay" not in capsys.readouterr().out
+    meta = tmp_path / "bag" / "metadata.yaml"
+    info = yaml.safe_load(meta.read_text())
+    info["rosbag2_bagfile_information"]["custom_data"] = {"heli.loop_delay": json.dumps(
+        {"run_id": 7, "samples": 12500, "answered": 12490, "deadline_met": 0.9912,
+         "p50_s": 0.00082, "p99_s": 0.00205, "max_s": 0.0041})}
+    meta.write_text(yaml.safe_dump(info))
+    assert main(["analyze", str(tmp_path / "bag"), "-o", str(tmp_path / "b")]) == 0
+    assert ("loop delay p50 0.82 ms, p99 2.05 ms, max 4.1 ms; 99.1 % of 12500 samples "
+            "answered within one sample") in capsys.readouterr().out
+    report = json.loads((tmp_path / "b" / "metrics.json").read_text())
+    assert report["run"]["loop_delay"]["p99_s"] == 0.00205

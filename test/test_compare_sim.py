@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import json
 import os
-import signal
 import subprocess
 from pathlib import Path
 
@@ -21,6 +20,8 @@ from heli_offline.replay import RecordedStream, fly_from, model_scenario
 from heli_analysis import analyze, compare_sim
 from heli_common.scenario import load_scenario
 from heli_plant.model import default_rig_file, load_rig
+
+import graph
 
 BASE = load_rig()
 #: A rig as a lab's differ from the rig file: heavier head, higher hover voltage.
@@ -40,13 +41,8 @@ def heli_up(*args, timeout=150) -> str:
     """`heli up` to its end (a run on the rig lands first); its output."""
     proc = subprocess.Popen(["heli", "up", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, start_new_session=True)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"heli up did not end within {timeout} s:\n{out}")
-    assert proc.returncode == 0, out
+    code, out = graph.finish(proc, timeout)
+    assert code == 0, out
     return out
 
 

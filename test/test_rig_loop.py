@@ -11,7 +11,6 @@ import json
 import math
 import os
 import shlex
-import signal
 import subprocess
 from pathlib import Path
 
@@ -24,6 +23,8 @@ from heli_bringup.rig import load_rig_file
 from heli_common.scenario import load_scenario
 from heli_offline import engine, graph
 from heli_plant.model import load_rig
+
+import graph as test_graph
 
 ROOT = Path(__file__).resolve().parents[1]
 #: The profile the test cuts the scenario's to (both steps and their returns kept).
@@ -51,13 +52,8 @@ def _heli(*args, cwd=None, timeout=180, shell=False):
     proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
                             text=True, start_new_session=True, env=dict(os.environ),
                             cwd=cwd, shell=shell, executable="/bin/bash" if shell else None)
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"{args[0]} did not end within {timeout} s:\n{out}")
-    assert proc.returncode == 0, f"{args}:\n{out}"
+    code, out = test_graph.finish(proc, timeout, str(args[0]))
+    assert code == 0, f"{args}:\n{out}"
     return out
 
 

@@ -25,6 +25,7 @@ from heli_common.scenario import ScenarioError, load_scenario, run_overrides
 from heli_hardware.bridge import Bridge
 from heli_msgs.msg import Measurement, Reference, Voltages
 
+import graph
 from graph import Collector, spin_until
 
 CONFIG = Path(__file__).resolve().parents[1] / "config"
@@ -219,13 +220,7 @@ def _heli_up(*args):
 
 
 def _finish(proc, timeout):
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"heli up did not end within {timeout} s:\n{out}")
-    return proc.returncode, out
+    return graph.finish(proc, timeout)
 
 
 def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_sample(

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import pytest
 
+import graph
 from bagtools import read_without_project
 
 SCENARIOS = Path(__file__).parent / "scenarios"
@@ -46,13 +47,7 @@ def recorded(bag: Path) -> int:
 
 
 def finish(proc, timeout=45):
-    try:
-        out, _ = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        os.killpg(proc.pid, signal.SIGKILL)
-        out, _ = proc.communicate()
-        pytest.fail(f"heli up did not end within {timeout} s:\n{out}")
-    return proc.returncode, out
+    return graph.finish(proc, timeout)
 
 
 def alive(pids) -> list[int]:
@@ -344,3 +339,11 @@ def test_rt_where_the_machine_refuses_says_how_to_allow_it_and_the_run_goes_on(t
         assert "priority 70 refused" in line and "rtprio limit 0" in line, line
         assert "ulimit -r" in line and "CAP_SYS_NICE" in line, line
         assert seen[name][0] == {(os.SCHED_OTHER, 0)}, seen[name]
+
+
+def test_allow_tuning_without_the_foxglove_bridge_is_refused_before_anything_starts(capsys):
+    from heli_bringup.cli import main
+
+    assert main(["up", "part2_pd", "--allow-tuning"]) == 2
+    assert "--allow-tuning lets the Foxglove bridge's clients retune parameters: it needs " \
+           "--foxglove" in capsys.readouterr().err

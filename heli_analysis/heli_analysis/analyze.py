@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from heli_analysis import metrics
+from heli_analysis import loop_delay, metrics
 from heli_bag import bagio
 from heli_common.topics import (
     CONTROLLER_STATUS,
@@ -179,6 +179,7 @@ def run_metrics(run: Run) -> dict:
         tru = np.column_stack([run.truth[n][ok] for n in STATE_NAMES])
         out["estimation_rms"] = metrics.estimation_rms(est, tru, STATE_NAMES)
     out["offered_qos"] = run.offered_qos
+    out["loop_delay"] = loop_delay.of_bag(run.path)
     if run.controller:
         c = run.controller[-1]
         out["controller"] = {"mode": c.mode, "state_source": c.state_source,
@@ -455,6 +456,8 @@ def table(report: dict) -> str:
         if r["estimation_rms"]:
             lines.append("  estimation RMS: " + ", ".join(
                 f"{k} {number(v)}" for k, v in r["estimation_rms"].items()))
+        if r.get("loop_delay"):
+            lines.append("  " + loop_delay.text(r["loop_delay"]))
         if r.get("offered_qos"):
             lines.append("  offered QoS: " + qos_summary(r["offered_qos"]))
     return "\n".join(lines)

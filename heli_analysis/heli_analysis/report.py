@@ -33,6 +33,7 @@ import numpy as np
 
 from heli_analysis import analyze as analysis
 from heli_analysis import identification as ident
+from heli_analysis import loop_delay
 from heli_analysis import tables as run_tables
 from heli_analysis.identify import SHOWN, data_of
 from heli_analysis.progress import Progress
@@ -371,6 +372,8 @@ def build_report(run_dir, out: Path, scenario: str | None = None, compare=None,
         ["samples", f"{samples['seq'].size} ({samples['t_s'][-1]:.3f} s)"],
         ["topics", _e(", ".join(info["topics"].split()))],
         ["missing", _e(", ".join(run.missing) or "none")],
+        ["loop delay", _e(loop_delay.text(metrics["loop_delay"]) if metrics.get("loop_delay")
+                          else "not recorded (a lockstep run, or a plant that said none)")],
         ["report made", _e(datetime.now().isoformat(timespec="seconds"))]], text_columns=2)
     body = [f"<h1>{_e(title)}</h1>", summary,
             "<h2>Scenario and configuration</h2>", scenario_section(scenario_path, run.label),

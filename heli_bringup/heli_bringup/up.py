@@ -263,6 +263,9 @@ def add_arguments(parser) -> None:
                         help="also start the Foxglove bridge (heli foxglove), last")
     parser.add_argument("--foxglove-port", type=int, default=8765, metavar="N",
                         help="its port (default 8765; 0: any free port, logged)")
+    parser.add_argument("--allow-tuning", action="store_true",
+                        help="with --foxglove: its clients may retune parameters (heli "
+                        "foxglove --allow-tuning); without it they only watch")
     parser.add_argument("--plant", choices=PLANTS, default="sim",
                         help="what flies: the simulator (default), or the hardware bridge in "
                         "its place on the rig's board (q8_usb) or on the emulated one; the "
@@ -301,6 +304,11 @@ def run(args) -> int:
         names = on_the_rig(scenario).nodes if on_rig else scenario.nodes
         overrides = run_overrides(replace(scenario, nodes=names), args.params,
                                   also=(RECORDER.name, FOXGLOVE.name))
+        if args.allow_tuning:
+            if not args.foxglove:
+                raise UpError("--allow-tuning lets the Foxglove bridge's clients retune "
+                              "parameters: it needs --foxglove")
+            overrides.setdefault(FOXGLOVE.name, {})["read_only"] = False
         rt = on_rig if args.rt is None else args.rt
         up = Bringup(scenario, mode=args.mode, duration=args.duration, record=args.record,
                      storage=args.storage, overwrite=args.overwrite, extra_params=overrides,

@@ -11,6 +11,7 @@ node's `finally` runs (bags closed, motors at 0 V), with exit status 0 and no tr
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import sys
@@ -74,12 +75,29 @@ class StopFlag:
         return self._event.is_set()
 
 
+@contextlib.contextmanager
+def _stderr_with_a_descriptor():
+    """sys.stderr, or the process's own while it has no file descriptor (a test's
+    capture, a notebook's stream): EventsExecutor enables faulthandler on it."""
+    try:
+        sys.stderr.fileno()
+    except (AttributeError, OSError, ValueError):
+        saved, sys.stderr = sys.stderr, sys.__stderr__
+        try:
+            yield
+        finally:
+            sys.stderr = saved
+    else:
+        yield
+
+
 def make_executor(kind: str, context: Context):
     """An executor by name: 'events' (rclpy.experimental.EventsExecutor) or
     'single_threaded'."""
     if kind == "events":
         from rclpy.experimental import EventsExecutor
-        return EventsExecutor(context=context)
+        with _stderr_with_a_descriptor():
+            return EventsExecutor(context=context)
     if kind == "single_threaded":
         return SingleThreadedExecutor(context=context)
     raise ValueError(f"executor={kind!r} must be one of {list(EXECUTORS)}")
