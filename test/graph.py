@@ -49,3 +49,14 @@ def finish(proc, timeout: float, what: str = "heli up") -> tuple[int, str]:
         out, _ = proc.communicate()
         pytest.fail(f"{what} did not end within {timeout} s:\n{out}")
     return proc.returncode, out
+
+
+def spin_while_alive(executor, predicate: Callable[[], bool], timeout: float, what: str,
+                     procs=()) -> None:
+    """spin_until predicate() holds, failing (`what` within timeout s) if it does not,
+    or at once, with its output, if one of the processes procs dies meanwhile."""
+    def done():
+        dead = [p for p in procs if p.poll() is not None]
+        assert not dead, f"{dead[0].name} died:\n{dead[0].output()}"
+        return predicate()
+    assert spin_until(executor, done, timeout), f"{what} within {timeout:g} s"

@@ -22,7 +22,7 @@ from heli_bringup.processes import start_node
 from heli_common import interfaces
 from heli_msgs.msg import ControllerStatus, EstimatorStatus, Measurement, State, Voltages
 
-from graph import spin_until
+from graph import spin_while_alive
 
 SAMPLE = 0.002  # s, 500 Hz
 COMMAND_TIMEOUT = 0.1  # s, the simulator's default watchdog
@@ -62,11 +62,7 @@ class Watch:
                 interfaces.STATUS_QOS)
 
     def until(self, predicate, timeout: float, what: str, procs=()) -> None:
-        def done():
-            dead = [p for p in procs if p.poll() is not None]
-            assert not dead, f"{dead[0].name} died:\n{dead[0].output()}"
-            return predicate()
-        assert spin_until(self.executor, done, timeout), f"{what} within {timeout:g} s"
+        spin_while_alive(self.executor, predicate, timeout, what, procs)
 
     def last_measurement(self) -> Measurement | None:
         return self.measurements[-1][1] if self.measurements else None

@@ -28,7 +28,7 @@ from heli_plant.safety import (
     Verdict,
 )
 
-from graph import spin_until
+from graph import spin_while_alive
 
 RUN = 0x4444
 DT = 0.002
@@ -127,11 +127,7 @@ class Watch:
                 interfaces.RECORD_QOS)
 
     def until(self, predicate, timeout: float, what: str, procs=()) -> None:
-        def done():
-            dead = [p for p in procs if p.poll() is not None]
-            assert not dead, f"{dead[0].name} died:\n{dead[0].output()}"
-            return predicate()
-        assert spin_until(self.executor, done, timeout), f"{what} within {timeout:g} s"
+        spin_while_alive(self.executor, predicate, timeout, what, procs)
 
     def since(self, t: float) -> list[Measurement]:
         return [m for arrived, m in self.measurements if arrived >= t]

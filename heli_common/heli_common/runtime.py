@@ -91,6 +91,11 @@ def _stderr_with_a_descriptor():
         yield
 
 
+def reader_nodes(node: Node, topic: str) -> tuple[str, ...]:
+    """The names of the nodes that read topic, as node's graph sees them, sorted."""
+    return tuple(sorted({i.node_name for i in node.get_subscriptions_info_by_topic(topic)}))
+
+
 def make_executor(kind: str, context: Context):
     """An executor by name: 'events' (rclpy.experimental.EventsExecutor) or
     'single_threaded'."""

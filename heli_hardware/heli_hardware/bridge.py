@@ -30,15 +30,16 @@ from rclpy.parameter import Parameter
 from heli_common import interfaces
 from heli_common.parameters import ParameterError, accepted, refuse_fixed, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
-from heli_common.runtime import NodeExit, StopFlag, main_for
-from heli_hardware.board import BoardConfig, BoardStopped, HilBoard, SdkMissing, error_text
+from heli_common.runtime import NodeExit, StopFlag, main_for, reader_nodes
+from heli_hardware.board import BoardStopped, HilBoard, SdkMissing, error_text
 from heli_hardware.hardware import HardwareRig, open_board, started_text, take_off
 from heli_hardware.parameters import (
-    BOARD_WATCHDOG,
     BRIDGE_FIXED,
-    HARDWARE_SECTION,
+    board_config,
     declare_bridge_parameters,
     rig_file_watchdog_off,
+    watchdog_off_refusal,
+    watchdog_refusal,
 )
 from heli_msgs.msg import Measurement, Voltages
 from heli_plant.clocking import GraphCounts, LoopLatency, StartGate, StartWait, Waiting
@@ -76,24 +77,13 @@ class Bridge(Node):
         except RigConfigError as err:
             raise NodeExit(2, str(err)) from None
         declare_bridge_parameters(self, rig, watchdog_off)
-        if bool(gp("board_watchdog_off")) != watchdog_off:
-            raise NodeExit(2, f"board_watchdog_off={gp('board_watchdog_off')} refused: it is "
-                              f"taken from the rig file only ({HARDWARE_SECTION}: "
-                              f"board_watchdog_off: true in {rig_file}, which says "
-                              f"{str(watchdog_off).lower()}), never from -p or a params "
-                              "file: a board without its own watchdog is a fact of the rig, "
-                              "not of one run")
+        refusal = watchdog_off_refusal(gp("board_watchdog_off"), watchdog_off, rig_file)
+        if refusal is not None:
+            raise NodeExit(2, refusal)
         self.run_id = declare_run_id(self, "plant") or new_run_id()
 
         try:
-            self.config = BoardConfig(
-                board_type=str(gp("board_type")), identifier=str(gp("board_identifier")),
-                encoder_channels=tuple(int(c) for c in gp("encoder_channels")),
-                analog_channels=tuple(int(c) for c in gp("analog_channels")),
-                rate_hz=float(gp("rate_hz")), clock=str(gp("clock")),
-                reset_encoders=bool(gp("reset_encoders")),
-                watchdog_timeout=float(gp("board_watchdog")),
-                watchdog_digital_channels=tuple(int(c) for c in gp("watchdog_digital_channels")))
+            self.config = board_config(gp)
             self.encoders = Encoders.of_rig(rig, counts_per_rev=gp("counts_per_rev"),
                                             signs=gp("encoder_signs"),
                                             elevation_zero=gp("elevation_offset"))
@@ -103,14 +93,9 @@ class Bridge(Node):
                                     self.config.encoder_channels)
         except (ValueError, TypeError) as err:
             raise NodeExit(2, str(err)) from None
-        if (self.config.watchdog_timeout == 0 and self.config.board_type != "emulated"
-                and not watchdog_off):
-            raise NodeExit(2, f"board_watchdog=0 turns the {self.config.board_type} board's "
-                              "own watchdog off: a killed bridge would leave the last "
-                              f"voltages on the motors. Use the rig's {BOARD_WATCHDOG:g} s "
-                              f"(config/rig_q8usb.yaml), or, if this board has none, say "
-                              f"{HARDWARE_SECTION}: board_watchdog_off: true in the rig "
-                              f"file ({rig_file})")
+        refusal = watchdog_refusal(self.config, watchdog_off, rig_file)
+        if refusal is not None:
+            raise NodeExit(2, refusal)
         self.dt = 1.0 / self.config.rate_hz
         self.fresh = FreshCommands(self.run_id, self.dt, self.guard.command_timeout)
         self.latency = LoopLatency(self.dt)
@@ -153,7 +138,9 @@ class Bridge(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         log = self.get_logger()  # each kind from a line of its own: rclpy keys the level by it
         self._say = {ANSWERING: lambda text: log.info(text),
-                     OTHER_CONTROLLER: lambda text: log.warn(text)}
+                     OTHER_CONTROLLER: lambda text: log.warn(text),
+                     MotorGuard.FOLLOWING: lambda text: log.info(text),
+                     MotorGuard.TIMED_OUT: lambda text: log.warn(text)}
         self.measurement_pub = self.create_publisher(Measurement, interfaces.MEASUREMENT,
                                                      interfaces.PUBLISH_QOS)
         self.voltage_sub = self.create_subscription(Voltages, interfaces.VOLTAGES,
@@ -180,9 +167,9 @@ class Bridge(Node):
             return True
         graph = GraphCounts(self.measurement_pub.get_subscription_count(),
                             self.voltage_sub.get_publisher_count(), 0, 0)
-        waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
-                                      interfaces.MEASUREMENT, interfaces.VOLTAGES,
-                                      interfaces.STATE_TRUE)
+        waited, note = self.wait.look(
+            graph, time.monotonic(), lambda: reader_nodes(self, interfaces.MEASUREMENT),
+            interfaces.MEASUREMENT, interfaces.VOLTAGES, interfaces.STATE_TRUE)
         if waited is Waiting.WAITING:
             return False
         if self._gate_watch is not None:
@@ -206,10 +193,6 @@ class Bridge(Node):
             + (f", graph ready after {self.wait.waited(time.monotonic()):.2f} s"
                if not at_init else "") + "; 0 V until voltages arrive")
         return True
-
-    def _reader_nodes(self) -> tuple[str, ...]:
-        return tuple(sorted({i.node_name for i in
-                             self.get_subscriptions_info_by_topic(interfaces.MEASUREMENT)}))
 
     # -- parameters -------------------------------------------------------------------
 
@@ -238,10 +221,8 @@ class Bridge(Node):
             return
         self.latency.answered(msg.seq, time.monotonic_ns())
         if not self.guard.command(msg.v_s, msg.v_d, time.monotonic()):
-            self.get_logger().warn(
-                f"dropped Voltages seq {msg.seq} with v_s={msg.v_s}, v_d={msg.v_d}: not finite, "
-                f"never sent to the board ({self.guard.refused} dropped so far)",
-                throttle_duration_sec=1.0)
+            self.get_logger().warn(self.guard.refused_text(msg.seq, msg.v_s, msg.v_d),
+                                   throttle_duration_sec=1.0)
 
     # -- the sample loop (I/O thread) ---------------------------------------------------
 
@@ -253,7 +234,9 @@ class Bridge(Node):
                 if s.fault is not None:
                     log.error(s.fault.message)
                 if s.state != s.previous_state:
-                    self._log_transition(s.previous_state, s.state)
+                    note = self.guard.transition_note(s.previous_state, s.state)
+                    if note is not None:
+                        self._say[note.kind](note.text)
                 msg.header.stamp = interfaces.stamp_from_nanoseconds(s.stamp_ns)
                 msg.seq = s.seq
                 msg.pitch, msg.elevation, msg.travel = s.angles
@@ -281,15 +264,6 @@ class Bridge(Node):
         if not self._halt.is_set():
             self._stop.fail(1, f"stopped at sample {self.hardware.seq}: "
                                f"{error_text(err)}; motors at 0 V, board closed")
-
-    def _log_transition(self, old: str, new: str) -> None:
-        log, g = self.get_logger(), self.guard
-        if new == g.FOLLOWING:
-            log.info("voltages arriving: following /heli/voltages"
-                     + (" again" if old == g.TIMED_OUT else ""))
-        elif new == g.TIMED_OUT:
-            log.warn(f"no voltage for {g.command_timeout:g} s: motors at 0 V until "
-                     "commands resume")
 
     # -- shutdown -------------------------------------------------------------------------
 

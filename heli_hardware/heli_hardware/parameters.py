@@ -9,6 +9,7 @@ from pathlib import Path
 
 from heli_common.parameters import descriptor as d
 from heli_common.parameters import fixed
+from heli_hardware.board import BoardConfig
 from heli_plant.model import Rig, RigConfigError, default_rig_file
 
 #: The board watchdog's default, s: the rig's (config/rig_q8usb.yaml).
@@ -115,3 +116,38 @@ def declare_bridge_parameters(node, rig: Rig, watchdog_off: bool) -> None:
         read_only=True))
     node.declare_parameter("executor", "events", d(
         "events | single_threaded (read from the command line at start)", read_only=True))
+
+
+def board_config(get) -> BoardConfig:
+    """The board's settings from the declared parameters (get(name) -> value);
+    ValueError or TypeError for one that is not of its kind."""
+    return BoardConfig(
+        board_type=str(get("board_type")), identifier=str(get("board_identifier")),
+        encoder_channels=tuple(int(c) for c in get("encoder_channels")),
+        analog_channels=tuple(int(c) for c in get("analog_channels")),
+        rate_hz=float(get("rate_hz")), clock=str(get("clock")),
+        reset_encoders=bool(get("reset_encoders")),
+        watchdog_timeout=float(get("board_watchdog")),
+        watchdog_digital_channels=tuple(int(c) for c in get("watchdog_digital_channels")))
+
+
+def watchdog_off_refusal(asked: bool, watchdog_off: bool, rig_file: str) -> str | None:
+    """Why board_watchdog_off=asked is refused when the rig file says watchdog_off (None:
+    it agrees): it is a fact of the rig, taken from the rig file only."""
+    if bool(asked) == watchdog_off:
+        return None
+    return (f"board_watchdog_off={asked} refused: it is taken from the rig file only "
+            f"({HARDWARE_SECTION}: board_watchdog_off: true in {rig_file}, which says "
+            f"{str(watchdog_off).lower()}), never from -p or a params file: a board without "
+            "its own watchdog is a fact of the rig, not of one run")
+
+
+def watchdog_refusal(config: BoardConfig, watchdog_off: bool, rig_file: str) -> str | None:
+    """Why a board watchdog of 0 s is refused on a real board whose rig file does not say
+    it has none (None: allowed)."""
+    if config.watchdog_timeout != 0 or config.board_type == "emulated" or watchdog_off:
+        return None
+    return (f"board_watchdog=0 turns the {config.board_type} board's own watchdog off: a "
+            "killed bridge would leave the last voltages on the motors. Use the rig's "
+            f"{BOARD_WATCHDOG:g} s (config/rig_q8usb.yaml), or, if this board has none, say "
+            f"{HARDWARE_SECTION}: board_watchdog_off: true in the rig file ({rig_file})")

@@ -115,6 +115,23 @@ class MotorGuard:
                 return self.TIMED_OUT
             return self.FOLLOWING
 
+    def transition_note(self, old: str, new: str) -> Note | None:
+        """What to say when the state goes from old to new: voltages followed (again),
+        or timed out (FOLLOWING, TIMED_OUT kinds); None for the others (a fault says
+        itself)."""
+        if new == self.FOLLOWING:
+            return Note(self.FOLLOWING, "voltages arriving: following /heli/voltages"
+                        + (" again" if old == self.TIMED_OUT else ""))
+        if new == self.TIMED_OUT:
+            return Note(self.TIMED_OUT, f"no voltage for {self.command_timeout:g} s: motors "
+                        "at 0 V until commands resume")
+        return None
+
+    def refused_text(self, seq: int, v_s: float, v_d: float) -> str:
+        """What to say of a command refused as not finite."""
+        return (f"dropped Voltages seq {seq} with v_s={v_s}, v_d={v_d}: not finite, never "
+                f"sent to the board ({self.refused} dropped so far)")
+
     def output(self, now: float) -> tuple[float, float]:
         """(V_f, V_b) for the next sample, always finite and within +-v_max."""
         if self.state(now) != self.FOLLOWING:

@@ -26,7 +26,7 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from heli_common import interfaces
 from heli_common.parameters import ParameterError, accepted, positive, refuse_fixed, refused
 from heli_common.runs import declare_run_id, new_run_id, run_text
-from heli_common.runtime import NodeExit, StopFlag, main_for
+from heli_common.runtime import NodeExit, StopFlag, main_for, reader_nodes
 from heli_msgs.msg import Measurement, State, Voltages
 from heli_plant import clocking
 from heli_plant.build import DEFAULTS, BuildError, build_plant
@@ -203,17 +203,13 @@ class Simulator(Node):
                            self.state_pub.get_subscription_count(),
                            self.count_subscribers(interfaces.STATE_TRUE))
 
-    def _reader_nodes(self) -> tuple[str, ...]:
-        return tuple(sorted({i.node_name for i in
-                             self.get_subscriptions_info_by_topic(interfaces.MEASUREMENT)}))
-
     def _gate_open(self) -> bool | None:
         """Whether the graph is ready for sample 0 (the start rule of both modes); None
         once the wait has timed out (the run then fails, naming what is short)."""
         graph = self._graph()
-        waited, note = self.wait.look(graph, time.monotonic(), self._reader_nodes,
-                                      interfaces.MEASUREMENT, interfaces.VOLTAGES,
-                                      interfaces.STATE_TRUE)
+        waited, note = self.wait.look(
+            graph, time.monotonic(), lambda: reader_nodes(self, interfaces.MEASUREMENT),
+            interfaces.MEASUREMENT, interfaces.VOLTAGES, interfaces.STATE_TRUE)
         if waited is Waiting.READY:
             self._truth_read = graph.truth_readers > 0
             self._started_at = time.monotonic()
