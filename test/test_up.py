@@ -302,7 +302,8 @@ def _rt_run(tmp_path, *prefix):
          "--duration", "3", "--record", str(tmp_path / "bag")],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=dict(os.environ, HELI_CONFIG_PATH=str(SCENARIOS)), start_new_session=True)
-    pids = node_pids(proc, ("sim", "open_loop", "record"))
+    pids = node_pids(proc, ("composed", "open_loop"))
+    pids["sim"] = pids.pop("composed")  # the recorder runs in the plant's process
     # Samples flowing and recorded (the recorder's checkpoints say so): every node's
     # executor and DDS threads exist by then.
     deadline = time.monotonic() + 30
@@ -314,7 +315,7 @@ def _rt_run(tmp_path, *prefix):
     return code, out, seen
 
 
-def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_and_the_recorder_beside_it(
+def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_the_recorder_in_the_plant(
         tmp_path):
     code, out, seen = _rt_run(tmp_path)
     assert code == 0, out
@@ -322,8 +323,8 @@ def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_and_the_recorder_
         threads, _nice, locked = seen[name]
         assert threads == {(os.SCHED_FIFO, 70)}, (name, threads)
         assert locked > 0, (name, "memory not locked")
-    threads, nice, _ = seen["record"]
-    assert threads == {(os.SCHED_OTHER, 0)} and nice == 10, (threads, nice)
+    assert "(in sim's process)" in out, out
+    assert any(ln.startswith("[sim]") and "[record]: closed" in ln for ln in out.splitlines())
     assert "refused" not in out, out
 
 

@@ -55,10 +55,31 @@ def stop_all(procs: list[processes.NodeProcess], plan: Plan, probe: Probe,
         references = plan.expected_references()
         catch_up(probe, lambda: probe.recorder_has(probe.seq, answers=True,
                                                    references=references), say)
-    for group in (sim, others, rec):
+    if plan.recorder_with_plant() and sim and not already:
+        # The plant's process holds the recorder: its first SIGINT closes the plant,
+        # the recorder takes the others' last words, and goes last.
+        close_plant_only(sim[0], plan.plant_name, probe)
+        groups = (others, sim)
+    else:
+        groups = (sim, others, rec)
+    for group in groups:
         codes.update(processes.stop([p for p in group if p.name not in codes], grace=GRACE))
     return {n: c for n, c in codes.items()
             if n not in already and c not in (0, -signal.SIGINT, 130)}
+
+
+def close_plant_only(proc: processes.NodeProcess, plant: str, probe: Probe) -> None:
+    """SIGINT to a staged process (heli_bringup.composed --staged), then until its plant
+    node has left the graph (at most GRACE s)."""
+    try:
+        os.kill(proc.pid, signal.SIGINT)
+    except ProcessLookupError:
+        return
+    deadline = time.monotonic() + GRACE
+    while proc.poll() is None and time.monotonic() < deadline:
+        if plant not in probe.node_names():
+            return
+        probe.spin(0.02)
 
 
 def catch_up(probe: Probe, done: Callable[[], bool], say: Callable[[str], None],

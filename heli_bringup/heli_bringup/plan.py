@@ -99,11 +99,29 @@ class Plan:
         self.cpus = dict(cpus or {})
         self.foxglove = foxglove  # the bridge's port, or None: no bridge
         started = (["composed"] if composed else [n.name for n in scenario.nodes]
-                   + ([RECORDER.name] if self.record is not None else [])) \
+                   + ([RECORDER.name] if self.recorder_apart() else [])) \
             + ([FOXGLOVE.name] if foxglove is not None else [])
         unknown = sorted(set(self.cpus) - set(started))
         if unknown:
-            raise UpError(f"--cpu for {unknown}: this run starts the processes {started}")
+            where = (f" (the recorder runs in {self.plant_name}'s process)"
+                     if self.recorder_with_plant() else "")
+            raise UpError(f"--cpu for {unknown}: this run starts the processes "
+                          f"{started}{where}")
+
+    def recorder_with_plant(self) -> bool:
+        """Whether the recorder runs in the plant's process: in realtime, where each
+        delivery to another process costs the loop its deadlines (docs/performance.md),
+        with a plant that composes (heli_bringup.composed)."""
+        from heli_bringup.composed import NODES
+
+        plant = self.plant
+        return (self.record is not None and not self.composed and self.mode == "realtime"
+                and plant is not None and plant.name in NODES
+                and _kind(plant) in (SIMULATOR, _kind(BRIDGE)))
+
+    def recorder_apart(self) -> bool:
+        """Whether the recorder is a process of its own."""
+        return self.record is not None and not self.composed and not self.recorder_with_plant()
 
     @property
     def plant(self) -> NodeSpec | None:
@@ -121,6 +139,7 @@ class Plan:
                 f"{self.duration:g} s{' (sim time)' if self.mode == 'lockstep' else ''}, "
                 f"nodes {[s.name for s in self.scenario.nodes]}"
                 + (f", recording to {self.record}" if self.record else "")
+                + (f" (in {self.plant_name}'s process)" if self.recorder_with_plant() else "")
                 + (", all in one process" if self.composed else "")
                 + (f", on the {self.board_type()} board" if self.on_rig else "")
                 + (f", rig file {self.rig.path}" if self.rig is not None else "")
@@ -226,7 +245,20 @@ class Plan:
         if self.plant_name in params:
             readers = sum(s.name in MEASUREMENT_READERS for s in specs) + 1
             params[self.plant_name].setdefault(self.min_readers_parameter, readers)
-        argv = [str(processes.executable_path("heli_bringup", "composed"))]
+        return self._composed(specs, params)
+
+    def plant_argv(self, plant_params: dict) -> list[str]:
+        """The `composed` command line of the recorder and the plant in one process
+        (recorder_with_plant): the plant made once the recorder has matched the graph of
+        the scenario's other nodes, closed first at the first SIGINT."""
+        others = sorted(s.name for s in self.scenario.nodes if s.name != self.plant_name)
+        params = {RECORDER.name: self.recorder_params(), self.plant_name: plant_params}
+        return self._composed([RECORDER, self.plant], params,
+                              ["--staged", "--wait-for", ",".join(others)])
+
+    def _composed(self, specs: list[NodeSpec], params: dict[str, dict],
+                  options: list[str] = ()) -> list[str]:
+        argv = [str(processes.executable_path("heli_bringup", "composed")), *options]
         argv += [s.name for s in specs]
         argv += ["--ros-args", "--params-file", str(self.scenario.path)]
         for name, values in params.items():

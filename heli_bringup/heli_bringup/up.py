@@ -94,6 +94,13 @@ class Bringup:
                                           echo=self.echo, cpus=self.plan.cpus.get("composed"),
                                           env=self.plan.scheduling_env(None)))
 
+    def _start_plant_with_recorder(self, spec: NodeSpec, params: dict) -> None:
+        """The plant and the recorder in one process (Plan.recorder_with_plant), named
+        after the plant."""
+        self.procs.append(processes.start(spec.name, self.plan.plant_argv(params),
+                                          echo=self.echo, cpus=self.plan.cpus.get(spec.name),
+                                          env=self.plan.scheduling_env(spec)))
+
     def _wait(self, probe: Probe, ready, what: str) -> None:
         deadline = time.monotonic() + READY_TIMEOUT
         while not ready():
@@ -166,23 +173,28 @@ class Bringup:
         if plan.composed:
             self._start_composed()
             sim = None
-        elif plan.record is not None:
+        elif plan.recorder_apart():
             self._start(RECORDER, plan.recorder_params())
             self._wait(probe, probe.recorder_ready, "the recorder's subscriptions")
         for spec in ([] if plan.composed else others):
             self._start(spec, plan.params(spec))
         names = {s.name for s in others}
         self._wait(probe, lambda: names <= probe.node_names(), f"nodes {sorted(names)}")
-        if plan.record is not None and not plan.composed:
+        if plan.recorder_apart():
             self._wait_matched(probe)
         if sim is not None:
             params = plan.params(sim)
             # Both modes: sample 0 waits for these readers (and the other rules of
-            # heli_plant.clocking.StartGate), so nothing misses the run's start.
+            # heli_plant.clocking.StartGate), so nothing misses the run's start; the
+            # recorder in the plant's process is one more.
             key = plan.min_readers_parameter
-            params.setdefault(key, max(1, probe.measurement_readers()))
+            beside = plan.recorder_with_plant()
+            params.setdefault(key, max(1, probe.measurement_readers() + beside))
             self.say(f"{sim.name} waits for {params[key]} readers of /heli/measurement")
-            self._start(sim, params)
+            if beside:
+                self._start_plant_with_recorder(sim, params)
+            else:
+                self._start(sim, params)
         if plan.foxglove is not None:
             self._start(FOXGLOVE, {"port": plan.foxglove,
                                    "use_sim_time": plan.mode == "lockstep"})
@@ -288,7 +300,7 @@ def add_arguments(parser) -> None:
     parser.add_argument("--cpu", action="append", default=[], metavar="NODE=CPUS",
                         help="run NODE's process on these CPUs only (taskset's list: 0 or "
                         "0,2-3); repeat per node, e.g. --cpu sim=0 --cpu controller=0 "
-                        "--cpu estimator=1 --cpu record=1 (see make bench)")
+                        "--cpu estimator=1 (see make bench)")
 
 
 def run(args) -> int:

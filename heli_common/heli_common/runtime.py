@@ -74,6 +74,11 @@ class StopFlag:
     def is_set(self) -> bool:
         return self._event.is_set()
 
+    def clear(self) -> None:
+        """Wait for the next stop (a staged shutdown's second stage)."""
+        self.signal = None
+        self._event.clear()
+
 
 @contextlib.contextmanager
 def _stderr_with_a_descriptor():
@@ -137,9 +142,14 @@ def install_stop_handlers(stop: StopFlag) -> None:
 
 
 def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
-              args: Sequence[str] | None = None) -> int:
+              args: Sequence[str] | None = None, staged: bool = False) -> int:
     """Create the nodes in one process, spin them on one executor until a stop signal
-    (STOP_SIGNALS), shut down cleanly. Returns the process exit status."""
+    (STOP_SIGNALS), shut down cleanly. Returns the process exit status.
+
+    staged: a first SIGINT closes only the node made last (the plant: no more samples,
+    motors at 0 V) and the others spin on until the next stop signal, so that a
+    recorder among them takes what the rest of the graph still sends; any other stop
+    signal (a supervisor gone: SIGTERM) closes them all."""
     args = list(sys.argv if args is None else args)
     stop = StopFlag()
     install_stop_handlers(stop)
@@ -169,6 +179,16 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
             nodes.append(ros.add(node))
             say_where(node, ros.context)
         spin_until_stopped(ros.executor, stop, ros.context)
+        if (staged and len(nodes) > 1 and stop.signal == signal.SIGINT
+                and stop.exit is None and ros.context.ok()):
+            plant = nodes.pop()
+            for timer in plant.timers:  # no callback of it may run once it is closed
+                timer.cancel()
+            _close(plant, ros)
+            print(f"{_name(nodes)}: the plant is closed; the others stop at the next "
+                  "signal", file=sys.stderr, flush=True)
+            stop.clear()
+            spin_until_stopped(ros.executor, stop, ros.context)
         if stop.exit is not None:
             raise stop.exit
     except NodeExit as err:
@@ -178,16 +198,25 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
         pass
     finally:
         for node in reversed(nodes):
-            close = getattr(node, "close", None)
-            if close is not None:
-                try:
-                    close()
-                except Exception as err:  # a close that fails must not skip the others
-                    print(f"{node.get_name()}: error while closing: {err}", file=sys.stderr)
-                    status = status or 1
-            ros.destroy(node)
+            if not _close(node, ros):
+                status = status or 1
         ros.close()
     return status
+
+
+def _close(node: Node, ros: PrivateContext) -> bool:
+    """The node's close() if it has one, then destroyed; False if close() failed (the
+    node is destroyed all the same)."""
+    ok = True
+    close = getattr(node, "close", None)
+    if close is not None:
+        try:
+            close()
+        except Exception as err:  # a close that fails must not skip the others
+            print(f"{node.get_name()}: error while closing: {err}", file=sys.stderr)
+            ok = False
+    ros.destroy(node)
+    return ok
 
 
 class PrivateContext:

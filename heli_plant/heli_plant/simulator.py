@@ -232,9 +232,9 @@ class Simulator(Node):
         if self._gate_watch is not None:
             self._gate_watch.cancel()
             self.destroy_timer(self._gate_watch)
-            self.get_logger().info(
-                f"realtime: graph ready after {waited:.2f} s ({self.gate.min_readers} "
-                f"readers of {interfaces.MEASUREMENT}): sample 0 out")
+        self.get_logger().info(
+            f"realtime: graph ready after {waited:.2f} s ({self.gate.min_readers} "
+            f"readers of {interfaces.MEASUREMENT}): sample 0 out")
         self._timer = self.create_timer(self.dt, self._realtime_tick)
         return True
 
