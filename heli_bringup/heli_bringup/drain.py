@@ -55,7 +55,7 @@ def stop_all(procs: list[processes.NodeProcess], plan: Plan, probe: Probe,
         references = plan.expected_references()
         catch_up(probe, lambda: probe.recorder_has(probe.seq, answers=True,
                                                    references=references), say)
-    if plan.recorder_with_plant() and sim and not already:
+    if plan.recorder_with_plant() and sim and sim[0].poll() is None:
         # The plant's process holds the recorder: its first SIGINT closes the plant,
         # the recorder takes the others' last words, and goes last.
         close_plant_only(sim[0], plan.plant_name, probe)

@@ -181,13 +181,13 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
         spin_until_stopped(ros.executor, stop, ros.context)
         if (staged and len(nodes) > 1 and stop.signal == signal.SIGINT
                 and stop.exit is None and ros.context.ok()):
+            stop.clear()  # before the plant leaves the graph, which is what the next waits for
             plant = nodes.pop()
             for timer in plant.timers:  # no callback of it may run once it is closed
                 timer.cancel()
             _close(plant, ros)
             print(f"{_name(nodes)}: the plant is closed; the others stop at the next "
                   "signal", file=sys.stderr, flush=True)
-            stop.clear()
             spin_until_stopped(ros.executor, stop, ros.context)
         if stop.exit is not None:
             raise stop.exit

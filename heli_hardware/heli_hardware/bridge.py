@@ -190,8 +190,8 @@ class Bridge(Node):
         self._thread.start()
         self.get_logger().info(
             started_text(self.board, self.config, run_text(self.run_id))
-            + (f", graph ready after {self.wait.waited(time.monotonic()):.2f} s"
-               if not at_init else "") + "; 0 V until voltages arrive")
+            + f", graph ready after {self.wait.waited(time.monotonic()):.2f} s"
+            + "; 0 V until voltages arrive")
         return True
 
     # -- parameters -------------------------------------------------------------------
