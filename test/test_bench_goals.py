@@ -11,7 +11,7 @@ from heli_bench.goals import GOALS, LOOP, Goal, judge
 
 def test_each_goal_says_met_or_by_how_much_it_missed():
     sections = {LOOP: {"realtime_500hz_deadline_minus_ring_points": -20.9,
-                       "realtime_500hz_p99_minus_ring_ms": 0.2,
+                       "realtime_500hz_p99_minus_ring_ms": 0.4,
                        "composed_1000hz_deadline_met_pct": 99.9,
                        "lockstep_part4_samples_per_s": 816.0},
                 "heli_bench.offline": {"error": "RuntimeError: heli sim failed: [INFO] x\n"
@@ -19,8 +19,8 @@ def test_each_goal_says_met_or_by_how_much_it_missed():
                                                 "  File x\nAttributeError: no heli sim"}}
     verdicts = {v.goal.figure: v for v in judge(sections)}
     deadlines = verdicts["realtime_500hz_deadline_minus_ring_points"]
-    assert deadlines.met is False and deadlines.short_by == pytest.approx(20.8)
-    assert "MISSED by 20.8 points" in str(deadlines)
+    assert deadlines.met is False and deadlines.short_by == pytest.approx(20.4)
+    assert "MISSED by 20.4 points" in str(deadlines)
     assert verdicts["realtime_500hz_p99_minus_ring_ms"].met is True
     assert verdicts["realtime_500hz_p99_minus_ring_ms"].short_by == 0.0
     # exactly at the target is met
@@ -38,7 +38,7 @@ def test_each_goal_says_met_or_by_how_much_it_missed():
     assert len(verdicts) == len(GOALS)
     # the JSON make bench writes
     row = json.loads(json.dumps(deadlines.as_dict()))
-    assert row["met"] is False and row["target"] == -0.1 and row["value"] == -20.9
+    assert row["met"] is False and row["target"] == -0.5 and row["value"] == -20.9
 
 
 def test_a_figure_that_is_not_a_finite_number_is_not_measured():
@@ -58,7 +58,9 @@ def test_a_goal_with_an_unknown_comparison_is_refused_naming_it():
 #: tiny sizes in test_grading_class.py. Empty this once make bench has run again.
 NOT_YET_IN_THE_COMMITTED_RUN = {"check_one_wall_s", "check_class_wall_s",
                                 "realtime_500hz_with_scope_deadline_minus_plain_points",
-                                "realtime_500hz_with_scope_scope_fps"}
+                                "realtime_500hz_with_scope_scope_fps",
+                                "realtime_500hz_rt_deadline_minus_ring_points",
+                                "realtime_500hz_rt_p99_minus_ring_ms"}
 
 
 def test_every_goal_names_a_figure_of_the_committed_bench_run():

@@ -359,11 +359,14 @@ def test_two_runs_of_the_same_inputs_compare_equal_whatever_their_run_ids(tmp_pa
     assert diff.first_difference == 5
 
 
+@pytest.mark.parametrize("background", [False, True])
 @pytest.mark.parametrize("storage", ["mcap", "sqlite3"])
-def test_a_checkpoint_is_on_the_disk_not_in_the_page_cache(tmp_path, monkeypatch, storage):
+def test_a_checkpoint_is_on_the_disk_not_in_the_page_cache(tmp_path, monkeypatch, storage,
+                                                           background):
     """A power loss costs what came since the last checkpoint, not the kernel's
     writeback delay: each checkpoint fsyncs the storage file (MCAP here; SQLite's commit
-    does its own), the new metadata.yaml before its rename, and the directory after."""
+    does its own), the new metadata.yaml before its rename, and the directory after;
+    in that order also when they are made on a thread of their own."""
     from heli_bag import bagio
 
     synced = []
@@ -377,15 +380,18 @@ def test_a_checkpoint_is_on_the_disk_not_in_the_page_cache(tmp_path, monkeypatch
     M, H, T = (ts.types[t] for t in ("heli_msgs/msg/Measurement", "std_msgs/msg/Header",
                                      "builtin_interfaces/msg/Time"))
     bag = tmp_path / "bag"
-    w = bagio.BagWriter(bag, storage)
+    w = bagio.BagWriter(bag, storage, background_sync=background)
     w.open()
     c = w.add_connection("/heli/measurement", "heli_msgs/msg/Measurement", typestore=ts)
     w.write(c, 0, ts.serialize_cdr(M(H(T(0, 0), ""), 0, *[0.0] * 8, 1),
                                    "heli_msgs/msg/Measurement"))
     synced.clear()
     w.checkpoint()
-    names = [Path(p).name for p in synced]
     expected = (["bag.mcap"] if storage == "mcap" else []) + ["metadata.yaml.tmp", "bag"]
+    deadline = time.monotonic() + 10
+    while len(synced) < len(expected) and time.monotonic() < deadline:
+        time.sleep(0.01)
+    names = [Path(p).name for p in synced]
     assert names == expected, synced
     assert synced[-1] == str(bag)
     w.close()

@@ -30,9 +30,11 @@ it is.
 from __future__ import annotations
 
 import os
+import queue
 import shutil
 import struct
 import tempfile
+import threading
 from collections.abc import Callable, Iterable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
@@ -158,6 +160,44 @@ def _qos_text(profiles: list[Qos]) -> str:
 
 # -- writing ------------------------------------------------------------------------------
 
+class BackgroundSync:
+    """Calls run in order on a thread of their own: what makes a checkpoint durable
+    (fsync, which releases the GIL) off the thread that writes the bag, so a recorder
+    in the plant's process never holds the loop up. A call's error is raised by the
+    next check() or close()."""
+
+    def __init__(self) -> None:
+        self._calls: queue.SimpleQueue = queue.SimpleQueue()
+        self.error: OSError | None = None
+        self._thread = threading.Thread(target=self._run, name="bag-sync", daemon=True)
+        self._thread.start()
+
+    def submit(self, fn: Callable, *args) -> None:
+        self._calls.put((fn, args))
+
+    def fsync(self, fd: int) -> None:
+        self.submit(os.fsync, fd)
+
+    def check(self) -> None:
+        if self.error is not None:
+            error, self.error = self.error, None
+            raise error
+
+    def close(self) -> None:
+        """Every call made, then the thread ended; a call's error raised."""
+        self._calls.put(None)
+        self._thread.join()
+        self.check()
+
+    def _run(self) -> None:
+        while (call := self._calls.get()) is not None:
+            fn, args = call
+            try:
+                fn(*args)
+            except OSError as err:
+                self.error = self.error or err
+
+
 class _KeepOpen:
     """The MCAP storage's file as its close() sees it during a checkpoint: close()
     only cuts off what an older summary left beyond the new end, and flushes."""
@@ -194,11 +234,13 @@ class CheckpointMcapWriter(McapWriter):
         self.channels = [c._replace(metadata=metadata.getvalue()) if c.id == connection_id
                          else c for c in self.channels]
 
-    def checkpoint(self, version: int, metadata: str) -> None:
+    def checkpoint(self, version: int, metadata: str,
+                   sync: Callable[[int], None] | None = None) -> None:
+        """sync: what makes the file durable (os.fsync if None)."""
         if self._checkpointed and not self.chunk.bio.tell():
             return  # nothing new since the last checkpoint
         self._finish(version, metadata)
-        os.fsync(self.bio.fileno())
+        (sync or os.fsync)(self.bio.fileno())
         self._checkpointed = True
 
     def close(self, version: int, metadata: str) -> None:
@@ -229,8 +271,9 @@ class CheckpointSqlite3Writer(Sqlite3Writer):
         super().__init__(path, compression)
         self.conn.execute("PRAGMA synchronous=FULL")
 
-    def checkpoint(self, version: int, metadata: str) -> None:
-        self.conn.commit()
+    def checkpoint(self, version: int, metadata: str,
+                   sync: Callable[[int], None] | None = None) -> None:
+        self.conn.commit()  # SQLite syncs within its commit
 
     def offer_qos(self, connection_id: int, text: str) -> None:
         self.cursor.execute("UPDATE topics SET offered_qos_profiles = ? WHERE id = ?",
@@ -245,10 +288,13 @@ class BagWriter(Writer):
         StoragePlugin.MCAP: CheckpointMcapWriter,
     }
 
-    def __init__(self, path, storage: str = "mcap"):
+    def __init__(self, path, storage: str = "mcap", background_sync: bool = False):
+        """background_sync: a checkpoint's fsyncs and metadata.yaml are made durable on
+        a thread of their own (BackgroundSync), moments after checkpoint() returns."""
         if storage not in STORAGES:
             raise BagError(f"storage={storage!r} must be one of {sorted(STORAGES)}")
         super().__init__(path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        self._sync = BackgroundSync() if background_sync else None
 
     def open(self) -> None:
         """Create the bag directory with its metadata.yaml, durably: the parent of each
@@ -289,8 +335,27 @@ class BagWriter(Writer):
         """Make everything written so far durable against a kill of this process."""
         assert self.storage is not None
         meta = self.metadata()
-        self.storage.checkpoint(self.version, _yaml(meta["rosbag2_bagfile_information"]).strip())
-        _write_atomic(self.metapath, _yaml(meta))  # and the directory: the new file's entry
+        summary = _yaml(meta["rosbag2_bagfile_information"]).strip()
+        if self._sync is None:
+            self.storage.checkpoint(self.version, summary)
+            _write_atomic(self.metapath, _yaml(meta))  # and the directory: the new entry
+            return
+        self._sync.check()
+        self.storage.checkpoint(self.version, summary, sync=self._sync.fsync)
+        self._sync.submit(_write_atomic, self.metapath, _yaml(meta))
+
+    def close(self) -> None:
+        """The pending syncs done, then rosbags' close; a sync's error raised after."""
+        error = None
+        if self._sync is not None:
+            sync, self._sync = self._sync, None
+            try:
+                sync.close()
+            except OSError as err:
+                error = err
+        super().close()
+        if error is not None:
+            raise error
 
     def metadata(self) -> dict:
         duration = max(0, self.max_timestamp - self.min_timestamp)

@@ -1,15 +1,18 @@
-"""Closed-loop benchmark of the real node graph: the Part IV graph
-(simulator, estimator, controller on estimates, recorder) as separate processes in
-realtime at 250, 500 and 1000 Hz, the same graph in lockstep, and the same realtime
-loop with every node in one process on one executor (`composed`).
+"""Closed-loop benchmark of the real node graph: the Part IV graph as `heli up` runs it
+in realtime (the simulator with the recorder in its process, the estimator and the
+controller on estimates each in its own) at 250, 500 and 1000 Hz; at 500 Hz once more
+with the recorder in a process of its own (`..._recorder_apart`, what composing it
+with the plant buys); the same graph in lockstep, and the same realtime loop with every
+node in one process on one executor (`composed`).
 
 Figures, per run: achieved sample rate, loop latency from a measurement's stamp to
 the arrival at the simulator of the voltage that answers it (p50/p99/max), the share
 of samples whose voltage arrived before the next sample (deadline met), CPU % of one
 core per process. Each realtime figure stands beside the bare rclpy ring of the same
 shape measured in the same run (heli_bench.ring): the difference in deadline points
-and the p50/p99 differences and ratios. `run() -> dict` (flat, named numbers) joins
-`make bench`.
+and the p50/p99 differences and ratios; a row with `--rt` or CPU hogs beside the ring in
+the same setting (`ring_500hz_rt`, `ring_500hz_beside_2_hogs`, ...). `run() -> dict`
+(flat, named numbers) joins `make bench`.
 
 What the viewers cost the loop, in the same run as the 500 Hz row without them: the
 same graph with the Foxglove bridge and one connected client subscribed to every
@@ -81,10 +84,10 @@ def _summary(sim_output: str, tag: str) -> dict:
     return out
 
 
-#: `heli up --cpu` layout measured against none: the simulator and the controller
-#: share one CPU, the estimator and the recorder the other (the loop's path crosses
-#: cores once each way; the recorder never takes the simulator's core).
-PINNED = {"sim": {0}, "controller": {0}, "estimator": {1}, "record": {1}}
+#: `heli up --cpu` layout measured against none: the simulator (and the recorder in its
+#: process) and the controller share one CPU, the estimator the other (the loop's path
+#: crosses cores once each way).
+PINNED = {"sim": {0}, "controller": {0}, "estimator": {1}}
 
 
 #: The SCHED_FIFO priority of the --rt rows (heli up's default).
@@ -157,16 +160,30 @@ def _scope_viewer(seconds: float) -> list[processes.NodeProcess]:
     return [server, scope]
 
 
+def _plant_with_recorder(params_file: str, bag: Path, rate_hz: float,
+                         cpus: set[int] | None, env: dict | None) -> processes.NodeProcess:
+    """The simulator and the recorder in one process, as `heli up` runs them in
+    realtime (heli_bringup.plan.Plan.recorder_with_plant)."""
+    argv = [str(processes.executable_path("heli_bringup", "composed")),
+            "--wait-for", "estimator,controller", "record", "sim",
+            "--ros-args", "--params-file", params_file, "-p", f"record:output:={bag}",
+            "-p", f"sim:rate_hz:={rate_hz}", "-p", "sim:mode:=realtime"]
+    return processes.start("sim", argv, cpus=cpus, env=env)
+
+
 def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
                    cpus: dict[str, set[int]] | None = None, beside: str | None = None,
-                   rt: int | None = None, hogs: int = 0) -> dict:
-    """The Part IV graph in realtime at rate_hz, each node its own process (on the
-    CPUs named in cpus, if any); beside it a viewer: 'foxglove' (the bridge and one
-    client) or 'scope' (heli scope in an Xvfb window); rt: the loop's nodes at
-    SCHED_FIFO rt as with heli up --rt; hogs: busy-loop processes beside it."""
+                   rt: int | None = None, hogs: int = 0, recorder_apart: bool = False) -> dict:
+    """The Part IV graph in realtime at rate_hz as `heli up` runs it: the recorder in
+    the simulator's process, the estimator and the controller each in its own
+    (recorder_apart: the recorder in a fourth), on the CPUs named in cpus, if any;
+    beside it a viewer: 'foxglove' (the bridge and one client) or 'scope' (heli scope
+    in an Xvfb window); rt: the loop's nodes at SCHED_FIFO rt as with heli up --rt;
+    hogs: busy-loop processes beside it."""
     params_file = str(find_scenario(SCENARIO))
     cpus = cpus or {}
-    tag = f"realtime_{rate_hz:g}hz" + ("_pinned" if cpus else "") \
+    tag = f"realtime_{rate_hz:g}hz" + ("_recorder_apart" if recorder_apart else "") \
+        + ("_pinned" if cpus else "") \
         + (f"_with_{beside}" if beside else "") + ("_rt" if rt else "") \
         + (f"_beside_{hogs}_hogs" if hogs else "")
     with tempfile.TemporaryDirectory(prefix="heli-bench-") as tmp:
@@ -182,6 +199,8 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
         try:
             nodes += _hogs(hogs)
             for package, exe, name in GRAPH:
+                if name == "record" and not recorder_apart:
+                    continue
                 params = {"sample_time": 1.0 / rate_hz} if name == "estimator" else {}
                 if name == "record":
                     params = {"output": str(Path(tmp) / "bag")}
@@ -189,10 +208,14 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
                                                   params_files=[params_file], params=params,
                                                   cpus=cpus.get(name),
                                                   env=_scheduling_env(name, rt)))
-            sim = processes.start_node("heli_plant", "sim", name="sim",
-                                       params_files=[params_file],
-                                       params={"rate_hz": rate_hz, "mode": "realtime"},
-                                       cpus=cpus.get("sim"), env=_scheduling_env("sim", rt))
+            if recorder_apart:
+                sim = processes.start_node("heli_plant", "sim", name="sim",
+                                           params_files=[params_file],
+                                           params={"rate_hz": rate_hz, "mode": "realtime"},
+                                           cpus=cpus.get("sim"), env=_scheduling_env("sim", rt))
+            else:
+                sim = _plant_with_recorder(params_file, Path(tmp) / "bag", rate_hz,
+                                           cpus.get("sim"), _scheduling_env("sim", rt))
             nodes.append(sim)
             _wait_for(sim, "realtime at", 60)
             time.sleep(WARMUP_S)
@@ -339,20 +362,41 @@ def beside_ring(figures: dict, tag: str, ring: dict, ring_tag: str) -> dict:
     return out
 
 
-def run() -> dict:
+def ring_row(rate_hz: float, rt: int | None = None, hogs: int = 0) -> tuple[dict, str]:
+    """The bare ring at rate_hz in the setting of a graph row (--rt, CPU hogs beside it):
+    its figures and their tag."""
     from heli_bench import ring
 
+    tag = f"ring_{rate_hz:g}hz" + ("_rt" if rt else "") + (f"_beside_{hogs}_hogs" if hogs else "")
+    beside = _hogs(hogs)
+    try:
+        return ring.measure(rate_hz, WINDOW_S, rt=rt, tag=tag), tag
+    finally:
+        processes.stop(beside, grace=1.0)
+
+
+def graph_beside_ring(rate_hz: float, rings: dict, **row) -> dict:
+    """A realtime_graph row and its figures beside the ring's of the same setting."""
+    figures = realtime_graph(rate_hz, **row)
+    setting = (row.get("rt"), row.get("hogs", 0))
+    if (rate_hz, *setting) not in rings:
+        rings[(rate_hz, *setting)] = ring_row(rate_hz, *setting)
+    ring_figures, ring_tag = rings[(rate_hz, *setting)]
+    tag = next(k for k in figures if k.endswith("_achieved_hz"))[:-len("_achieved_hz")]
+    return {**ring_figures, **figures, **beside_ring(figures, tag, ring_figures, ring_tag)}
+
+
+def run() -> dict:
     out = {}
-    rings = {}
+    rings: dict[tuple, tuple[dict, str]] = {}
     for rate in (500.0, 1000.0):  # the baseline first, in the same run
-        rings[rate] = ring.measure(rate, WINDOW_S)
-        out.update(rings[rate])
-    for rate in (250.0, 500.0, 1000.0):
-        figures = realtime_graph(rate)
-        out.update(figures)
-        if rate in rings:
-            out.update(beside_ring(figures, f"realtime_{rate:g}hz", rings[rate],
-                                   f"ring_{rate:g}hz"))
+        rings[(rate, None, 0)] = ring_row(rate)
+        out.update(rings[(rate, None, 0)][0])
+    out.update(realtime_graph(250.0))
+    for rate in (500.0, 1000.0):
+        out.update(graph_beside_ring(rate, rings))
+    # what the recorder in the simulator's process buys: the same row with it apart
+    out.update(graph_beside_ring(500.0, rings, recorder_apart=True))
     # the viewers' cost: beside the 500 Hz row above, in the same run
     out.update(realtime_graph(500.0, beside="foxglove"))
     with_scope = realtime_graph(500.0, beside="scope")
@@ -363,10 +407,11 @@ def run() -> dict:
             with_scope["realtime_500hz_with_scope_deadline_met_pct"] - plain)
     if {0, 1} <= os.sched_getaffinity(0):
         out.update(realtime_graph(500.0, cpus=PINNED))
-    # the loop first: quiet, and beside two CPU hogs without and with it
-    out.update(realtime_graph(500.0, rt=RT_PRIORITY))
-    out.update(realtime_graph(500.0, hogs=2))
-    out.update(realtime_graph(500.0, rt=RT_PRIORITY, hogs=2))
+    # the loop first: quiet, and beside two CPU hogs without and with it, each beside
+    # the ring in the same setting
+    out.update(graph_beside_ring(500.0, rings, rt=RT_PRIORITY))
+    out.update(graph_beside_ring(500.0, rings, hogs=2))
+    out.update(graph_beside_ring(500.0, rings, rt=RT_PRIORITY, hogs=2))
     plain, fifo = lockstep_graph(), lockstep_graph(rt=RT_PRIORITY)
     out.update(plain)
     out.update(fifo)
@@ -377,6 +422,6 @@ def run() -> dict:
     for rate in (500.0, 1000.0):
         figures = composed_graph(rate)
         out.update(figures)
-        out.update(beside_ring(figures, f"composed_{rate:g}hz", rings[rate],
-                               f"ring_{rate:g}hz"))
+        ring_figures, ring_tag = rings[(rate, None, 0)]
+        out.update(beside_ring(figures, f"composed_{rate:g}hz", ring_figures, ring_tag))
     return out

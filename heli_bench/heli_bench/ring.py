@@ -109,15 +109,23 @@ def serve(role: str, rate_hz: float, seconds: float) -> int:
 
 
 def measure(rate_hz: float = 500.0, seconds: float = 8.0,
-            cpus: dict[str, set[int]] | None = None) -> dict:
-    """The ring at rate_hz: {ring_<rate>hz_deadline_met_pct, _latency_p50_ms, ...}."""
+            cpus: dict[str, set[int]] | None = None, rt: int | None = None,
+            tag: str | None = None) -> dict:
+    """The ring at rate_hz: {ring_<rate>hz_deadline_met_pct, _latency_p50_ms, ...}
+    (prefixed `tag` if given); rt: its three processes at SCHED_FIFO rt with memory
+    locked, as `heli up --rt` runs the loop's nodes."""
     cpus = cpus or {}
     args = ["--rate", str(rate_hz), "--seconds", str(seconds)]
+    env = None
+    if rt is not None:
+        from heli_common.priority import RT_ENV
+
+        env = dict(os.environ, **{RT_ENV: str(rt)})
     procs = []
     try:
         for role in ("estimate", "control", "source"):
             argv = processes.python_module_argv("heli_bench.ring", role, *args)
-            procs.append(processes.start(f"ring_{role}", argv, cpus=cpus.get(role)))
+            procs.append(processes.start(f"ring_{role}", argv, cpus=cpus.get(role), env=env))
         source = procs[-1]
         try:
             source.popen.wait(timeout=seconds + WARMUP_S + 60)
@@ -128,8 +136,10 @@ def measure(rate_hz: float = 500.0, seconds: float = 8.0,
             raise RuntimeError(f"ring source said:\n{source.output()}")
     finally:
         processes.stop(procs, grace=3.0)
-    tag = f"ring_{rate_hz:g}hz"
-    return {f"{tag}_latency_p50_ms": float(m.group(1)),
+    refused = [ln for p in procs for ln in p.lines if "--rt:" in ln and "refused" in ln]
+    tag = tag or f"ring_{rate_hz:g}hz"
+    return {**({f"{tag}_rt_refused": refused[0]} if refused else {}),
+            f"{tag}_latency_p50_ms": float(m.group(1)),
             f"{tag}_latency_p99_ms": float(m.group(2)),
             f"{tag}_latency_max_ms": float(m.group(3)),
             f"{tag}_deadline_met_pct": float(m.group(4))}
@@ -143,6 +153,10 @@ def main(argv=None) -> int:
     parser.add_argument("--seconds", type=float, default=8.0)
     args = parser.parse_args(argv)
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    from heli_common.priority import scheduling_from_environment
+
+    for line in scheduling_from_environment():  # as heli_common.entry does for a node
+        print(line, file=sys.stderr, flush=True)
     return serve(args.role, args.rate, args.seconds)
 
 

@@ -157,7 +157,7 @@ class Recording:
                 raise RecordError(f"output={err}") from None
         try:
             self.typestore = bagio.project_typestore()
-            self.writer = bagio.BagWriter(self.output, storage)
+            self.writer = bagio.BagWriter(self.output, storage, background_sync=True)
             self.writer.open()
         except Exception as err:  # BagError, OSError, rosbags' WriterError and friends
             raise RecordError(f"cannot create the bag at {str(self.output)!r}: {err}") from None
