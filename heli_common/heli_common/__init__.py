@@ -1,2 +1,1 @@
-"""What every heli node shares: the node runtime (spin loop, signals, exit), named QoS
-profiles, parameter validation, topic names, timing, message conversions."""
+"""What every heli node shares: runtime, QoS, parameters, topics, timing, conversions."""

@@ -1,23 +1,17 @@
-"""How every heli executable starts: the process is set up before anything heavy is
-imported, then the node's module is imported and its `main()` runs.
+"""How every heli executable starts: set the process up, then import and run the node.
 
-Set-up, in this order:
-- the stop signals (STOP_SIGNALS: SIGINT, SIGTERM, SIGHUP, SIGQUIT)
-  end the process with status 0 and no traceback until the node installs its own
-  handlers: importing python-control and scipy takes a second, and `heli up`, a user
-  or a closed terminal may stop a node during it;
-- one BLAS thread (OPENBLAS_NUM_THREADS=1 unless set): the nodes work on matrices of
-  at most 6x6, where a thread pool only adds waits for its threads;
-- DDS discovery on this machine only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless
-  the user chose a range: a node started by hand never announces itself to the LAN
-  by accident;
-- supervised: when started by a heli supervisor (`heli up`, a test, `make bench`:
-  heli_bringup.processes sets HELI_SUPERVISOR_PID to its PID), the kernel sends this
-  process SIGTERM when the supervisor dies, however it dies (SIGKILL, out of memory),
-  and the node stops as on Ctrl-C (motors at 0 V, bag closed). A supervisor that died
-  before this was set up is seen as a parent that is no longer it: the process ends;
-- scheduling: the real-time priority and locked memory of a loop node, or the
-  niceness of one beside it, when its supervisor asks (`heli up --rt`,
+Set-up, in this order, before anything heavy is imported:
+- the stop signals (STOP_SIGNALS) end the process with status 0 and no traceback until the
+  node installs its own handlers: importing python-control and scipy takes a second, and a
+  node may be stopped during it;
+- one BLAS thread (OPENBLAS_NUM_THREADS=1 unless set): on matrices of at most 6x6 a thread
+  pool only adds waits;
+- DDS discovery on this machine only (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST) unless the
+  user chose a range, so a node started by hand never announces itself to the LAN;
+- supervised (HELI_SUPERVISOR_PID set by heli_bringup.processes): the kernel sends SIGTERM
+  when the supervisor dies, however it dies, and the node stops as on Ctrl-C (motors at 0 V,
+  bag closed); a supervisor already gone at start-up ends the process;
+- scheduling: the real-time priority or niceness the supervisor asks for (`heli up --rt`,
   heli_common.priority), with one line for each thing the machine refuses.
 Nothing happens on import of this module; `run()` does it.
 """
@@ -55,9 +49,10 @@ class SupervisorGone(RuntimeError):
 
 
 def follow_supervisor(environ=os.environ) -> int | None:
-    """SIGTERM to this process when its supervisor (HELI_SUPERVISOR_PID) dies; returns
-    that PID, or None when no supervisor is named. Raises SupervisorGone when the
-    parent is no longer the supervisor (it died while this process started)."""
+    """Ask for SIGTERM when the supervisor (HELI_SUPERVISOR_PID) dies; return its PID or None.
+
+    Raises SupervisorGone when the parent is no longer the supervisor (it died while this
+    process started)."""
     text = environ.get(SUPERVISOR_ENV)
     if not text:
         return None

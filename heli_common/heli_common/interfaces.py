@@ -1,38 +1,6 @@
-"""The graph's contract in one place: topic names, the QoS each uses, and conversions
-between heli_msgs and arrays (matrices, states, stamps).
+"""The graph's contract: topic names, the QoS each uses, conversions between msgs and arrays.
 
-QoS, chosen on purpose:
-- PUBLISH_QOS (reliable, keep last 1000): what the loop's publishers offer. A reliable
-  writer with keep-last history drops samples a reader has not acknowledged once the
-  history is full: 1000 samples (2 s at 500 Hz, about half a second at lockstep
-  speed) let a recorder or test that was descheduled for a moment catch up losslessly.
-- LOCKSTEP_PUBLISH_QOS (reliable, keep all): the loop's publishers in lockstep (the
-  simulator's; the estimator's, controller's and reference's on sim time,
-  `publish_qos(sim_time)`), where the loop runs as fast as it answers and could outrun
-  a recorder: with keep-all, a reader that falls behind holds the writer back instead
-  of losing data.
-- CONTROL_QOS (reliable, keep last 10): the loop's subscriptions. Reliable because
-  lockstep must not lose the one message it waits for; a short queue so a slow
-  reader works on the newest samples, never an old backlog.
-- REFERENCE_QOS (reliable, keep last 1000): the controller's references. A scripted
-  reference sends the samples of its lead (1 s: 101 of them) at once when it starts;
-  the queue holds them all until the controller takes them.
-- STATUS_QOS (reliable, transient-local, depth 1): the gains in force, so a node or
-  recorder that joins late still learns them.
-- RECORD_QOS (reliable, keep last 1000): the recorder's subscriptions; 2 s at 500 Hz
-  of headroom before a busy disk could cost a message.
-- LOCKSTEP_RECORD_QOS (reliable, keep all): the recorder's subscriptions on sim time
-  (lockstep). A recorder that falls behind then holds the loop back (the simulator's
-  writers keep all too) instead of losing samples: the bag of a lockstep run does not
-  depend on the machine's load.
-- WATCH_QOS (reliable, keep last 100): a reader taken in batches every few ms instead
-  of woken per message (heli_common.runtime.TakenReaders), e.g. the controller's watch
-  on the measurements: 100 samples are 0.2 s at 500 Hz between two takes.
-- SCOPE_QOS (best effort, keep last 500): viewers that must never slow the loop (the
-  scope, the Foxglove bridge). They take what their readers hold in batches on a timer:
-  500 samples are 1 s at 500 Hz between two takes before the oldest is overwritten.
-- JOY_QOS (best effort, keep last 10): teleop's /joy subscription, so that any joystick
-  driver matches (reliable or best-effort /joy); a lost sample is replaced 10 ms later.
+Each QoS profile's rationale is the comment beside it.
 """
 
 from __future__ import annotations
@@ -57,12 +25,20 @@ from heli_common.topics import (  # noqa: F401
     VOLTAGES,
 )
 
+# The loop's subscriptions. Reliable: lockstep must not lose the one message it waits
+# for; a short queue, so a slow reader works on the newest samples, never a backlog.
 CONTROL_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+# What the loop's publishers offer. A reliable keep-last writer drops what a reader has
+# not acknowledged once the history is full: 1000 samples (2 s at 500 Hz, about 0.5 s at
+# lockstep speed) let a reader that was descheduled for a moment catch up losslessly.
 PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                          reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.VOLATILE)
+# The loop's publishers in lockstep (publish_qos), where the loop runs as fast as it is
+# answered and could outrun a recorder: a reader that falls behind holds the writer back
+# instead of losing data.
 LOCKSTEP_PUBLISH_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                   reliability=ReliabilityPolicy.RELIABLE,
                                   durability=DurabilityPolicy.VOLATILE)
@@ -73,26 +49,41 @@ def publish_qos(sim_time: bool) -> QoSProfile:
     return LOCKSTEP_PUBLISH_QOS if sim_time else PUBLISH_QOS
 
 
+# The controller's references: a scripted reference sends the samples of its lead (1 s:
+# 101 of them) at once when it starts; the queue holds them until the controller takes them.
 REFERENCE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                            reliability=ReliabilityPolicy.RELIABLE,
                            durability=DurabilityPolicy.VOLATILE)
+# The gains in force: a node or recorder that joins late still learns them.
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+# The recorder's subscriptions: 2 s at 500 Hz of headroom before a busy disk could cost
+# a message.
 RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                         reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+# The recorder's subscriptions on sim time (lockstep): a recorder that falls behind holds
+# the loop back (the simulator's writers keep all too) instead of losing samples, so a
+# lockstep bag does not depend on the machine's load.
 LOCKSTEP_RECORD_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                  reliability=ReliabilityPolicy.RELIABLE,
                                  durability=DurabilityPolicy.VOLATILE)
+# A reader taken in batches every few ms instead of woken per message (runtime.TakenReaders),
+# e.g. the controller's watch on the measurements: 100 samples are 0.2 s at 500 Hz.
 WATCH_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+# Viewers that must never slow the loop (the scope, the Foxglove bridge). They take in
+# batches on a timer: 500 samples are 1 s at 500 Hz before the oldest is overwritten.
 SCOPE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=500,
                        reliability=ReliabilityPolicy.BEST_EFFORT,
                        durability=DurabilityPolicy.VOLATILE)
+# Teleop's /joy subscription: best effort, so any joystick driver matches (reliable or
+# best-effort /joy); a lost sample is replaced 10 ms later.
 JOY_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
                      reliability=ReliabilityPolicy.BEST_EFFORT)
+# /clock, as deep and reliable as the loop's publishers.
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1000,
                        reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)

@@ -1,7 +1,7 @@
-"""Parameter values as people type them (YAML, as `ros2 param set` reads them), as a
-client sends them, and as the standard parameter services carry them
-(rcl_interfaces/Parameter, made by rclpy.parameter): one conversion, one set of type
-names, for `heli param`, the scope's tuning panel and the Foxglove bridge."""
+"""Parameter values as typed (YAML), as sent, and as rcl_interfaces/Parameter carries them.
+
+One conversion and one set of type names for `heli param`, the scope's tuning panel and the
+Foxglove bridge."""
 
 from __future__ import annotations
 
@@ -38,9 +38,9 @@ def parse_value(text: str) -> Any:
 
 
 def parse_override(text: str) -> tuple[str, str, Any]:
-    """(node, parameter, value) of `node.parameter:=value`, the value typed as a params
-    file types it (parse_value); a parameter's own dots stay its own
-    (`bridge.emulated.v_s0:=7.0`)."""
+    """Split `node.parameter:=value` into (node, parameter, value), typed as a params file.
+
+    A parameter's own dots stay its own (`bridge.emulated.v_s0:=7.0`)."""
     name, sep, value = text.partition(":=")
     node, dot, param = name.partition(".")
     if not sep or not dot or not node or not param or not _plain_name(node):
@@ -90,9 +90,9 @@ def shown(value) -> str:
 
 
 def typed(name: str, value: Any, ros_type: int) -> Any:
-    """value as the Python value of ROS type ros_type, as rclpy's Parameter holds it (an
-    integer for a double is a float, 2.0 for an integer is 2, bytes are single bytes);
-    ParamError naming the value and the type if it does not fit."""
+    """Return value as rclpy's Parameter of ros_type holds it; ParamError if it does not fit.
+
+    An integer for a double becomes a float, 2.0 for an integer 2, bytes single bytes."""
     if value is None:
         raise ParamError(f"{name}: a parameter cannot be unset from here")
     try:
@@ -126,8 +126,7 @@ def _scalar(kind: int, value):
 
 
 def inferred_type(name: str, value: Any) -> int:
-    """The ROS type of a value for a parameter whose declared type is not known (the
-    node then judges it): integers among floats make a double array."""
+    """Return the ROS type of a value of unknown declared type; ints among floats: double array."""
     for kind, test in ((BOOL, lambda v: isinstance(v, bool)),
                        (INTEGER, lambda v: isinstance(v, int) and not isinstance(v, bool)),
                        (DOUBLE, lambda v: isinstance(v, float)),
@@ -146,9 +145,9 @@ def inferred_type(name: str, value: Any) -> int:
 
 
 def to_parameter(name: str, value: Any, declared_type: int | None = None):
-    """rcl_interfaces/Parameter of a value, made by rclpy's Parameter: typed as the node
-    declared it where it fits (typed), else as its own type (inferred_type), and the
-    node gives its own refusal."""
+    """Return the rcl_interfaces/Parameter of value, typed as declared where it fits.
+
+    Else typed as its own type (inferred_type), and the node gives its own refusal."""
     from rclpy.parameter import Parameter
 
     kind = None

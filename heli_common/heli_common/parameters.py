@@ -1,11 +1,10 @@
-"""Declaring and checking heli's ROS parameters: descriptors with ranges, and the
-matrix convention of every gain-driving array (the diagonal, or the full matrix
-row-major). Checks raise ParameterError with the parameter's name, the value and
-what would be right; nodes turn that into a refused SetParametersResult.
+"""Declaring and checking heli's ROS parameters: descriptors with ranges, matrix convention.
 
-The checks are plain Python: rcl_interfaces is imported only by the three functions
-that build its messages (descriptor, refused, accepted), so the ROS-free tooling
-(heli design, heli analyze) validates with the same code as the nodes.
+A gain-driving array is the diagonal, or the full matrix row-major. Checks raise
+ParameterError with the name, the value and what would be right; nodes turn that into a
+refused SetParametersResult. rcl_interfaces is imported only by descriptor, refused and
+accepted, so the ROS-free tooling (heli design, heli analyze) validates with the nodes'
+code.
 """
 
 from __future__ import annotations
@@ -53,8 +52,7 @@ def finite_array(name: str, values: Any) -> np.ndarray:
 
 
 def square_matrix(name: str, values: Any, n: int) -> np.ndarray:
-    """An n x n matrix from a parameter array: n entries are the diagonal, n*n the full
-    matrix row-major."""
+    """Return an n x n matrix: n entries are the diagonal, n*n the full matrix row-major."""
     a = finite_array(name, values)
     if a.size == n:
         return np.diag(a)
@@ -115,18 +113,19 @@ FIXED_FOR_THE_RUN = "fixed for the run: set it at start (params file, scenario, 
 
 def fixed(description: str, lo: float | None = None, hi: float | None = None, *,
           integer: bool = False):
-    """The descriptor of a safety parameter fixed for the run: read_only stays off so
-    that a set reaches the node's on-set callback, which refuses it with refuse_fixed
-    (rclpy's own read-only refusal names neither the value nor what to do instead)."""
+    """Return the descriptor of a safety parameter fixed for the run.
+
+    read_only stays off so that a set reaches the on-set callback, whose refuse_fixed names
+    the value and what to do (rclpy's own read-only refusal names neither)."""
     return descriptor(description, lo, hi, integer=integer, constraints=FIXED_FOR_THE_RUN)
 
 
 def refuse_fixed(params: Sequence[Any], names: Collection[str],
                  in_force: Callable[[str], Any]) -> None:
-    """Raises ParameterError for the first of params (rclpy Parameters) named in names
-    whose value is not the one in force: a safety limit is never loosened, or
-    tightened, while the loop runs (a client that sends every parameter back as it is
-    changes none)."""
+    """Raise ParameterError for the first of names whose value in params is not the one in force.
+
+    A safety limit is never loosened, or tightened, while the loop runs; a client that sends
+    every parameter back unchanged changes none."""
     for p in params:
         if p.name in names and p.value != in_force(p.name):
             raise ParameterError(

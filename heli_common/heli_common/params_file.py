@@ -1,6 +1,6 @@
-"""ROS 2 params files read as ROS reads them: {node: {parameter: value}}, nested keys
-joined with dots, the `/**` wildcard section merged under each node's own. Plain YAML,
-no ROS: the tooling reads scenarios and designs with it."""
+"""ROS 2 params files read as ROS reads them, in plain YAML (no ROS).
+
+Nested keys joined with dots, the `/**` section merged under each node's own."""
 
 from __future__ import annotations
 
@@ -16,8 +16,7 @@ class ParamsFileError(ValueError):
 
 
 def read_params_file(path: str | os.PathLike) -> dict[str, dict[str, Any]]:
-    """{node name: {parameter: value}} of a ROS 2 params file, nested keys joined with
-    dots as ROS does. A missing, unreadable or malformed file raises ParamsFileError."""
+    """Return {node: {parameter: value}}; ParamsFileError if missing, unreadable or malformed."""
     import yaml
 
     path = Path(path)

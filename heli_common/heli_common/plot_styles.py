@@ -1,5 +1,4 @@
-"""How each signal is drawn, by the scope and the Foxglove layout alike: its legend,
-colour and line, and its quantity's title and unit (no ROS, no Qt)."""
+"""How each signal is drawn by the scope and the Foxglove layout (no ROS, no Qt)."""
 
 from __future__ import annotations
 

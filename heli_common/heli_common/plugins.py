@@ -1,7 +1,7 @@
-"""A user's own class, named `package.module:Class` (a parameter such as the
-controller's `law`), loaded and checked before a node runs it. Errors raise
-PluginError saying what is wrong (the caller names the parameter and the string).
-Plain Python, no ROS.
+"""Load and check a user's class named `package.module:Class` before a node runs it.
+
+Errors raise PluginError saying what is wrong (the caller names the parameter). Plain
+Python, no ROS.
 """
 
 from __future__ import annotations

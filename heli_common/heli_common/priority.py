@@ -1,13 +1,13 @@
-"""Running below the loop: a viewer's process (the scope, the Foxglove bridge) lowers its
-CPU priority, so that when a node of the loop wakes, the kernel runs that node first and
-the viewer gets what is left. A viewer that falls behind only draws or sends later.
+"""CPU scheduling: viewers below the loop, and the loop first (`heli up --rt`).
 
-And the loop first (`heli up --rt`): a supervisor names, in the environment of each
-process it starts, the real-time priority of a loop node (RT_ENV: SCHED_FIFO at that
-priority and its memory locked) or the niceness of a node beside the loop (NICE_ENV);
-heli_common.entry applies them before the node imports anything, so every thread the
-process starts (DDS's, numpy's) inherits them. Where the machine refuses, one line says
-what and how to allow it, and the node runs with normal scheduling.
+A viewer (the scope, the Foxglove bridge) lowers its priority, so a waking loop node runs
+first; a viewer that falls behind only draws or sends later.
+
+A supervisor names, in each child's environment, the real-time priority of a loop node
+(RT_ENV: SCHED_FIFO, memory locked) or the niceness of a node beside it (NICE_ENV).
+heli_common.entry applies them before the node imports anything, so every thread (DDS's,
+numpy's) inherits them. Where the machine refuses, one line says what and how to allow it,
+and the node runs with normal scheduling.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ def _threads() -> list[int]:
 
 
 def run_below_the_loop(policy: str = "idle") -> str:
-    """Apply policy to every thread this process has (DDS and numpy start theirs early)
-    and so to those it starts later (they inherit it). Returns what is in force; where
-    the system allows neither policy, normal priority."""
+    """Apply policy to this process's threads, now and later; return what is in force.
+
+    Where the system allows neither policy, normal priority."""
     if policy not in POLICIES:
         raise ValueError(f"priority={policy!r} must be one of {list(POLICIES)}")
     if policy == "normal":
@@ -70,10 +70,10 @@ def _mlockall() -> None:
 
 def run_in_the_loop(priority: int, setscheduler=os.sched_setscheduler,
                     lock=_mlockall) -> list[str]:
-    """SCHED_FIFO at priority for this process (the threads it starts inherit it) and
-    its memory locked (mlockall): the loop preempts every normal process and never
-    waits for a page to come back from swap. Returns one line per refusal (what was
-    refused, the limit, how to allow it); empty when both are in force."""
+    """Run this process at SCHED_FIFO priority with its memory locked; return the refusals.
+
+    The loop then preempts every normal process and never waits for swap. One line per
+    refusal (what, the limit, how to allow it); empty when both are in force."""
     refused = []
     try:
         setscheduler(0, os.SCHED_FIFO, os.sched_param(priority))

@@ -1,20 +1,15 @@
-"""One run, one identity (docs/safety.md): the run id every loop message carries, so
-that two graphs on one ROS domain never answer each other's samples.
+"""One run, one identity (docs/safety.md): two graphs on one domain never answer each other.
 
-- A plant (simulator or bridge) stamps each measurement with its run id: the `run_id`
-  parameter, else $HELI_RUN_ID, else a random one; never 0.
-- A supervisor (`heli up`, `heli run`, a test, `make bench`: heli_bringup.processes)
-  gives every process it starts one id in $HELI_RUN_ID, so all nodes of a run agree on
-  it before any sample flows.
-- A node that answers samples (controller, estimator, manual teleop, open loop) follows
-  one run (RunFollower): the one it was given, else the first it hears; samples of
-  another run are not answered, only counted and told.
-- A plant takes a voltage only if it carries its own run id, and only from the first
-  controller of its run (heli_plant.safety).
-- One controller per run: of two controllers of one run, the later refuses to answer it
-  (heli_control.safety.OneController); a controller started by hand (without a run id)
-  answers the run it hears first only as the only publisher of the voltages on the ROS
-  domain (hand_started_refusal).
+- A plant stamps each measurement with its run id: the `run_id` parameter, else
+  $HELI_RUN_ID, else a random one; never 0.
+- A supervisor (heli_bringup.processes) gives every process it starts one id in
+  $HELI_RUN_ID, so all nodes agree before any sample flows.
+- A node that answers samples follows one run (RunFollower): the one it was given, else the
+  first it hears; samples of another run are only counted and told.
+- A plant takes a voltage only with its own run id and only from the first controller of its
+  run (heli_plant.safety).
+- One controller per run (heli_control.safety.OneController); a controller started by hand
+  answers only as the only publisher of the voltages on the domain (hand_started_refusal).
 
 Plain Python, no ROS.
 """
@@ -59,8 +54,8 @@ _supervised: int | None = None
 
 
 def supervisor_run_id() -> int:
-    """The run id a supervisor gives the processes it starts: its own $HELI_RUN_ID (a
-    supervisor started by another), else one drawn once per process."""
+    """Return the run id for the processes a supervisor starts: $HELI_RUN_ID, else one per
+    process."""
     global _supervised
     if _supervised is None:
         _supervised = run_id_from_environment() or new_run_id()
@@ -83,8 +78,7 @@ RUN_ID_ROLES = {
 
 
 def declare_run_id(node, role: str) -> int:
-    """Declare the read-only `run_id` parameter on node (default $HELI_RUN_ID) and
-    return it; role: a key of RUN_ID_ROLES."""
+    """Declare the read-only `run_id` parameter (default $HELI_RUN_ID, role in RUN_ID_ROLES)."""
     from heli_common.parameters import descriptor
 
     node.declare_parameter("run_id", run_id_from_environment(), descriptor(
@@ -102,8 +96,9 @@ class Follow(enum.Enum):
 
 
 class RunFollower:
-    """The run a node answers. Given a run id (not 0), that run only; else the first
-    heard, and another once the one followed has been silent for `silence` s (a plant
+    """The run a node answers: the one given, else the first heard.
+
+    Another run is followed once the one followed has been silent for `silence` s (a plant
     restarted with a new id). Samples of other runs are counted in `foreign`."""
 
     __slots__ = ("run", "fixed", "silence", "foreign", "foreign_run", "previous", "_heard")
@@ -131,9 +126,10 @@ class RunFollower:
         return Follow.FOREIGN
 
     def admit(self, run_id: int, now: float, what: str) -> tuple[Follow, Note | None]:
-        """follow(run_id, now), with what to say of it: nothing of the run followed, a
-        FOREIGN_RUN note of another run's `what` (not answered), a NEW_RUN note of a run
-        followed from now on (the node starts over when `starts_over`)."""
+        """Follow run_id, with a FOREIGN_RUN or NEW_RUN note when there is something to say.
+
+        A foreign run's `what` is not answered; after a NEW_RUN the node starts over when
+        `starts_over`."""
         follow = self.follow(run_id, now)
         if follow is Follow.SAME:
             return follow, None
@@ -143,8 +139,8 @@ class RunFollower:
 
     @property
     def starts_over(self) -> bool:
-        """Whether the run followed replaced another (not the first heard): what was
-        kept of that run (integrators, the seq count) is to be dropped."""
+        """Whether the run followed replaced another: integrators and seq count are to be
+        dropped."""
         return self.previous is not None
 
     def foreign_message(self, what: str) -> str:
@@ -164,11 +160,10 @@ class RunFollower:
 
 def hand_started_refusal(node: str, publishers: Sequence[str], run_id: int,
                          voltages: str = "/heli/voltages") -> str | None:
-    """Why a controller started without a run id (following the first run heard) must
-    not answer run run_id: another publisher of the voltages on the ROS domain.
-    publishers: the fully qualified node names of every publisher of the voltages, node
-    itself among them (a second of its name counts as another). None: it is the only one,
-    and answers the run."""
+    """Return why a hand-started controller must not answer run run_id, or None if it may.
+
+    publishers: the fully qualified names of every publisher of the voltages, node among
+    them (a second of its name counts as another). None: it is the only one."""
     others = sorted({p for p in publishers if p != node})
     if list(publishers).count(node) > 1:
         others.append(f"another node named {node}")

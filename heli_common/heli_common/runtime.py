@@ -1,12 +1,11 @@
 """One way for every heli node to run: executor choice, spinning, clean shutdown.
 
-rclpy's EventsExecutor costs a fraction of the SingleThreadedExecutor's CPU per
-callback (docs/performance.md), which is what holds 500 Hz across processes. Its
-`spin()` can hang at 100% CPU, deaf to SIGINT, so nodes spin with a
-`spin_once(timeout)` loop under our own handlers of the stop signals (SIGINT, SIGTERM,
-and SIGHUP and SIGQUIT alike: a closed terminal or Ctrl-\\ is a stop, not a death with
-the board open), which only set a flag: the loop sees it within one timeout and every
-node's `finally` runs (bags closed, motors at 0 V), with exit status 0 and no traceback.
+EventsExecutor costs a fraction of the SingleThreadedExecutor's CPU per callback
+(docs/performance.md), which holds 500 Hz across processes. Its `spin()` can hang at 100%
+CPU, deaf to SIGINT, so nodes spin with `spin_once(timeout)` under our own handlers of the
+stop signals (SIGINT, SIGTERM, SIGHUP, SIGQUIT: a closed terminal or Ctrl-\\ is a stop, not
+a death with the board open). The handlers only set a flag, so every node's `finally` runs
+(bags closed, motors at 0 V), with exit status 0 and no traceback.
 """
 
 from __future__ import annotations
@@ -44,8 +43,7 @@ SPIN_TIMEOUT = 0.05
 
 
 class NodeExit(Exception):
-    """Raised inside a node to end the process with a status and a message
-    (e.g. lockstep stalled: status 1; unobservable configuration: status 2)."""
+    """End the process with a status and a message (lockstep stalled: 1; unobservable: 2)."""
 
     def __init__(self, status: int, message: str):
         super().__init__(message)
@@ -54,8 +52,7 @@ class NodeExit(Exception):
 
 
 class StopFlag:
-    """Set by a stop signal (STOP_SIGNALS) or by a node that is done; read by the spin
-    loop."""
+    """Set by a stop signal or by a node that is done; read by the spin loop."""
 
     def __init__(self) -> None:
         self._event = threading.Event()
@@ -82,8 +79,7 @@ class StopFlag:
 
 @contextlib.contextmanager
 def _stderr_with_a_descriptor():
-    """sys.stderr, or the process's own while it has no file descriptor (a test's
-    capture, a notebook's stream): EventsExecutor enables faulthandler on it."""
+    """Return sys.stderr, or the process's own while it has none (EventsExecutor's faulthandler)."""
     try:
         sys.stderr.fileno()
     except (AttributeError, OSError, ValueError):
@@ -102,8 +98,7 @@ def reader_nodes(node: Node, topic: str) -> tuple[str, ...]:
 
 
 def make_executor(kind: str, context: Context):
-    """An executor by name: 'events' (rclpy.experimental.EventsExecutor) or
-    'single_threaded'."""
+    """Make an executor by name: 'events' (EventsExecutor) or 'single_threaded'."""
     if kind == "events":
         from rclpy.experimental import EventsExecutor
         with _stderr_with_a_descriptor():
@@ -114,9 +109,9 @@ def make_executor(kind: str, context: Context):
 
 
 def executor_from_args(args: Sequence[str]) -> str:
-    """The executor named by `-p executor:=NAME` among the ROS arguments, else
-    $HELI_EXECUTOR, else 'events'. Read before the node exists: the executor is made
-    first."""
+    """Return the executor of `-p executor:=NAME`, else $HELI_EXECUTOR, else 'events'.
+
+    Read from the arguments because the executor is made before the node exists."""
     value = os.environ.get("HELI_EXECUTOR", "events")
     for arg in args:
         if arg.startswith("executor:="):
@@ -143,13 +138,12 @@ def install_stop_handlers(stop: StopFlag) -> None:
 
 def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
               args: Sequence[str] | None = None, staged: bool = False) -> int:
-    """Create the nodes in one process, spin them on one executor until a stop signal
-    (STOP_SIGNALS), shut down cleanly. Returns the process exit status.
+    """Spin the nodes on one executor in this process until a stop signal; return the status.
 
     staged: a first SIGINT closes only the node made last (the plant: no more samples,
-    motors at 0 V) and the others spin on until the next stop signal, so that a
-    recorder among them takes what the rest of the graph still sends; any other stop
-    signal (a supervisor gone: SIGTERM) closes them all."""
+    motors at 0 V) and the others spin on until the next stop signal, so that a recorder
+    among them takes what the rest of the graph still sends; any other stop signal (a
+    supervisor gone: SIGTERM) closes them all."""
     args = list(sys.argv if args is None else args)
     stop = StopFlag()
     install_stop_handlers(stop)
@@ -205,8 +199,7 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
 
 
 def _close(node: Node, ros: PrivateContext) -> bool:
-    """The node's close() if it has one, then destroyed; False if close() failed (the
-    node is destroyed all the same)."""
+    """Call the node's close() if it has one, then destroy it; False if close() failed."""
     ok = True
     close = getattr(node, "close", None)
     if close is not None:
@@ -220,13 +213,12 @@ def _close(node: Node, ros: PrivateContext) -> bool:
 
 
 class PrivateContext:
-    """An rclpy Context of one's own, initialised with `args` (ROS arguments as rcl
-    reads them) and without rclpy's signal handlers, and one executor (make_executor)
-    for it. close() destroys every node made here or spun on the executor, then shuts
-    the executor and the context down; as a context manager, on leaving the block.
+    """An rclpy Context of one's own, without rclpy's signal handlers, and one executor for it.
 
-    For a process that holds other contexts (tests, benchmarks, a tool's own graph
-    probe), or that handles its stop signals itself (run_nodes)."""
+    close() (or leaving the `with` block) destroys every node made here or spun on the
+    executor, then shuts the executor and the context down. For a process that holds other
+    contexts (tests, benchmarks, a graph probe) or handles its stop signals itself
+    (run_nodes)."""
 
     def __init__(self, args: Sequence[str] | None = None, executor: str = "events"):
         self.context = Context()
@@ -240,13 +232,11 @@ class PrivateContext:
         self._nodes: list[Node] = []
 
     def node(self, name: str, *, spin: bool = True, **options) -> Node:
-        """A plain rclpy node in this context (options: rclpy.create_node's), on the
-        executor unless spin=False."""
+        """Make a plain rclpy node in this context, on the executor unless spin=False."""
         return self.add(rclpy.create_node(name, context=self.context, **options), spin=spin)
 
     def add(self, node: Node, spin: bool = True) -> Node:
-        """node (made in this context) is destroyed at close(); on the executor unless
-        spin=False."""
+        """Own node (made in this context) until close(); on the executor unless spin=False."""
         self._nodes.append(node)
         if spin:
             self.executor.add_node(node)
@@ -275,16 +265,15 @@ class PrivateContext:
 
 
 def discovery(context: Context, environ=os.environ) -> tuple[int, str]:
-    """(ROS domain, discovery range) a node of context runs on; the range as
-    ROS_AUTOMATIC_DISCOVERY_RANGE names it (unset: SYSTEM_DEFAULT, the middleware's,
-    which reaches the subnet)."""
+    """Return (ROS domain, discovery range); an unset range is SYSTEM_DEFAULT (the subnet)."""
     return (context.get_domain_id(),
             environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "") or "SYSTEM_DEFAULT")
 
 
 def say_where(node: Node, context: Context, environ=os.environ) -> None:
-    """The node says which ROS domain and discovery range it runs on. A node whose
-    class sets WARN_WIDE_DISCOVERY (the bridge: its topics drive the rig) warns when
+    """Log the node's ROS domain and discovery range.
+
+    A class that sets WARN_WIDE_DISCOVERY (the bridge: its topics drive the rig) warns when
     the range reaches beyond this machine."""
     domain, reach = discovery(context, environ)
     peers = environ.get("ROS_STATIC_PEERS", "")
@@ -300,9 +289,9 @@ def say_where(node: Node, context: Context, environ=os.environ) -> None:
 
 
 def _unreadable_params_file(args: Sequence[str]) -> str | None:
-    """What is wrong with the first `--params-file` among args that cannot be read or
-    is not valid YAML (rcl would only say "Error parsing a event ... parse.c:782"),
-    naming the file and the line; None if all read."""
+    """Say what is wrong with the first unreadable `--params-file` in args, or None.
+
+    Names the file and the line; rcl would only say "Error parsing a event ... parse.c:782"."""
     import yaml
 
     for flag, path in zip(args, args[1:]):
@@ -324,19 +313,19 @@ def _name(nodes: list[Node]) -> str:
 
 
 def main_for(node_class, args: Sequence[str] | None = None) -> None:
-    """The body of every node's `main()`: run one node class in its own process.
+    """Run one node class in its own process: the body of every node's `main()`.
 
-    The class is called as node_class(context=..., stop=...); a NodeExit raised in
-    its constructor (a refused configuration) ends the process with its status."""
+    The class is called as node_class(context=..., stop=...); a NodeExit raised in its
+    constructor (a refused configuration) ends the process with its status."""
     sys.exit(run_nodes([lambda context, stop: node_class(context=context, stop=stop)], args))
 
 
 class TakenReaders:
-    """Subscriptions that wake no executor: they live on a hidden node of their own that
-    nothing spins (`_<owner>_taken`), and the owner takes what they hold in batches,
-    from a timer of its own, with take_all(). A message then costs a take, not an
-    executor wake-up: for what a node needs to look at, not to answer each time. name:
-    the hidden node's, for a graph that looks for it by name (not renamed by -r)."""
+    """Subscriptions that wake no executor; the owner takes what they hold in batches.
+
+    They live on a hidden node that nothing spins (`_<owner>_taken`; name: for a graph that
+    looks for it, not renamed by -r). A message then costs a take, not an executor wake-up:
+    for what a node looks at, not what it answers."""
 
     def __init__(self, owner: Node, context: Context | None = None, name: str | None = None):
         self.node = Node(name or f"_{owner.get_name()}_taken", context=context,
@@ -360,15 +349,13 @@ def _never_spun(_msg) -> None:
 
 
 class taking:
-    """`with taking(subscription) as take:` each take() is the next (message, message
-    info) the subscription holds, oldest first, None once it holds no more (info:
-    rmw's source_timestamp and received_timestamp in ns, among others; a raw
-    subscription's message is its CDR bytes).
+    """`with taking(subscription) as take:` each take() is the next (message, info), or None.
 
-    rclpy has no public take: its executors and wait_for_message call the subscription
-    handle's take_message, as this does, for every heli reader. The handle is held for
-    the block, so the subscription cannot be destroyed in the middle of a batch. A class
-    rather than a generator: a take costs the rmw call and nothing more."""
+    Oldest first. info holds rmw's source_timestamp and received_timestamp in ns; a raw
+    subscription's message is its CDR bytes. rclpy has no public take: its executors and
+    wait_for_message call the handle's take_message, as this does. The handle is held for
+    the block, so the subscription cannot be destroyed mid-batch. A class rather than a
+    generator: a take costs the rmw call and nothing more."""
 
     __slots__ = ("_handle", "_take")
 

@@ -50,8 +50,7 @@ class Scenario:
 
 
 def config_dirs() -> list[Path]:
-    """Where scenarios are looked up by name: $HELI_CONFIG_PATH, the installed
-    heli_bringup share, the repository's config/."""
+    """Return where scenarios are looked up: $HELI_CONFIG_PATH, heli_bringup's share, config/."""
     dirs = [Path(p) for p in os.environ.get("HELI_CONFIG_PATH", "").split(os.pathsep) if p]
     try:
         from ament_index_python.packages import get_package_share_directory
@@ -64,9 +63,11 @@ def config_dirs() -> list[Path]:
 
 def find_named_file(name_or_path: str, dirs: list[Path], what: str, error=None,
                     keep=lambda path: True) -> Path:
-    """A file named like a path (a .yaml suffix or a separator: taken as it is) or by its
-    stem, looked up in dirs in order; `error` (default ScenarioError) names the file or
-    the known stems (those `keep` accepts)."""
+    """Find a file by path (.yaml suffix or a separator) or by stem in dirs; `error` if not
+    found.
+
+    `error` (default ScenarioError) names the file or the known stems (those `keep`
+    accepts)."""
     error = error or ScenarioError
     p = Path(name_or_path)
     if p.suffix in (".yaml", ".yml") or os.sep in name_or_path:
@@ -124,9 +125,10 @@ def load_scenario(name_or_path: str) -> Scenario:
 
 
 def run_overrides(scenario: Scenario, items, also=()) -> dict[str, dict[str, Any]]:
-    """{node: {parameter: value}} of a run's `-p node.parameter:=value` items over the
-    scenario file, each node one the run starts (the scenario's, or `also`); the values
-    typed as a params file types them, and checked by the node when it declares them."""
+    """Return {node: {parameter: value}} of `-p node.parameter:=value` items over the scenario.
+
+    Each node must be one the run starts (the scenario's, or `also`); values are typed as a
+    params file types them and checked by the node when it declares them."""
     from heli_common.parameter_values import ParamError, parse_overrides
 
     try:

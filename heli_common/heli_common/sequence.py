@@ -41,13 +41,12 @@ class Arrival(Enum):
 
 
 class SeqRule:
-    """The seq answered last and the counts of repeats, stale samples, restarts and
-    resyncs.
+    """The seq answered last, and counts of repeats, stale samples, restarts and resyncs.
 
-    `arrival(seq)` sorts a sample (see the module docstring); `answered(seq)` records
-    that it was answered. The two are apart because a node may not answer a new sample
-    (no gain yet, stale estimates), and then its next arrival is still new. After a
-    RESYNC, `jumped_from` is the seq answered before it (for the node to say so).
+    `arrival(seq)` sorts a sample (module docstring); `answered(seq)` records the answer.
+    They are apart because a node may not answer a new sample (no gain yet, stale
+    estimates), and then its next arrival is still new. After a RESYNC, `jumped_from` is the
+    seq answered before it.
     """
 
     __slots__ = ("last", "repeats", "stale", "restarts", "resyncs", "jumped_from")

@@ -1,5 +1,4 @@
-"""Timing figures of a running loop: a fixed-bin latency histogram (constant memory,
-constant cost per sample) with percentiles, for summaries and benchmarks."""
+"""Timing of a running loop: a fixed-bin latency histogram, constant memory and cost."""
 
 from __future__ import annotations
 
@@ -7,8 +6,7 @@ import math
 
 
 class LatencyHistogram:
-    """Counts of durations in bins of `bin_s` up to `max_s` (the last bin holds all
-    above); percentiles are the upper edge of the bin where they fall."""
+    """Counts of durations in bins of `bin_s` up to `max_s`; percentiles are bin upper edges."""
 
     def __init__(self, bin_s: float = 10e-6, max_s: float = 0.1):
         self.bin_s = bin_s

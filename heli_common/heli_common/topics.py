@@ -1,5 +1,4 @@
-"""The graph's topic names, in one place and without ROS imports, so that bag readers
-and other ROS-free code name the topics the nodes use."""
+"""The graph's topic names, without ROS imports, for bag readers and other ROS-free code."""
 
 MEASUREMENT = "/heli/measurement"
 STATE_TRUE = "/heli/state_true"

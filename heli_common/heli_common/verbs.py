@@ -1,9 +1,8 @@
-"""A `heli` verb as a package registers it: an entry point of the group `heli.verbs`,
-named for the verb, pointing at a `Verb`.
+"""A `heli` verb as a package registers it: an entry point in group `heli.verbs`.
 
-The `heli` command lists every verb with its one-line help from these objects alone
-and imports a verb's module only when that verb runs, as ros2cli and colcon find
-theirs: `heli design` never pays for rclpy, nor `heli up` for python-control.
+The `heli` command lists every verb with its help from these objects alone and imports a
+verb's module only when it runs, as ros2cli and colcon do: `heli design` never pays for
+rclpy, nor `heli up` for python-control.
 """
 
 from __future__ import annotations
@@ -18,8 +17,10 @@ GROUP = "heli.verbs"
 
 @dataclass(frozen=True)
 class Verb:
-    """`module` holds `add_arguments(parser)` and `run(args) -> int`; with `passthrough`,
-    `main(argv) -> int` takes the rest of the command line untouched (`heli run`)."""
+    """A verb: its module (`add_arguments`, `run`; with `passthrough`, `main(argv)`) and help.
+
+    passthrough: `main(argv) -> int` takes the rest of the command line untouched (`heli
+    run`)."""
 
     module: str
     help: str
