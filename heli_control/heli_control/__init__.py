@@ -1,2 +1,1 @@
-"""Gain design (PD, travel-rate P, elevation PID, LQR, LQR with integral action), the per-
-sample law and the controller node."""
+"""Gain design (PD, travel-rate P, elevation PID, LQR), the per-sample law, the controller."""

@@ -1,7 +1,8 @@
-"""The controller's plain objects from its parameters: the one place they are made, for
-the node, the offline engine, `heli design` and the studies. DEFAULTS is the one table
-of the node's parameter defaults (heli_control.parameters declares them from it; the
-gain parameters' defaults are the lab's tuning of the mode, ControllerConfig's).
+"""The controller's plain objects from its parameters: the one place they are made.
+
+The node, the offline engine, `heli design` and the studies all call build_controller.
+DEFAULTS is the one table of the node's parameter defaults; the gains' defaults are the
+lab's tuning of the mode (ControllerConfig's).
 """
 
 from __future__ import annotations
@@ -48,9 +49,7 @@ class BuildError(ValueError):
 
 @dataclass
 class ControllerParts:
-    """What the controller node runs: its law inside the safety wrapper (the built-in
-    law's configuration and design; both None for a law of the user's, `law_spec`), the
-    reference age rule, and the rules' settings."""
+    """What the controller node runs: the law in its safety wrapper, reference age, settings."""
 
     state_source: str
     law_spec: str
@@ -93,8 +92,7 @@ def seconds_to_ns(seconds: float) -> int:
 
 
 def build_controller(params: Mapping[str, Any], rig: Rig) -> ControllerParts:
-    """The controller of params ({parameter: value}; missing ones take DEFAULTS, the
-    gains the lab's tuning of `mode`) on rig; BuildError when it is refused."""
+    """Build the controller of params (missing ones: DEFAULTS) on rig; BuildError if refused."""
     state_source = _value(params, "state_source")
     if state_source not in STATE_SOURCES:
         raise BuildError(f"state_source={state_source!r} must be one of {list(STATE_SOURCES)}")

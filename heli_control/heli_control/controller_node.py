@@ -1,14 +1,11 @@
-"""Controller node: turns each sample (measurement, or state estimate) and the references
-into motor voltages with the gains of its mode (pd, travel_rate, lqr, lqr_integral), or
-with a user's own law (`law: package.module:Class`, docs/your-own-controller.md).
+"""Controller node: each sample and the references to motor voltages.
 
-Thin shell: the gains come from heli_control.design (GainTuner of
-heli_control.parameters: designed and checked in the on-set callback, swapped in whole
-in the post-set callback, between two samples, and announced on /heli/controller/status
-from heli_control.status), the per-sample law from heli_control.laws (or the user's),
-and every per-message rule from heli_control.loop (ControlLoop: the run and the seq
-answered, the references, the safe output, and what to say of each); the node logs the
-notes each kind from a line of its own.
+The gains are those of its mode (pd, travel_rate, lqr, lqr_integral) or a user's own law
+(`law: package.module:Class`, docs/your-own-controller.md). Thin shell: gains from
+heli_control.parameters.GainTuner (designed in the on-set callback, swapped whole in the
+post-set one, announced on /heli/controller/status), the law from heli_control.laws, every
+per-message rule from heli_control.loop.ControlLoop; the node logs the notes, each kind from
+a line of its own.
 """
 
 from __future__ import annotations
@@ -103,8 +100,7 @@ class Controller(Node):
         self.get_logger().info(f"{self._describe()} from the {self.state_source}")
 
     def _sayings(self) -> dict:
-        """How each kind of note is logged: its level and throttle, one line each (rclpy
-        keys a throttle by the line that logs)."""
+        """Return each note kind's level and throttle, one line each (rclpy throttles per line)."""
         log = self.get_logger()
         return {
             runs.FOREIGN_RUN: lambda text: log.warn(text, throttle_duration_sec=1.0),
@@ -148,8 +144,7 @@ class Controller(Node):
         return self.tuner.design if self.tuner is not None else None
 
     def _check_parameters(self, params: list[Parameter]):
-        """Refuse a safety parameter (fixed for the run); design with the new values and
-        refuse (gains untouched) if that fails."""
+        """Refuse a change of a safety parameter, or one whose design fails (gains untouched)."""
         try:
             refuse_fixed(params, CONTROLLER_FIXED, lambda name: self.get_parameter(name).value)
             if self.tuner is not None:
@@ -197,8 +192,7 @@ class Controller(Node):
              msg.travel_rate), time.monotonic()))
 
     def _on_measurement_seq(self, msg: Measurement) -> None:
-        """state_source=estimate: a measurement too far ahead of the newest estimate is
-        answered with the safe output (heli_control.loop)."""
+        """Answer a measurement too far ahead of the newest estimate with the safe output."""
         self._reply(msg, *self.loop.measurement(
             msg.run_id, msg.seq, interfaces.stamp_to_nanoseconds(msg.header.stamp),
             time.monotonic()))
@@ -217,8 +211,7 @@ class Controller(Node):
         self._stop.fail(1, why)
 
     def _refuse_unless_alone(self) -> None:
-        """Started without a run id: answer the run heard only as the only publisher of
-        the voltages on the domain (heli_common.runs.hand_started_refusal)."""
+        """Started without a run id: answer only as the only publisher of the voltages."""
         me = self.get_fully_qualified_name()
         publishers = [f"{i.node_namespace.rstrip('/')}/{i.node_name}"
                       for i in self.get_publishers_info_by_topic(interfaces.VOLTAGES)]
@@ -258,17 +251,17 @@ class Controller(Node):
         return bool(self.get_parameter("use_sim_time").value)
 
     def _watching(self) -> bool:
-        """Whether the estimates are watched: on them, and not on sim time, where the
-        lockstep loop waits for each estimate so they cannot fall behind the samples'
-        stamps (heli_offline's engine asserts it): the measurements then need no reader
-        here."""
+        """Whether the estimates are watched: on them, and not on sim time (lockstep waits for
+        them)."""
         return self.state_source == "estimate" and not self._sim_time()
 
     def _watch_measurements(self, context) -> None:
-        """state_source=estimate: the measurements are looked at, not answered, so they
-        are taken in batches every WATCH_PERIOD s (wall clock) from a reader that wakes
-        no one; the controller is woken once a sample, by its estimate. The safe output
-        then reaches the motors up to WATCH_PERIOD later than the stale sample."""
+        """Take the measurements every WATCH_PERIOD s (wall clock) from a reader that wakes no
+        one.
+
+        They are looked at, not answered: the controller is woken once a sample, by its
+        estimate. The safe output then reaches the motors up to WATCH_PERIOD after the stale
+        sample."""
         from rclpy.clock import Clock, ClockType
 
         self._taken = TakenReaders(self, context)

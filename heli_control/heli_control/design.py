@@ -1,10 +1,9 @@
-"""Gain design of every controller of the lab (docs/control.md): pitch PD, travel-rate
-P, the course's elevation PID, LQR and LQR with integral action. Plain python-control
-and numpy, no ROS; each design is a frozen dataclass the controller node swaps in whole.
+"""Gain design of every controller of the lab (docs/control.md), no ROS.
 
-The model matrices come from heli_plant.model (part3_model), designed for the rig with
-the controller's belief of V_s0. Every refusal raises heli_common.parameters.ParameterError
-naming the parameter, its value and what would be right.
+Pitch PD, travel-rate P, the course's elevation PID, LQR and LQR with integral action, on
+heli_plant.model's part3_model with the controller's belief of V_s0. Each design is a frozen
+dataclass the node swaps in whole; every refusal raises ParameterError naming the parameter,
+its value and what would be right.
 """
 
 from __future__ import annotations
@@ -56,7 +55,8 @@ STABILITY_MARGIN = 1e-6
 
 @dataclass(frozen=True)
 class PDDesign:
-    """Pitch PD (Part II.1): V_d~ = K_pp (p_c - p) - K_pd p_dot, so that
+    """Pitch PD (Part II.1): V_d~ = K_pp (p_c - p) - K_pd p_dot.
+
     p/p_c = K1 K_pp / (s^2 + K1 K_pd s + K1 K_pp): w0^2 = K1 K_pp, 2 zeta w0 = K1 K_pd."""
 
     omega0: float
@@ -73,8 +73,10 @@ class PDDesign:
 
 @dataclass(frozen=True)
 class TravelRateDesign:
-    """Travel-rate P (Part II.2): p_c = K_rp (lam_dot_c - lam_dot), rho = K3 K_rp; with the
-    pitch loop the cascade's poles are the roots of s^3 + 2 zeta w0 s^2 + w0^2 s + rho w0^2."""
+    """Travel-rate P (Part II.2): p_c = K_rp (lam_dot_c - lam_dot), rho = K3 K_rp.
+
+    With the pitch loop the cascade's poles are the roots of s^3 + 2 zeta w0 s^2 + w0^2 s +
+    rho w0^2."""
 
     K_rp: float
     K3: float
@@ -87,8 +89,9 @@ class TravelRateDesign:
 
 @dataclass(frozen=True)
 class ElevationPIDDesign:
-    """The course's elevation PID: V_s~ = K_ep (e_c - e) + K_ei int(e_c - e) - K_ed e_dot,
-    closed loop s^3 + K2 K_ed s^2 + K2 K_ep s + K2 K_ei on e_ddot = K2 V_s~."""
+    """The course's elevation PID: V_s~ = K_ep (e_c - e) + K_ei int(e_c - e) - K_ed e_dot.
+
+    Closed loop s^3 + K2 K_ed s^2 + K2 K_ep s + K2 K_ei on e_ddot = K2 V_s~."""
 
     K_ep: float
     K_ei: float
@@ -102,9 +105,10 @@ class ElevationPIDDesign:
 
 @dataclass(frozen=True)
 class LQRDesign:
-    """u = P r - K x on the Part III model (x = [p, p_dot, e_dot], u = [V_s~, V_d~],
-    r = [p_c, e_dot_c]); with integral action x is augmented with [gamma, zeta],
-    gamma_dot = p - p_c, zeta_dot = e_dot - e_dot_c."""
+    """LQR u = P r - K x on the Part III model.
+
+    x = [p, p_dot, e_dot], u = [V_s~, V_d~], r = [p_c, e_dot_c]; with integral action x is
+    augmented with [gamma, zeta], gamma_dot = p - p_c, zeta_dot = e_dot - e_dot_c."""
 
     integral: bool
     A: np.ndarray
@@ -127,8 +131,7 @@ class LQRDesign:
 
 @dataclass(frozen=True)
 class ControllerConfig:
-    """Everything that decides the controller's gains, as plain values (the node's
-    parameters, or a params file's controller section)."""
+    """Everything that decides the controller's gains, as plain values."""
 
     mode: str = "lqr"
     omega0: float = LAB_OMEGA0
@@ -145,8 +148,8 @@ class ControllerConfig:
 
     @classmethod
     def from_mapping(cls, values: Mapping[str, Any]) -> ControllerConfig:
-        """The config of a params file's controller section; unset gains take the lab's
-        tuning of the section's mode (so Q defaults to 3 or 5 entries by mode)."""
+        """Read a params file's controller section; unset gains take the lab's tuning of its
+        mode."""
         for name, value in values.items():
             if name in cls.__dataclass_fields__ and value is not None:
                 _check_type(name, value)
@@ -171,9 +174,10 @@ _STRING_FIELDS = ("mode", "anti_windup")
 
 
 def _check_type(name: str, value: Any) -> None:
-    """A params-file value of the type the controller node takes for it (the node's
-    parameters refuse the same): numbers (ints too), arrays of numbers, strings. Without
-    this a string Q would be read letter by letter, a string omega0 in lqr mode ignored."""
+    """Refuse a params-file value of a type the controller node would refuse.
+
+    Numbers (ints too), arrays of numbers, strings: without this a string Q would be read
+    letter by letter, a string omega0 in lqr mode ignored."""
     def number(v):
         return isinstance(v, (int, float)) and not isinstance(v, bool)
     if name in _ARRAY_FIELDS:
@@ -189,8 +193,7 @@ def _check_type(name: str, value: Any) -> None:
 
 @dataclass(frozen=True)
 class ControllerDesign:
-    """A complete design for one mode: its parts, the closed-loop poles of the linear
-    design and the rig constants it used."""
+    """A complete design for one mode: its parts, closed-loop poles and the rig constants used."""
 
     config: ControllerConfig
     rig: Rig
@@ -209,9 +212,8 @@ class ControllerDesign:
         return float(self.rig.V_s_star)
 
     def as_dict(self) -> dict[str, Any]:
-        """The design as plain JSON-able values (what `heli design` prints): mode, V_s*,
-        the gains of the parts in use, the closed-loop poles as [re, im] pairs, and the
-        anti-windup where an integrator runs; keys that don't apply to the mode are absent."""
+        """Return the design as `heli design` prints it; keys that don't apply to the mode are
+        absent."""
         out: dict[str, Any] = {"mode": self.mode, "v_s_star": self.V_s_star}
         for part in (self.lqr, self.pd, self.travel_rate, self.elevation):
             if part is not None:
@@ -243,8 +245,9 @@ def pd_gains(omega0: float, zeta: float, K1: float) -> PDDesign:
 
 
 def travel_rate_gain(K_rp: float, K3: float, pd: PDDesign) -> TravelRateDesign:
-    """rho = K3 K_rp; refused unless the cascade with the pitch loop is stable, i.e.
-    0 < rho < 2 zeta w0 (Routh on s^3 + 2 zeta w0 s^2 + w0^2 s + rho w0^2)."""
+    """Return rho = K3 K_rp; refused unless the cascade with the pitch loop is stable.
+
+    Stable iff 0 < rho < 2 zeta w0 (Routh on s^3 + 2 zeta w0 s^2 + w0^2 s + rho w0^2)."""
     K_rp = finite("K_rp", K_rp)
     rho = K3 * K_rp
     if rho <= 0:
@@ -308,8 +311,7 @@ K_MAX = 1000.0
 
 
 def weights(Q_values: Any, R_values: Any, n: int, m: int) -> tuple[np.ndarray, np.ndarray]:
-    """Q (n x n, symmetric, >= 0) and R (m x m, symmetric, > 0) from parameter arrays
-    (the diagonal, or the full matrix row-major)."""
+    """Return Q (n x n, symmetric, >= 0) and R (m x m, symmetric, > 0) from parameter arrays."""
     Q = positive_semidefinite("Q", square_matrix("Q", Q_values, n))
     R = positive_semidefinite("R", square_matrix("R", R_values, m), strict=True)
     return Q, R
@@ -317,8 +319,7 @@ def weights(Q_values: Any, R_values: Any, n: int, m: int) -> tuple[np.ndarray, n
 
 def integral_model(A: np.ndarray, B: np.ndarray, C: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """(A_a, B_a) of x_a = [x, z] with z_dot = C x - r (gamma, zeta of the lab's Part III.3),
-    the model control.lqr(..., integral_action=C) designs on."""
+    """Return (A_a, B_a) of x_a = [x, z], z_dot = C x - r (gamma, zeta of Part III.3)."""
     n, m = B.shape
     q = C.shape[0]
     A_a = np.block([[A, np.zeros((n, q))], [C, np.zeros((q, q))]])
@@ -328,9 +329,11 @@ def integral_model(A: np.ndarray, B: np.ndarray, C: np.ndarray
 
 def lqr(A: np.ndarray, B: np.ndarray, C: np.ndarray, Q_values: Any, R_values: Any,
         integral: bool = False) -> LQRDesign:
-    """K = lqr(A, B, Q, R) and the feed-forward P: without integral action
-    P = [C (B K - A)^-1 B]^-1 (y -> r in steady state); with it, LQR on the augmented
-    model and P = the columns of K that multiply the outputs, [[K11, K13], [K21, K23]]."""
+    """Return K = lqr(A, B, Q, R) and the feed-forward P.
+
+    Without integral action P = [C (B K - A)^-1 B]^-1 (y -> r in steady state); with it, LQR
+    on the augmented model and P = the columns of K that multiply the outputs, [[K11, K13],
+    [K21, K23]]."""
     A_d, B_d = integral_model(A, B, C) if integral else (A, B)
     n, m = B_d.shape
     Q, R = weights(Q_values, R_values, n, m)
@@ -392,18 +395,20 @@ def check_config(config: ControllerConfig) -> None:
 
 
 def v_s0_bounds(rig: Rig) -> tuple[float, float]:
-    """(lo, hi), V, of the controller's v_s0 a rig allows: lo = (1 - V_S0_TOLERANCE) v_s0,
-    hi = min((1 + V_S0_TOLERANCE) v_s0, 2 v_max), with the rig file's v_s0 and v_max;
-    hi itself is refused when it is 2 v_max (check_v_s0)."""
+    """Return the (lo, hi) bounds, V, of the controller's v_s0 on a rig.
+
+    lo = (1 - V_S0_TOLERANCE) v_s0, hi = min((1 + V_S0_TOLERANCE) v_s0, 2 v_max); hi itself
+    is refused when it is 2 v_max (check_v_s0)."""
     p = rig.params
     return ((1 - V_S0_TOLERANCE) * p.v_s0, min((1 + V_S0_TOLERANCE) * p.v_s0, 2 * p.v_max))
 
 
 def check_v_s0(rig: Rig, v_s0: float) -> None:
-    """Refuses a belief of V_s0 the rig file does not allow: beyond +-V_S0_TOLERANCE of
-    its v_s0, or one whose feed-forward alone saturates a motor. The law's feed-forward
-    V_s* (Rig.V_s_star, = v_s0 by the model's K_f) goes half to each motor, so
-    V_s*/2 >= v_max leaves nothing to control with."""
+    """Refuse a belief of V_s0 the rig file does not allow.
+
+    Beyond +-V_S0_TOLERANCE of its v_s0, or one whose feed-forward alone saturates a motor:
+    V_s* (= v_s0 by the model's K_f) goes half to each motor, so V_s*/2 >= v_max leaves
+    nothing to control with."""
     p = rig.params
     lo, hi = v_s0_bounds(rig)
     allowed = (f"allowed: {lo:.4g} to {hi:.4g} V, within {V_S0_TOLERANCE:.0%} of the rig "
@@ -418,9 +423,7 @@ def check_v_s0(rig: Rig, v_s0: float) -> None:
 
 
 def design_controller(rig: Rig, config: ControllerConfig) -> ControllerDesign:
-    """The gains of config.mode for this rig (with V_s0 = config.v_s0 when given, within
-    check_v_s0's bounds). Raises ParameterError, naming the parameter, for a design that
-    is refused."""
+    """Design config.mode's gains for rig; ParameterError, naming the parameter, if refused."""
     check_config(config)
     if config.v_s0 is not None:
         check_v_s0(rig, config.v_s0)

@@ -1,5 +1,4 @@
-"""The executables of heli_control (lib/heli_control/<name>, as `ros2 run heli_control
-<name>` starts them)."""
+"""The executables of heli_control, as `ros2 run heli_control <name>` starts them."""
 
 from heli_common.entry import run
 

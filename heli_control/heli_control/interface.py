@@ -1,11 +1,9 @@
-"""The seam for a control law of one's own (docs/your-own-controller.md): what the
-controller node calls each sample (ControlLaw), what it publishes of it (LawReport), and
-loading a user's class by name. The built-in heli_control.laws.Law is one such law.
-Plain Python, no ROS.
+"""The seam for a control law of one's own (docs/your-own-controller.md), no ROS.
 
-The node keeps the lockstep seq rule, the reference schedule and the safety rules
-itself (heli_control.safety): a law sees each sample once, in increasing time, and
-reset() when the run starts over.
+ControlLaw is what the node calls each sample, LawReport what it publishes of it; the
+built-in heli_control.laws.Law is one such law. The node keeps the lockstep seq rule, the
+reference schedule and the safety rules itself (heli_control.safety): a law sees each sample
+once, in increasing time, and reset() when the run starts over.
 """
 
 from __future__ import annotations
@@ -28,8 +26,7 @@ SCALARS = ("K_pp", "K_pd", "K_rp", "rho", "K_ep", "K_ei", "K_ed", "V_s_star")
 
 @dataclass(frozen=True)
 class LawReport:
-    """What /heli/controller/status says of the law in force; what does not apply stays
-    at its default (empty matrix, NaN, 0)."""
+    """What /heli/controller/status says of the law; what does not apply stays empty, NaN or 0."""
 
     mode: str  # a name for the law (status `mode`)
     poles: tuple[complex, ...] = ()  # closed-loop poles of the linear design
@@ -49,8 +46,7 @@ class LawReport:
     anti_windup: str = "none"
 
     def as_dict(self) -> dict:
-        """What applies, JSON-ready: mode, closed_loop_poles as [re, im] pairs, the
-        matrices as nested lists, the scalars that are not NaN, anti_windup."""
+        """Return what applies, JSON-ready: poles as [re, im] pairs, matrices as nested lists."""
         out: dict = {"mode": self.mode,
                      "closed_loop_poles": [[complex(p).real, complex(p).imag]
                                            for p in self.poles]}
@@ -73,9 +69,10 @@ class ControlLaw(Protocol):
     """A per-sample control law, as the controller node runs it."""
 
     def step(self, x: Sequence[float], r: Sequence[float], t_ns: int) -> tuple[float, float]:
-        """(V_s, V_d), the total motor voltage sum and difference (V_s* included), for
-        the sample at t_ns (ns) with state x = [p, p_dot, e, e_dot, travel, travel_rate]
-        (rad, rad/s) and reference r = (pitch, elevation_rate, travel_rate, elevation)."""
+        """Return (V_s, V_d), the motor voltage sum (V_s* included) and difference, for a sample.
+
+        t_ns in ns; x = [p, p_dot, e, e_dot, travel, travel_rate] (rad, rad/s); r = (pitch,
+        elevation_rate, travel_rate, elevation)."""
         ...
 
     def reset(self) -> None:
@@ -106,9 +103,7 @@ def describe(report: LawReport) -> str:
 
 
 def load_law(spec: str, rig) -> ControlLaw:
-    """The law of class `package.module:Class`, made as Class(rig) for the rig
-    (heli_plant.model.Rig) the controller flies. Raises PluginError saying what is
-    wrong: not importable, no such class, not a ControlLaw, its report."""
+    """Load `package.module:Class` as Class(rig); PluginError says what is wrong."""
     cls = load_class(spec)
     try:
         law = cls(rig)

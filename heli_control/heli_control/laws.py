@@ -178,8 +178,7 @@ def _within(v: float, bound: float) -> float:
 
 
 class Law:
-    """The running law: gains (swapped whole) and the integral states; a ControlLaw
-    (heli_control.interface)."""
+    """The running law: gains (swapped whole) and the integral states; a ControlLaw."""
 
     def __init__(self, gains: Gains):
         self.gains = gains
@@ -201,9 +200,10 @@ class Law:
         return self.gains.report
 
     def swap(self, gains: Gains) -> None:
-        """New gains between two samples. Same mode: the integrators are carried over so
-        that their contribution G z to u stays the same (bumpless: z' = G'^+ G z);
-        another mode: they start from zero."""
+        """Swap in new gains between two samples, bumpless within a mode.
+
+        Same mode: the integrators keep their contribution G z to u (z' = G'^+ G z); another
+        mode: they start from zero."""
         old = self.gains
         self.gains = gains
         if old.mode != gains.mode or old.n_integrators != gains.n_integrators:
@@ -216,8 +216,7 @@ class Law:
             self._rate = (T @ np.asarray(self._rate)).tolist()
 
     def step(self, x: Sequence[float], r: Sequence[float], t_ns: int) -> tuple[float, float]:
-        """(V_s, V_d) total, each motor within +-v_max, for the sample at t_ns (ns) with
-        state x (six) and reference r (four)."""
+        """Return (V_s, V_d) total, each motor within +-v_max, for the sample at t_ns (ns)."""
         g = self.gains
         z = self.z
         if z:

@@ -1,8 +1,9 @@
-"""The controller's side of the loop, without ROS: which samples it answers (their run,
-their seq), the reference each gets (the schedule and its age), the law's answer through
-the safe law, and with state_source=estimate the watch that answers measurements with
-the safe output while the estimates fall behind. The node hands each message to one
-method, publishes the Reply, and logs the notes (heli_common.notes).
+"""The controller's side of the loop, without ROS.
+
+Which samples it answers (run, seq), the reference each gets (schedule, age), the law's
+answer through the safe law, and with state_source=estimate the watch that answers with the
+safe output while estimates fall behind. The node hands each message to one method,
+publishes the Reply and logs the notes.
 """
 
 from __future__ import annotations
@@ -32,9 +33,7 @@ class Reply(enum.Enum):
 
 
 class ControlLoop:
-    """One controller's per-message rules. guard: the law behind its SafeLaw; run: the
-    run followed; watch_ns: the estimate timeout (None: state_source=measurement, no
-    watch); label: the law as the notes name it. `output`: the last answer (v_s, v_d)."""
+    """One controller's per-message rules; watch_ns None: state_source=measurement, no watch."""
 
     def __init__(self, guard: SafeLaw, run: RunFollower, reference_age: ReferenceAge, *,
                  wait_for_reference: bool = False, watch_ns: int | None = None,
@@ -58,9 +57,7 @@ class ControlLoop:
 
     def sample(self, run_id: int, seq: int, t_ns: int, x: Sequence[float], now: float
                ) -> tuple[Reply, list[Note]]:
-        """Sample seq of run run_id, stamped t_ns, state x (measured or estimated),
-        arrived at now (monotonic s): answered by the law (ANSWER, `output`), by the last
-        answer (REPEAT), or not (NONE)."""
+        """Answer sample seq by the law (ANSWER), by the last answer (REPEAT), or not (NONE)."""
         notes: list[Note] = []
         if not self._of_run(run_id, now, notes):
             return Reply.NONE, notes
@@ -100,9 +97,8 @@ class ControlLoop:
 
     def measurement(self, run_id: int, seq: int, t_ns: int, now: float
                     ) -> tuple[Reply, list[Note]]:
-        """state_source=estimate: measurement seq, looked at, not answered by the law: SAFE
-        when it is too far ahead of the newest estimate (EstimateWatch), else NONE. It is
-        no answer to an estimate: a late estimate of it is controlled."""
+        """Look at a measurement (state_source=estimate): SAFE if far ahead of the estimates,
+        else NONE."""
         notes: list[Note] = []
         if not self._of_run(run_id, now, notes):
             return Reply.NONE, notes
@@ -112,8 +108,7 @@ class ControlLoop:
         return (Reply.SAFE if safe else Reply.NONE), notes
 
     def restart(self, notes: list[Note]) -> None:
-        """Integrators to zero, references looked up afresh and a hold taken anew (a
-        restarted simulator)."""
+        """Start over for a restarted simulator: integrators to zero, references and hold afresh."""
         if not self.guard.reset():
             notes.append(Note(RESET_FAILED, f"law {self.label}: {self.guard.error}"))
         self.reference_age.held = None
@@ -121,8 +116,7 @@ class ControlLoop:
         self.references.restart()
 
     def _of_run(self, run_id: int, now: float, notes: list[Note]) -> bool:
-        """Whether a message of run run_id is taken (heli_common.runs): the run followed;
-        a new one after the followed one went silent starts over."""
+        """Whether a message of run run_id is taken; a new run after silence starts over."""
         follow, note = self.run.admit(run_id, now, "samples")
         if note is not None:
             notes.append(note)

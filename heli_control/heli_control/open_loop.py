@@ -1,10 +1,8 @@
-"""Open-loop voltage source (`ros2 run heli_control open_loop`): answers every
-measurement with the same voltages, so a lockstep run needs no controller (open-loop
-drops, recorder benchmarks, the graph's plumbing under test).
+"""Open-loop voltage source: answers every measurement with the same voltages.
 
-Follows the lockstep contract: measurement k is answered with Voltages seq k and the
-same stamp; a repeat of the same seq is answered again. It answers one run
-(heli_common.runs): the run_id given, else the first heard.
+So a lockstep run needs no controller (open-loop drops, recorder benchmarks, the graph's
+plumbing under test). Measurement k is answered with Voltages seq k and the same stamp, a
+repeat again; it answers one run (heli_common.runs).
 """
 
 from __future__ import annotations

@@ -1,9 +1,6 @@
-"""The controller's parameters: declared with descriptions and ranges (for the gains, the
-lab's tuning of the mode the node starts in as defaults), and the gain parameters read
-into a ControllerConfig with their types checked; refusals name the value
-(ParameterError); GainTuner, the check-then-swap of a change of them. The safety
-parameters (CONTROLLER_FIXED) are fixed for the run: a live change is refused
-(heli_common.parameters.refuse_fixed).
+"""The controller's parameters: descriptors, gains read into a ControllerConfig, GainTuner.
+
+The safety parameters (CONTROLLER_FIXED) are fixed for the run: a live change is refused.
 """
 
 from __future__ import annotations
@@ -94,8 +91,7 @@ def declare_controller_parameters(node) -> None:
 
 
 def declare_gain_parameters(node, v_s0: float) -> None:
-    """Declare the gain parameters on node; the defaults are the lab's tuning of the mode
-    given (lqr when the mode given is not one), v_s0 the rig file's."""
+    """Declare the gain parameters at the lab's tuning of the mode (else lqr) and v_s0."""
     node.declare_parameter("mode", DEFAULTS["mode"], descriptor(GAIN_PARAMETERS["mode"],
                                                      constraints=" | ".join(MODES)))
     mode = node.get_parameter("mode").value
@@ -151,10 +147,11 @@ def check_mode_change(old: ControllerConfig, new: ControllerConfig) -> None:
 
 
 class GainTuner:
-    """The built-in law's gains under parameter changes: check(params) designs with the
-    new values or refuses them (ParameterError; the design in force untouched), take(the
-    same params) makes that design the one in force and returns it to swap in whole
-    (None: the gains did not change). `config`, `design`: what is in force."""
+    """The built-in law's gains under parameter changes: check, then take.
+
+    check(params) designs with the new values or raises ParameterError (the design in force
+    untouched); take(the same params) makes that design the one in force and returns it to
+    swap in whole (None: the gains did not change)."""
 
     def __init__(self, rig, config: ControllerConfig, design: ControllerDesign | None = None):
         self.rig = rig

@@ -1,12 +1,13 @@
-"""What stands between a control law and the motors, whoever wrote the law: a state
-that is not finite or not one the rig can be in (StateBounds), a law that raises or
-answers with something not finite, get the last good output for HOLD_SAMPLES samples,
-then the safe output (0 V on both motors: the rig sinks onto its lower stop), until
-good samples resume; a reference beyond what the rig can reach is flown at the edge of
-what it can (StateBounds.reachable); each motor clipped to +-v_max; a reference grown
-old gives way to holding the rig where it is (ReferenceAge); and, on estimates, the
-watch that answers with the safe output once they fall behind the measurements. Plain
-Python, no ROS.
+"""What stands between a control law and the motors, whoever wrote the law. No ROS.
+
+- A state that is not finite or not one the rig can be in (StateBounds), or a law that
+  raises or answers non-finite: the last good output for HOLD_SAMPLES samples, then the safe
+  output (0 V on both motors: the rig sinks onto its lower stop), until good samples resume.
+- A reference beyond what the rig can reach is flown at the edge of what it can
+  (StateBounds.reachable).
+- Each motor is clipped to +-v_max.
+- A reference grown old gives way to holding the rig where it is (ReferenceAge).
+- On estimates, the safe output once they fall behind the measurements (EstimateWatch).
 """
 
 from __future__ import annotations
@@ -62,10 +63,11 @@ ESTIMATES_BACK = "estimates back"
 
 @dataclass(frozen=True)
 class StateBounds:
-    """The states x = [p, p_dot, e, e_dot, travel, travel_rate] the rig can be in:
-    pitch and elevation within their stops widened by margin (the elevation's lower end
-    is the lower stop or the encoder's zero, whichever is lower), every rate within
-    +-max_rate, travel (no stop) finite. A state outside is a wrong sample."""
+    """The states x = [p, p_dot, e, e_dot, travel, travel_rate] the rig can be in.
+
+    Pitch and elevation within their stops widened by margin (the elevation's lower end is
+    the lower stop or the encoder's zero, whichever is lower), every rate within +-max_rate,
+    travel finite. A state outside is a wrong sample."""
 
     low: tuple[float, ...]
     high: tuple[float, ...]
@@ -85,8 +87,8 @@ class StateBounds:
                    (p_lo, -r, -r, e_lo), (p_hi, r, r, e_hi))
 
     def reachable(self, r: Sequence[float]) -> tuple[Sequence[float], tuple[int, ...]]:
-        """r within the reachable set (each field clamped to it), and the indices of the
-        fields that were beyond it (none: r itself)."""
+        """Clamp each field of r to the reachable set; return it and the indices that were
+        beyond."""
         low, high = self.reach_low, self.reach_high
         if low is None:
             return r, ()
@@ -114,17 +116,14 @@ REFERENCE_NAMES = ("pitch", "elevation_rate", "travel_rate", "elevation")
 
 
 class SafeLaw:
-    """law.step, checked: (V_s, V_d) finite, each motor within +-v_max; on a bad sample
-    the last good output for `hold` samples in a row, then SAFE_OUTPUT.
+    """law.step, checked: a bad sample gets the last good output `hold` times, then SAFE_OUTPUT.
 
-    A user's law is clipped here as the built-in law clips itself (V_f, V_b =
-    saturate_motors(V_s, V_d, v_max); V_s = V_f + V_b, V_d = V_f - V_b); the built-in
-    law (law_saturates) clips inside, where its anti-windup needs the clipped values,
-    and reports whether it did in `law.saturated`. A non-finite state does not reach the
-    law: it is not stepped, its integrators stay where they are; nor does one outside
-    `bounds` (StateBounds; None: finite is enough). Good samples again: the law
-    answers them, at once. A reference beyond the bounds' reachable set reaches the law
-    clamped to it, so no law is asked to climb through a stop or at 1e300 rad/s.
+    A user's law is clipped here as the built-in one clips itself (saturate_motors); the
+    built-in law (law_saturates) clips inside, where its anti-windup needs the clipped
+    values, and says whether it did in `law.saturated`. A non-finite state, or one outside
+    `bounds` (None: finite is enough), does not reach the law: its integrators stay where
+    they are. Good samples again are answered at once. A reference beyond the reachable set
+    reaches the law clamped, so no law is asked to climb through a stop.
     """
 
     def __init__(self, law: ControlLaw, v_max: float, *, law_saturates: bool = False,
@@ -180,9 +179,7 @@ class SafeLaw:
 
     def answer(self, seq: int, x: Sequence[float], r: Sequence[float], t_ns: int
                ) -> tuple[tuple[float, float], Note | None]:
-        """step(x, r, t_ns) for sample seq, with what to say of it: a BAD_SAMPLE,
-        STILL_BAD or SAFE_OUTPUT_NOW note of a bad sample, GOOD_AGAIN of the first good
-        one after them, else None."""
+        """Step the law for sample seq, with a note of a bad sample or the first good one after."""
         failing, failures = self.failing, self.failures
         out = self.step(x, r, t_ns)
         if self.failures == failures:
@@ -198,9 +195,7 @@ class SafeLaw:
         return out, Note(STILL_BAD if failing else BAD_SAMPLE, text)
 
     def reference_notes(self, seq: int) -> list[Note]:
-        """What to say of the last step's reference, at sample seq: a
-        REFERENCE_BEYOND_STOPS note when its pitch or elevation was clamped to the stops,
-        a REFERENCE_TOO_FAST note when a rate was clamped to +-max_rate."""
+        """Notes on the last step's reference: clamped to the stops, or a rate to +-max_rate."""
         if not self.beyond:
             return []
         b, r = self.bounds, self.reference
@@ -242,12 +237,13 @@ class SafeLaw:
 
 
 class ReferenceAge:
-    """The reference a law gets: the one in force, or, while the one in force is stamped
-    more than timeout_ns before the sample (0: never), the hold: rates zero, pitch and
-    elevation at the state's when the reference grew old. So a reference node or teleop
-    that died neither flies the rig on its last command nor moves it anywhere (in pd and
-    travel_rate modes the elevation reference is absolute: a neutral 0 would lift a rig
-    held low). `changed`: the last check started or ended a spell."""
+    """The reference a law gets: the one in force, or the hold while it is too old.
+
+    Too old: stamped more than timeout_ns before the sample (0: never). The hold has rates
+    zero and pitch and elevation where the state was when the reference grew old, so a
+    reference node that died neither flies the rig on its last command nor moves it (in pd
+    and travel_rate the elevation reference is absolute: a neutral 0 would lift a rig held
+    low). `changed`: the last check started or ended a spell."""
 
     def __init__(self, timeout_ns: int):
         self.timeout_ns = int(timeout_ns)
@@ -259,8 +255,7 @@ class ReferenceAge:
 
     def check(self, r: Sequence[float], since_ns: int | None, t_ns: int,
               x: Sequence[float]) -> Sequence[float]:
-        """The reference for the sample at t_ns with state x, r being the one in force
-        (stamped since_ns; None: none yet)."""
+        """Return the reference for the sample at t_ns; r is the one in force, stamped since_ns."""
         old = bool(self.timeout_ns) and since_ns is not None and (
             t_ns - since_ns > self.timeout_ns)
         self.changed = old != self.too_old
@@ -281,8 +276,7 @@ class ReferenceAge:
         return self.held if self.held is not None else (r[0], 0.0, 0.0, r[3])
 
     def note(self, seq: int) -> Note | None:
-        """What to say of the last check, at sample seq: REFERENCE_TOO_OLD when it started
-        a spell of holding, REFERENCE_FRESH when it ended one, else None."""
+        """Note a spell of holding starting (REFERENCE_TOO_OLD) or ending (REFERENCE_FRESH)."""
         if not self.changed:
             return None
         if self.too_old:
@@ -291,13 +285,13 @@ class ReferenceAge:
 
 
 class EstimateWatch:
-    """state_source=estimate: whether the estimates have fallen behind, by the samples'
-    stamps (sim time in lockstep, where the loop waits for the estimates, so they cannot
-    fall behind there and runs stay deterministic; the samples' wall clock in realtime).
+    """Whether the estimates have fallen behind the measurements, by the samples' stamps.
 
-    A measurement stamped more than timeout_ns after the newest estimate answered is
-    answered with the safe output (the law is not stepped: its integral states stay
-    frozen). The first measurement, and the first after a restart, start the clock.
+    Sim time in lockstep (the loop waits for the estimates, so they cannot fall behind and
+    runs stay deterministic), the samples' wall clock in realtime. A measurement stamped
+    more than timeout_ns after the newest estimate is answered with the safe output (the law
+    is not stepped: its integral states stay frozen). The first measurement, and the first
+    after a restart, start the clock.
     """
 
     def __init__(self, timeout_ns: int):
@@ -331,8 +325,7 @@ class EstimateWatch:
         return True
 
     def estimate(self, seq: int, t_ns: int) -> Note | None:
-        """on_estimate(t_ns) of estimate seq, with an ESTIMATES_BACK note when it ends a
-        stale spell."""
+        """Take estimate seq, with an ESTIMATES_BACK note when it ends a stale spell."""
         if not self.on_estimate(t_ns):
             return None
         return Note(ESTIMATES_BACK, f"state estimates are back at seq {seq}: controlling "
@@ -341,9 +334,8 @@ class EstimateWatch:
 
     def measurement(self, seq: int, t_ns: int, estimate_seq: int | None
                     ) -> tuple[bool, Note | None]:
-        """on_measurement(seq, t_ns), with what to say when it is answered with the safe
-        output: ESTIMATES_STALE at the first of a spell, STILL_STALE after it
-        (estimate_seq: the newest estimate's seq, for the text)."""
+        """Take a measurement; note ESTIMATES_STALE (first of a spell) or STILL_STALE if safe
+        output."""
         first = not self.stale
         if not self.on_measurement(seq, t_ns):
             return False, None
@@ -356,10 +348,10 @@ class EstimateWatch:
 
 
 class OneController:
-    """One controller per run: of the controllers whose statuses say they answer one
-    run, the one that began to answer it first (run_since, then the name) flies it; any
-    other refuses to. node: this controller's fully qualified name (a status of its own,
-    or of a restarted controller of that name, is no rival)."""
+    """One controller per run: the one that began to answer it first flies it, others refuse.
+
+    First by run_since, then by name. node: this controller's fully qualified name (its own
+    status, or a restarted controller's of that name, is no rival)."""
 
     def __init__(self, node: str):
         self.node = node
@@ -369,14 +361,12 @@ class OneController:
         self.others: dict[str, tuple[int, int]] = {}
 
     def follow(self, run_id: int, since_ns: int) -> str | None:
-        """This controller answers run run_id from since_ns on; why it must not (None:
-        it may)."""
+        """Answer run run_id from since_ns on; return why this controller must not, or None."""
         self.run, self.since_ns = int(run_id), int(since_ns)
         return self.refusal()
 
     def heard(self, node: str, run_id: int, since_ns: int) -> str | None:
-        """A status of controller `node`, answering run run_id (0: none yet) since
-        since_ns; why this controller must not go on (None: it may)."""
+        """Take a status of controller `node` (run 0: none yet); return why to stop, or None."""
         if node == self.node:
             return None
         self.others[node] = (int(run_id), int(since_ns))

@@ -47,8 +47,7 @@ class ReferenceSchedule:
         return len(self._refs)
 
     def add(self, stamp_ns: int, r: Sequence[float]) -> None:
-        """The reference r = (pitch, elevation_rate, travel_rate, elevation), holding from
-        stamp_ns (ns) on."""
+        """Add reference r (pitch, elevation_rate, travel_rate, elevation) from stamp_ns on."""
         i = bisect.bisect_right(self._stamps, stamp_ns)  # same stamp: after, so it wins
         self._stamps.insert(i, stamp_ns)
         self._refs.insert(i, tuple(r))
@@ -60,10 +59,10 @@ class ReferenceSchedule:
 
     def offer(self, stamp_ns: int, r: Sequence[float], run_id: int = 0,
               answers: int | None = None) -> Note | None:
-        """add(stamp_ns, r) unless refused, with why: a reference for run run_id (0: for any
-        run) when the controller answers run `answers` (None: none yet, any) is refused
-        with a FOREIGN_REFERENCE note; one not all finite with a BAD_REFERENCE note (the
-        one in force stays). None: taken."""
+        """Add a reference unless refused; return the refusal's note, or None when taken.
+
+        FOREIGN_REFERENCE: for run run_id (0: any run) while the controller answers another
+        (`answers` None: any). BAD_REFERENCE: not all finite (the one in force stays)."""
         if run_id and answers is not None and run_id != answers:
             self.foreign += 1
             return Note(FOREIGN_REFERENCE, (
@@ -79,14 +78,14 @@ class ReferenceSchedule:
         return None
 
     def covers(self, t_ns: int) -> bool:
-        """Whether r(t_ns) is settled: a reference stamped at or after t_ns has come. For
-        a stream sent in stamp order (a scripted reference), none stamped <= t_ns can
+        """Whether r(t_ns) is settled: a reference stamped at or after t_ns has come.
+
+        For a stream sent in stamp order (a scripted reference), none stamped <= t_ns can
         come after it."""
         return self.newest_ns is not None and self.newest_ns >= t_ns
 
     def at(self, t_ns: int) -> Reference:
-        """r(t_ns): the newest reference stamped <= t_ns, for t_ns not before the last
-        lookup's (after a restart(), any)."""
+        """Return r(t_ns); t_ns must not precede the last lookup's (after a restart(), any)."""
         stamps = self._stamps
         i = self._index
         while i + 1 < len(stamps) and stamps[i + 1] <= t_ns:

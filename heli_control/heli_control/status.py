@@ -1,5 +1,4 @@
-"""The controller's status message: a law's report (gains, poles, weights) as
-/heli/controller/status carries it, so a bag knows which gains were in force."""
+"""The controller's status message, so a bag knows which gains were in force."""
 
 from __future__ import annotations
 
@@ -10,8 +9,7 @@ from heli_msgs.msg import ControllerStatus
 
 def controller_status(report: LawReport, state_source: str, stamp, run_id: int = 0,
                       node: str = "", run_since=None) -> ControllerStatus:
-    """ControllerStatus of report, stamped stamp (a builtin_interfaces Time), of the
-    controller `node` answering run run_id (0: none yet) since run_since (a Time)."""
+    """Return the ControllerStatus of report, of controller `node` answering run run_id."""
     msg = ControllerStatus()
     msg.header.stamp = stamp
     msg.run_id = int(run_id)
