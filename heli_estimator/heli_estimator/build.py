@@ -1,7 +1,7 @@
-"""The estimator's plain objects from its parameters: the one place they are made, for
-the node, the offline engine, `heli design` and the studies. DEFAULTS is the one table
-of the node's parameter defaults (heli_estimator.parameters declares them from it;
-v_s0 and sample_time default to the rig file's).
+"""The estimator's plain objects from its parameters: the one place they are made.
+
+For the node, the offline engine, `heli design` and the studies. DEFAULTS is the one table
+of the node's parameter defaults (v_s0 and sample_time: the rig file's).
 """
 
 from __future__ import annotations
@@ -53,9 +53,8 @@ class BuildError(ValueError):
 
 @dataclass
 class EstimatorParts:
-    """What the estimator node runs: the rig it believes in (its v_s0, sample_time),
-    the estimator inside its guard, and for the built-in one its Estimation and the
-    designer of its observers (None, both, for an estimator of the user's, `spec`)."""
+    """What the estimator node runs: its rig, the estimator in its guard, designer and
+    Estimation."""
 
     rig: Rig
     sample_time: float
@@ -79,9 +78,8 @@ def _double(params: Mapping[str, Any], name: str, default: float) -> float:
 
 
 def build_estimator(params: Mapping[str, Any], base: Rig) -> EstimatorParts:
-    """The estimator of params ({parameter: value}; missing ones take DEFAULTS) on the rig
-    file's rig `base`; BuildError when it is refused. Following the controller's poles,
-    the built-in estimator has no gain until designer.heard_poles are set."""
+    """Build the estimator of params (missing ones: DEFAULTS) on rig `base`; BuildError if
+    refused."""
     from heli_estimator.parameters import DESIGN_PARAMETERS, ObserverDesigner
 
     sample_time = _double(params, "sample_time", base.params.sample_time)

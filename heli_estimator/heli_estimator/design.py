@@ -1,13 +1,10 @@
-"""Luenberger observer design for Part IV (docs/estimation.md): observability of a measured set,
-the lab's arc rule for the observer poles, and pole placement of L. Plain numpy and
-python-control, no ROS.
+"""Luenberger observer design for Part IV (docs/estimation.md), no ROS.
 
-Model: x = [p, p_dot, e, e_dot, lam, lam_dot], x_dot = A x + B u, y = C x with C
-picking the measured angles (heli_plant.model.output_matrix). Observer error
-dynamics e_dot = (A - L C) e: L places eig(A - L C), computed as the dual state
-feedback L = place(A^T, C^T, poles)^T (Tits-Yang, as python-control's
-control.place). Placement is checked by those eigenvalues,
-never by L's entries (MIMO placement is not unique).
+Observability of a measured set, the lab's arc rule for the poles, pole placement of L.
+Model: x = [p, p_dot, e, e_dot, lam, lam_dot], x_dot = A x + B u, y = C x with C picking the
+measured angles (heli_plant.model.output_matrix). The error obeys e_dot = (A - L C) e; L =
+place(A^T, C^T, poles)^T (Tits-Yang, as control.place). Placement is checked by the
+eigenvalues, never by L's entries (MIMO placement is not unique).
 """
 
 from __future__ import annotations
@@ -36,8 +33,8 @@ REPEAT_RTOL = 1e-9
 
 
 class ObserverDesignError(ValueError):
-    """An observer the configuration asks for that cannot be made; the message says
-    why. For an unobservable set, rank and unobservable name the problem."""
+    """An observer that cannot be made; for an unobservable set `rank` and `unobservable` say
+    why."""
 
     def __init__(self, message: str, rank: int | None = None,
                  unobservable: tuple[str, ...] = ()):
@@ -63,10 +60,10 @@ class Observability:
 
 def observability(A: np.ndarray, C: np.ndarray,
                   names: Sequence[str] = STATE_NAMES) -> Observability:
-    """Rank of the observability matrix and the names of the states whose unit vector
-    does not lie in the observable subspace (the row space of O, the complement of
-    the unobservable subspace null(O) of the Kalman decomposition);
-    O = [C; C A; ...; C A^(n-1)] = control.obsv(A, C)."""
+    """Return rank(O) and the states whose unit vector is not in the observable subspace.
+
+    O = [C; C A; ...; C A^(n-1)] = control.obsv(A, C); the observable subspace is its row
+    space, the complement of null(O)."""
     O = control.obsv(A, C)
     n = O.shape[1]
     if len(names) != n:
@@ -87,8 +84,7 @@ def measured_observability(A: np.ndarray, measured: Sequence[str]) -> Observabil
 
 def require_observable(A: np.ndarray,
                        measured: Sequence[str]) -> tuple[np.ndarray, Observability]:
-    """(C, observability) of a measured set; ObserverDesignError naming rank and the
-    unobservable states when the set does not make the model observable."""
+    """Return (C, observability) of a measured set; ObserverDesignError if it is unobservable."""
     measured = list(measured)
     try:
         C = output_matrix(measured)
@@ -123,9 +119,9 @@ def controller_radius(controller_poles: Sequence[complex]) -> float:
 
 def arc_poles(r0: float, fr: float = DEFAULT_FR, spread: float = DEFAULT_SPREAD,
               n: int = N_STATES) -> np.ndarray:
-    """The lab's arc: -r exp(j phi), r = fr r0, phi = linspace(-spread, spread, n)
-    (for spread pi/8 and n = 6, steps of pi/20). Index 0 is phi = -spread, whose pole
-    has the positive imaginary part."""
+    """Return the lab's arc -fr r0 exp(j phi), phi = linspace(-spread, spread, n).
+
+    Index 0 is phi = -spread, the pole with the positive imaginary part."""
     if not (math.isfinite(r0) and r0 > 0):
         raise ObserverDesignError(f"r0={r0!r} must be a finite number > 0")
     if not (math.isfinite(fr) and fr > 0):
@@ -140,8 +136,8 @@ def arc_poles(r0: float, fr: float = DEFAULT_FR, spread: float = DEFAULT_SPREAD,
 
 def apply_overrides(poles: Sequence[complex],
                     overrides: Sequence[tuple[int, complex]]) -> np.ndarray:
-    """The poles with some replaced by index, e.g. the lab's two-sensor tuning moves
-    the first and last arc poles: [(0, -1.5+0.25j), (5, -1.5-0.25j)]."""
+    """Replace poles by index, e.g. the lab's two-sensor tuning [(0, -1.5+0.25j), (5,
+    -1.5-0.25j)]."""
     out = np.array(list(poles), dtype=complex)
     for index, pole in overrides:
         if not (isinstance(index, (int, np.integer)) and 0 <= index < out.size):
@@ -182,8 +178,8 @@ def triples_to_overrides(name: str, values: Sequence[float]) -> list[tuple[int, 
 
 
 def check_poles(poles: Sequence[complex], n: int, rank_c: int) -> np.ndarray:
-    """Poles an observer can be placed at: n of them, finite, in the open left
-    half-plane, in conjugate pairs, none repeated more than rank(C) times."""
+    """Check poles for placement: n, finite, in the open LHP, conjugate pairs, each <= rank(C)
+    times."""
     poles = np.asarray(list(poles), dtype=complex)
     if poles.size != n:
         raise ObserverDesignError(f"{poles.size} observer poles given; the model has {n} states")
@@ -220,8 +216,8 @@ def _fmt(poles) -> str:
 
 
 def match_poles(achieved: Sequence[complex], requested: Sequence[complex]) -> float:
-    """Largest relative distance |a - r| / |r| when each requested pole is paired with
-    the nearest achieved one not paired yet."""
+    """Return max |a - r| / |r|, each requested pole paired with the nearest unpaired achieved
+    one."""
     left = list(complex(a) for a in achieved)
     worst = 0.0
     for r in sorted((complex(r) for r in requested), key=lambda z: (z.real, z.imag)):
@@ -231,13 +227,13 @@ def match_poles(achieved: Sequence[complex], requested: Sequence[complex]) -> fl
 
 
 def place_dual(A: np.ndarray, C: np.ndarray, poles: Sequence[complex]) -> np.ndarray:
-    """L with eig(A - L C) = poles: L = place(A^T, C^T, poles)^T (Tits-Yang).
+    """Return L with eig(A - L C) = poles: L = place(A^T, C^T, poles)^T (Tits-Yang).
 
-    python-control's control.place is scipy's place_poles(method="YT") with up to 30
-    robustness sweeps; this calls it with PLACE_MAXITER. The sweeps only refine the
-    eigenvector conditioning (the poles are placed after the first): for y = [p, e,
-    lam] they converge in 3 and give control.place's L; for y = [e, lam] they never
-    converge and cost 120 ms for the same L, and a redesign runs between two samples."""
+    control.place is scipy's place_poles(method="YT") with up to 30 robustness sweeps; this
+    uses PLACE_MAXITER. The sweeps only refine the eigenvector conditioning (the poles are
+    placed after the first): for y = [p, e, lam] they converge in 3 and give control.place's
+    L; for y = [e, lam] they never converge and cost 120 ms for the same L, and a redesign
+    runs between two samples."""
     from scipy.signal import place_poles
 
     with warnings.catch_warnings():
@@ -271,8 +267,8 @@ class ObserverDesign:
     spread: float = float("nan")
 
     def as_dict(self) -> dict:
-        """The design as plain JSON-able values: measured set, observability, L, the
-        poles as [re, im] pairs, and how they were chosen (r0, fr, spread of the arc)."""
+        """Return the design as JSON-able values, poles as [re, im] pairs, with the arc it came
+        from."""
         out = {
             "method": self.method,
             "measured": list(self.measured),
@@ -292,10 +288,10 @@ def design_observer(A: np.ndarray, measured: Sequence[str], *,
                     controller_poles: Sequence[complex] | None = None,
                     fr: float = DEFAULT_FR, spread: float = DEFAULT_SPREAD,
                     overrides: Sequence[tuple[int, complex]] = ()) -> ObserverDesign:
-    """Observer gain for y = C(measured) x: explicit `poles`, or the lab's arc around
-    the controller's closed-loop poles (r = fr max|controller_poles|) with optional
-    per-pole overrides. Raises ObserverDesignError for an unobservable set and for
-    poles that are unstable or cannot be placed."""
+    """Design the observer gain for y = C(measured) x; ObserverDesignError if it cannot be made.
+
+    Poles: explicit `poles`, or the lab's arc around the controller's closed-loop poles (r =
+    fr max|controller_poles|) with optional per-pole overrides."""
     A = np.asarray(A, dtype=float)
     n = A.shape[0]
     measured = tuple(measured)
@@ -347,9 +343,9 @@ def poles_as_pairs(poles: Sequence[complex]) -> list[list[float]]:
 
 
 def estimate_noise_std(F: np.ndarray, L_d: np.ndarray, noise_std: Sequence[float]) -> np.ndarray:
-    """Steady-state std of each estimate error caused by white measurement noise n_k
-    (std per measured channel) in the discrete observer e_k = F e_(k-1) - L_d n_k:
-    sqrt(diag(P)), P = F P F^T + L_d N L_d^T (discrete Lyapunov equation)."""
+    """Return each estimate error's steady-state std under white measurement noise n_k.
+
+    e_k = F e_(k-1) - L_d n_k: sqrt(diag(P)), P = F P F^T + L_d N L_d^T (discrete Lyapunov)."""
     from scipy.linalg import solve_discrete_lyapunov
 
     N = np.diag(np.asarray(noise_std, dtype=float) ** 2)

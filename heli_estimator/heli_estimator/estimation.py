@@ -1,12 +1,12 @@
-"""The estimate of each sample, from one observer design (the Luenberger observer or the
-Kalman filter, steady-state or time-varying): what happens at the start, across lost
-samples, at a bad sample and at the stops (docs/estimation.md). Plain numpy, no ROS.
+"""The estimate of each sample from one observer design (docs/estimation.md), no ROS.
 
-Per sample k, with x the estimate of the last sample answered (seq `last`):
+The Luenberger observer or the Kalman filter (steady-state or time-varying), at the start,
+across lost samples, at a bad sample and at the stops. Per sample k, with x the estimate of
+the last sample answered (seq `last`):
 - start (the first sample; after reset(), set_initial() or a gap of more than MAX_GAP):
   x_k|k = correction of a prior x0, no prediction (time-varying Kalman: from P0);
-- samples last+1 .. k-1 never seen: predicted across with the newest voltages,
-  x_j = Phi x_(j-1) + Gamma u, each kept within the stops;
+- samples last+1 .. k-1 never seen: predicted across with the newest voltages, x_j = Phi
+  x_(j-1) + Gamma u, each kept within the stops;
 - then x_k|k = predict and correct with y_k, or, when y_k or the voltages are not all
   finite, the prediction alone (within the stops), with the last finite voltages.
 """
@@ -40,9 +40,9 @@ def initial_estimate(values: Sequence[float]) -> np.ndarray:
 
 
 class Estimation:
-    """x_k|k per sample of the observer in force (a StateEstimator,
-    heli_estimator.interface). The observer is swapped whole between two samples
-    (swap); None while the node waits for a design (then step must not be called)."""
+    """x_k|k per sample of the observer in force, swapped whole between two samples.
+
+    The observer is None while the node waits for a design (then step must not be called)."""
 
     def __init__(self, observer: DiscreteObserver | None, x0: Sequence[float],
                  pitch_limits: tuple[float, float], elevation_limits: tuple[float, float]):
@@ -72,9 +72,7 @@ class Estimation:
         self.observer = observer
 
     def swap(self, observer: DiscreteObserver | None) -> None:
-        """A new design from the next sample on, from the estimate in force (None: still
-        none). A time-varying filter runs from its P0 again (the new model's covariance
-        of the estimate is unknown)."""
+        """Use a new design from the next sample on; a time-varying filter restarts from its P0."""
         if observer is None:
             self.observer = None
         else:
@@ -113,8 +111,7 @@ class Estimation:
                 f"[{poles}]" + (f", r0={d.r0:.4g}" if math.isfinite(d.r0) else ""))
 
     def step(self, seq: int, y: Sequence[float], v_f: float, v_b: float) -> np.ndarray:
-        """x_k|k of sample seq (above the last one's, or the first after reset()), from
-        y = (pitch, elevation, travel) and the voltages applied over the sample before."""
+        """Return x_k|k of sample seq from y = (pitch, elevation, travel) and the last voltages."""
         observer = self.observer
         y = self._pick(y)
         good = all(map(math.isfinite, y)) and math.isfinite(v_f) and math.isfinite(v_b)
@@ -155,24 +152,24 @@ class Estimation:
         return x
 
     def _in_range(self, x: np.ndarray, before: np.ndarray) -> np.ndarray:
-        """x, in place, kept within the rig's mechanical stops, as the simulator keeps
-        the rig: for predictions without a measurement to correct them (samples lost or
-        not finite); the linear model knows no stops. A stop is widened to `before` (the
-        estimate the prediction started from) when that lies beyond it: the encoders'
-        frame can put the stop elsewhere on a real rig, and a prediction must never pull
-        an estimate back from where the measurements had put it. Corrected estimates
-        are left as the observer makes them."""
+        """Keep a prediction x, in place, within the rig's mechanical stops.
+
+        For predictions without a measurement to correct them; the linear model knows no
+        stops. A stop is widened to `before` (where the prediction started) when that lies
+        beyond it: the encoders' frame can put the stop elsewhere on a real rig, and a
+        prediction must never pull an estimate back from where the measurements put it.
+        Corrected estimates are left as the observer makes them."""
         (p_lo, p_hi), (e_lo, e_hi) = self._pitch_limits, self._elevation_limits
         apply_stops(x, (min(p_lo, before[0]), max(p_hi, before[0])),
                     (min(e_lo, before[2]), max(e_hi, before[2])))
         return x
 
     def _prior(self, seq: int, last: int | None, y: Sequence[float]) -> np.ndarray:
-        """The estimate to start from. At the start of a run (seq 0), after reset() or
-        set_initial(): initial_estimate. Joining a run under way (a first sample above
-        0, or after a gap of more than MAX_GAP): initial_estimate with the measured
-        angles taken from y, since the configured angles belong to the run's start, and
-        starting far from the encoders' angles spikes the rate estimates."""
+        """Return the estimate to start from: initial_estimate, joining a run with y's angles.
+
+        Joining a run under way (a first seq above 0, or a gap of more than MAX_GAP) takes
+        the measured angles from y: the configured ones belong to the run's start, and
+        starting far from the encoders spikes the rate estimates."""
         if (last is None and seq == 0) or (last is not None and seq - last <= MAX_GAP):
             return self._x0
         x0 = self._x0.copy()

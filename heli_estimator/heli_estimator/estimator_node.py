@@ -1,19 +1,13 @@
-"""Estimator node (`ros2 run heli_estimator estimator`, node name "estimator"): the
-Part IV state estimator at the measurement rate, from /heli/measurement to
-/heli/state_estimate, with its design on /heli/estimator/status: the Luenberger
-observer (`method: luenberger`, the lab's) or a discrete Kalman filter (`method:
-kalman`, heli_estimator.kalman: the same predict/correct, its gain from noise
-covariances, steady-state or time-varying from an initial covariance), or a user's
-own (`estimator: package.module:Class`, docs/your-own-controller.md).
+"""Estimator node: the Part IV state estimate at the measurement rate.
 
-Thin shell: the designs come from heli_estimator.parameters (ObserverDesigner: where
-the poles come from), the estimate of each sample from heli_estimator.estimation, which
-measurements are estimated (run, seq) and what to say of them from heli_estimator.loop,
-the status message from heli_estimator.status; whole designs are swapped between two
-samples.
-Following the controller's poles, the node has no gain until it has heard them: it
-publishes nothing and says so once (a lockstep simulator re-sends the sample, so no
-sample is lost when the controller's status arrives).
+From /heli/measurement to /heli/state_estimate, its design on /heli/estimator/status: the
+Luenberger observer (`method: luenberger`), a discrete Kalman filter (`method: kalman`,
+steady-state or time-varying) or a user's own (`estimator: package.module:Class`,
+docs/your-own-controller.md). Thin shell over heli_estimator.parameters (designs),
+.estimation (the estimate), .loop (which measurements, what to say) and .status; designs are
+swapped whole between two samples. Following the controller's poles, it publishes nothing
+until it has heard them, and says so once (a lockstep simulator re-sends the sample, so none
+is lost).
 """
 
 from __future__ import annotations
@@ -82,8 +76,6 @@ class Estimator(Node):
         self.add_on_set_parameters_callback(self._check_parameters)
         self.add_post_set_parameters_callback(self._take_parameters)
 
-        # Loop publishers offer a deep history (PUBLISH_QOS; keep-all on sim time) so
-        # that a reader that was descheduled for a moment loses nothing.
         self.estimate_pub = self.create_publisher(
             State, interfaces.STATE_ESTIMATE,
             interfaces.publish_qos(bool(self.get_parameter("use_sim_time").value)))
@@ -107,8 +99,7 @@ class Estimator(Node):
                 "the observer by the arc")
 
     def _sayings(self) -> dict:
-        """How each kind of note is logged: its level and throttle, one line each (rclpy
-        keys a throttle by the line that logs)."""
+        """Return each note kind's level and throttle, one line each (rclpy throttles per line)."""
         log = self.get_logger()
         return {
             runs.FOREIGN_RUN: lambda text: log.warn(text, throttle_duration_sec=1.0),
@@ -179,8 +170,7 @@ class Estimator(Node):
 
     @property
     def observer(self):
-        """The observer in force (None while waiting for the controller's poles, or
-        with an estimator of the user's)."""
+        """The observer in force; None while waiting for the controller's poles, or for a user's."""
         return self.estimation.observer if self.estimation is not None else None
 
     def _swap(self, observer, why: str) -> None:
@@ -199,8 +189,8 @@ class Estimator(Node):
     # -- the controller's poles -----------------------------------------------------------
 
     def _on_controller_status(self, msg: ControllerStatus) -> None:
-        """The poles of the controller of this estimator's run (once it knows its run):
-        a controller started beside the graph does not move the observer."""
+        """Take the poles of this run's controller only: one started beside the graph moves
+        nothing."""
         if self.estimation is None or (self.run.run and msg.run_id != self.run.run):
             return
         poles = [complex(re, im) for re, im in zip(msg.poles_real, msg.poles_imag)]

@@ -1,5 +1,4 @@
-"""The executables of heli_estimator (lib/heli_estimator/<name>, as `ros2 run
-heli_estimator <name>` starts them)."""
+"""The executables of heli_estimator, as `ros2 run heli_estimator <name>` starts them."""
 
 from heli_common.entry import run
 

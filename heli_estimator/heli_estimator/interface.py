@@ -1,11 +1,9 @@
-"""The seam for an estimator of one's own (docs/your-own-controller.md): what the
-estimator node calls each sample (StateEstimator), what it publishes of it
-(EstimatorReport), loading a user's class by name, and the guard every estimator runs
-inside. Plain Python, no ROS.
+"""The seam for an estimator of one's own (docs/your-own-controller.md), no ROS.
 
-The node keeps the lockstep seq rule itself (heli_common.sequence): an estimator sees
-each sample once, in increasing seq (gaps where samples were lost), and reset() before
-the first sample of a restarted run.
+StateEstimator is what the node calls each sample, EstimatorReport what it publishes of it,
+SafeEstimator the guard every estimator runs inside. The node keeps the lockstep seq rule
+itself: an estimator sees each sample once, in increasing seq (gaps where samples were
+lost), and reset() before the first sample of a restarted run.
 """
 
 from __future__ import annotations
@@ -25,8 +23,7 @@ ESTIMATOR_METHODS = {"step": ("seq", "y", "v_f", "v_b"), "reset": (), "report": 
 
 @dataclass(frozen=True)
 class EstimatorReport:
-    """What /heli/estimator/status says of the estimator in force; what does not apply
-    stays at its default (empty, 0)."""
+    """What /heli/estimator/status says of the estimator; what does not apply stays empty or 0."""
 
     method: str
     measured: tuple[str, ...] = ()
@@ -38,8 +35,7 @@ class EstimatorReport:
     R: np.ndarray | None = None  # Kalman: measurement-noise covariance
 
     def as_dict(self) -> dict:
-        """What applies, JSON-ready: method, measured, the error poles as [re, im]
-        pairs, the matrices as nested lists, the observability."""
+        """Return what applies, JSON-ready: poles as [re, im] pairs, matrices as nested lists."""
         out: dict = {"method": self.method, "measured": list(self.measured),
                      "poles": [[complex(p).real, complex(p).imag] for p in self.poles]}
         for name in ("L", "Q", "R"):
@@ -59,9 +55,10 @@ class StateEstimator(Protocol):
 
     def step(self, seq: int, y: Sequence[float], v_f: float, v_b: float
              ) -> Sequence[float]:
-        """x_k|k = [p, p_dot, e, e_dot, travel, travel_rate] (rad, rad/s) for sample seq,
-        from y = (pitch, elevation, travel) measured at it (rad) and v_f, v_b, the motor
-        voltages applied over the sample before it (V, after saturation)."""
+        """Return x_k|k = [p, p_dot, e, e_dot, travel, travel_rate] (rad, rad/s) for sample seq.
+
+        y = (pitch, elevation, travel) in rad; v_f, v_b: the voltages applied over the
+        sample before it (V, after saturation)."""
         ...
 
     def reset(self) -> None:
@@ -74,9 +71,7 @@ class StateEstimator(Protocol):
 
 
 def load_estimator(spec: str, rig) -> StateEstimator:
-    """The estimator of class `package.module:Class`, made as Class(rig) for the rig
-    (heli_plant.model.Rig) the estimator node believes in. Raises PluginError saying
-    what is wrong: not importable, no such class, not a StateEstimator, its report."""
+    """Load `package.module:Class` as Class(rig); PluginError says what is wrong."""
     cls = load_class(spec)
     try:
         estimator = cls(rig)
@@ -103,23 +98,24 @@ TRAVEL_MAX = 1e6
 
 
 def angle_bounds(rig, margin: float = ANGLE_MARGIN) -> tuple[float, ...]:
-    """(pitch low, high, elevation low, high, |travel| max, |v_f|, |v_b| max) a
-    measurement can show: the stops widened by margin (the elevation's lower end the
-    lower stop or the encoder's zero), TRAVEL_MAX, and the saturation v_max (the
-    voltages are those applied)."""
+    """Return (pitch lo, hi, elevation lo, hi, |travel|, |v_f|, |v_b| max) a measurement can
+    show.
+
+    The stops widened by margin (the elevation's lower end the lower stop or the encoder's
+    zero), TRAVEL_MAX, and v_max (the voltages are those applied)."""
     (p_lo, p_hi), (e_lo, e_hi) = rig.params.pitch_limits, rig.params.elevation_limits
     return (p_lo - margin, p_hi + margin, min(e_lo, rig.params.elevation_offset) - margin,
             e_hi + margin, TRAVEL_MAX, rig.params.v_max + 1e-9)
 
 
 class SafeEstimator:
-    """An estimator that never takes the node down: step's estimate is six finite
-    numbers, or None (no estimate for this sample; the node says so with a NaN estimate,
-    which the controller answers as a bad sample) when step raised or gave anything
-    else, or when the measured pitch or elevation is beyond `bounds` (angle_bounds;
-    None: no check): the estimator is then not stepped, so one wrong sample does not
-    pull the estimate off. (A NaN measurement goes to the estimator, which predicts
-    through it.)"""
+    """An estimator that never takes the node down: six finite numbers, or None.
+
+    None (no estimate; the node publishes NaN, which the controller answers as a bad sample)
+    when step raised or gave anything else, or when the measured pitch or elevation is
+    beyond `bounds` (None: no check); the estimator is then not stepped, so one wrong sample
+    does not pull the estimate off. A NaN measurement goes to the estimator, which predicts
+    through it."""
 
     def __init__(self, estimator: StateEstimator, bounds: tuple[float, ...] | None = None):
         self.estimator = estimator

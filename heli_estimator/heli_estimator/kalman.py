@@ -69,9 +69,9 @@ def symmetric(M: np.ndarray) -> np.ndarray:
 
 def measurement_variance(counts_per_rev: Sequence[int], measured: Sequence[str],
                          noise_std: Sequence[float] = (0.0, 0.0, 0.0)) -> np.ndarray:
-    """q^2/12 + sigma^2 per measured channel: the error the simulated rig's sensors make,
-    quantization plus the white noise_std (pitch, elevation, travel) added after it
-    (heli_plant.encoder, the model the simulator reads its angles with)."""
+    """Return q^2/12 + sigma^2 per measured channel: the simulated sensors' error variance.
+
+    Quantization plus the white noise_std added after it (heli_plant.encoder)."""
     try:
         return np.array(Encoders.of(counts_per_rev).measurement_variance(noise_std, measured))
     except ValueError as err:
@@ -87,8 +87,7 @@ def _matrix(name: str, values, n: int, strict: bool, what: str) -> np.ndarray:
 
 def process_noise_intensity(A: np.ndarray, B: np.ndarray, process_noise, input_noise
                             ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(W, S, W + B S B^T) from the parameter arrays (diagonal or full row-major), each
-    checked symmetric and >= 0."""
+    """Return (W, S, W + B S B^T) from the parameter arrays, each checked symmetric and >= 0."""
     n, m = B.shape
     W = _matrix("process_noise", process_noise, n, False,
                 "continuous state-noise intensity W, 6 entries (diagonal) or 36")
@@ -98,11 +97,11 @@ def process_noise_intensity(A: np.ndarray, B: np.ndarray, process_noise, input_n
 
 
 def require_excited(A: np.ndarray, Qc: np.ndarray, tol: float = 1e-9) -> None:
-    """Every mode of A not strictly stable must be driven by the process noise
-    (PBH: rank [A - lambda I, Qc] = n for each eigenvalue with Re lambda >= 0), else the
-    Riccati equation has no stabilizing solution: the filter would trust the model
-    of that mode forever and never correct it (all six modes of the Part IV model are
-    integrators, at lambda = 0)."""
+    """Refuse process noise that leaves a mode of A that is not strictly stable undriven.
+
+    PBH: rank [A - lambda I, Qc] = n for each eigenvalue with Re lambda >= 0, else the
+    Riccati equation has no stabilizing solution and the filter would trust the model of
+    that mode forever (all six modes of the Part IV model are integrators, at lambda = 0)."""
     n = A.shape[0]
     scale = float(np.max(np.abs(Qc)))
     if scale == 0.0:
@@ -130,8 +129,7 @@ def require_excited(A: np.ndarray, Qc: np.ndarray, tol: float = 1e-9) -> None:
 
 
 def van_loan(A: np.ndarray, Qc: np.ndarray, T: float) -> np.ndarray:
-    """Q = int_0^T exp(A s) Qc exp(A^T s) ds, the per-sample covariance of continuous
-    white noise of intensity Qc: expm([[-A, Qc], [0, A^T]] T) = [[., Phi^-1 Q], [0, Phi^T]]."""
+    """Return Q = int_0^T exp(A s) Qc exp(A^T s) ds by Van Loan's matrix exponential."""
     n = A.shape[0]
     M = np.zeros((2 * n, 2 * n))
     M[:n, :n] = -A
@@ -145,8 +143,7 @@ def van_loan(A: np.ndarray, Qc: np.ndarray, T: float) -> np.ndarray:
 
 @dataclass(frozen=True)
 class KalmanDesign:
-    """A steady-state Kalman gain and what it came from. Attribute names as in
-    ObserverDesign where they mean the same (the node and reports read both)."""
+    """A steady-state Kalman gain and its sources, named as ObserverDesign's where alike."""
 
     measured: tuple[str, ...]
     C: np.ndarray
@@ -177,8 +174,7 @@ class KalmanDesign:
         return np.sqrt(np.clip(np.diag(self.P), 0.0, None))
 
     def as_dict(self) -> dict:
-        """The design as plain JSON-able values: measured set, observability, the noise
-        it was designed for, L_d, its error poles as [re, im] pairs, the covariances."""
+        """Return the design as JSON-able values, poles as [re, im] pairs."""
         out = {
             "method": "kalman",
             "measured": list(self.measured),
@@ -203,8 +199,7 @@ class KalmanDesign:
 
 @dataclass(frozen=True)
 class KalmanFilter(DiscreteObserver):
-    """The discrete filter: a DiscreteObserver (same predict/correct with L_d, same
-    precomputed M) plus the time-varying recursion from P0."""
+    """The discrete filter: a DiscreteObserver with L_d plus the time-varying recursion from P0."""
 
     RC: np.ndarray = None  # type: ignore[assignment]  # R, for the recursion
 
@@ -213,8 +208,7 @@ class KalmanFilter(DiscreteObserver):
         return self.design.time_varying
 
     def as_dict(self) -> dict:
-        """The design's as_dict with the sample time after the observability and the
-        error poles as z = exp(s T) after the s-plane ones."""
+        """Return the design's as_dict plus the sample time and the error poles as z = exp(s T)."""
         after = {"unobservable": {"sample_time": self.T},
                  "poles": {"discrete_poles": poles_as_pairs(np.exp(self.design.poles * self.T))}}
         out: dict = {}
@@ -225,8 +219,8 @@ class KalmanFilter(DiscreteObserver):
 
     def start(self, x0: Sequence[float], y: Sequence[float]
               ) -> tuple[np.ndarray, np.ndarray | None]:
-        """(x_0|0, P_0|0): the first sample's correction of the prior x0. Time-varying:
-        with the gain of P0 (P_0|0 returned); steady-state: with L_d (None)."""
+        """Return (x_0|0, P_0|0) of the prior x0: with P0's gain, or L_d (and None) if
+        steady-state."""
         if not self.time_varying:
             return self.initial(x0, y), None
         return self._correct(np.asarray(x0, dtype=float), self.design.P0, y)
@@ -266,13 +260,12 @@ def design_kalman(A: np.ndarray, B: np.ndarray, measured: Sequence[str], T: floa
                   time_varying: bool = False,
                   initial_covariance: Sequence[float] = DEFAULT_INITIAL_COVARIANCE
                   ) -> KalmanFilter:
-    """The steady-state discrete Kalman filter for y = C(measured) x at sample period
-    T. measurement_noise: the diagonal of R (one per measured channel), or R row-major;
-    empty: the sensors' error variance q^2/12 + noise_std^2 per measured angle
-    (measurement_variance). Raises KalmanDesignError (an
-    ObserverDesignError) naming the parameter for covariances of the wrong size, not
-    symmetric, Q not >= 0, R not > 0, a set that is not observable, or noise that leaves
-    a mode undriven."""
+    """Design the steady-state discrete Kalman filter for y = C(measured) x at sample period T.
+
+    measurement_noise: R's diagonal (one per measured channel) or R row-major; empty:
+    measurement_variance. Raises KalmanDesignError (an ObserverDesignError) naming the
+    parameter for covariances of the wrong size, not symmetric, Q not >= 0, R not > 0, an
+    unobservable set, or noise that leaves a mode undriven."""
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     n = A.shape[0]
@@ -321,8 +314,7 @@ def design_kalman(A: np.ndarray, B: np.ndarray, measured: Sequence[str], T: floa
 
 def _solve_filter_dare(Phi: np.ndarray, C: np.ndarray, Q: np.ndarray,
                        R: np.ndarray) -> np.ndarray:
-    """P^- of the filter Riccati equation (the control DARE of the dual pair
-    (Phi^T, C^T)), checked by its residual."""
+    """Return P^- of the filter Riccati equation (the dual pair's DARE), checked by its residual."""
     from scipy.linalg import solve_discrete_are
 
     try:

@@ -1,7 +1,7 @@
-"""The estimator's side of the loop, without ROS: which measurements it estimates (their
-run, their seq) and the estimate of each through the SafeEstimator. The node hands each
-measurement to EstimatorLoop.measurement, publishes the Reply, and logs the notes
-(heli_common.notes).
+"""The estimator's side of the loop, without ROS: which measurements, and their estimates.
+
+The node hands each measurement to EstimatorLoop.measurement, publishes the Reply and logs
+the notes.
 """
 
 from __future__ import annotations
@@ -37,10 +37,10 @@ class Reply(enum.Enum):
 
 
 class EstimatorLoop:
-    """One estimator's per-measurement rules. guard: the estimator behind its
-    SafeEstimator; estimation: the built-in one (None: a user's), which has no gain
-    while it waits for the controller's poles; label: the user's estimator as the notes
-    name it. `output`: the last estimate x (None: none)."""
+    """One estimator's per-measurement rules.
+
+    estimation: the built-in one (None: a user's), which has no gain while it waits for the
+    controller's poles; `output`: the last estimate (None: none)."""
 
     def __init__(self, guard: SafeEstimator, run: RunFollower,
                  estimation: Estimation | None, label: str = ""):
@@ -60,9 +60,8 @@ class EstimatorLoop:
 
     def measurement(self, run_id: int, seq: int, y: Sequence[float], v_f: float, v_b: float,
                     now: float) -> tuple[Reply, list[Note]]:
-        """Measurement seq of run run_id, angles y = (pitch, elevation, travel), voltages
-        v_f, v_b applied over the last sample, arrived at now (monotonic s): estimated
-        (ESTIMATE, `output`), answered with the last estimate (REPEAT), or not (NONE)."""
+        """Estimate measurement seq (ESTIMATE), answer with the last estimate (REPEAT), or not
+        (NONE)."""
         notes: list[Note] = []
         follow, note = self.run.admit(run_id, now, "measurements")
         if note is not None:

@@ -42,8 +42,7 @@ from heli_estimator.design import (
 
 
 def zoh(A: np.ndarray, B: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
-    """(Phi, Gamma) of x_(k+1) = Phi x_k + Gamma u_k, input held over T:
-    expm([[A, B], [0, 0]] T) = [[Phi, Gamma], [0, I]]."""
+    """Return (Phi, Gamma), input held over T: expm([[A, B], [0, 0]] T) = [[Phi, Gamma], [0, I]]."""
     A = np.asarray(A, dtype=float)
     B = np.asarray(B, dtype=float)
     n, m = B.shape
@@ -75,8 +74,8 @@ class DiscreteObserver:
 
     @property
     def time_varying(self) -> bool:
-        """Whether the gain changes per sample (a time-varying Kalman filter, with
-        start/predict_tv/update_tv); a Luenberger observer's never does."""
+        """Whether the gain changes per sample (a time-varying Kalman filter; never a
+        Luenberger)."""
         return False
 
     def initial(self, x0: Sequence[float], y: Sequence[float]) -> np.ndarray:
@@ -94,8 +93,8 @@ class DiscreteObserver:
         return self.Phi @ x + self.Gamma @ np.array((v_f + v_b - self.v_s_star, v_f - v_b))
 
     def noise_std(self, measurement_noise_std: Sequence[float]) -> np.ndarray:
-        """Steady-state std of each state's estimate under white measurement noise of
-        the given std per measured channel (the noise the observer passes on)."""
+        """Return each state's steady-state estimate std under white measurement noise of that
+        std."""
         return estimate_noise_std(self.F, self.L_d, measurement_noise_std)
 
     def as_dict(self) -> dict:
@@ -106,9 +105,9 @@ class DiscreteObserver:
 
 def discretize(design: ObserverDesign, A: np.ndarray, B: np.ndarray, T: float,
                v_s_star: float) -> DiscreteObserver:
-    """The discrete observer at sample period T whose error poles are exp(s T) for the
-    continuous design's poles s. Raises ObserverDesignError when they cannot be
-    placed (a pole beyond the Nyquist frequency |Im s| >= pi/T aliases)."""
+    """Return the discrete observer with error poles exp(s T); ObserverDesignError if it cannot.
+
+    A pole beyond the Nyquist frequency, |Im s| >= pi/T, aliases."""
     if not (math.isfinite(T) and T > 0):
         raise ObserverDesignError(f"sample time {T!r} must be a finite number > 0 (s)")
     s = np.asarray(design.requested, dtype=complex)

@@ -1,6 +1,6 @@
-"""The estimator's parameters: declared with descriptions and ranges, and what a set of
-their values designs (ObserverDesigner: the Luenberger observer or the Kalman filter,
-checked by designing it; refusals raise ObserverDesignError naming the value).
+"""The estimator's parameters, and what a set of their values designs (ObserverDesigner).
+
+A change is checked by designing it; refusals raise ObserverDesignError naming the value.
 """
 
 from __future__ import annotations
@@ -44,8 +44,7 @@ KALMAN_PARAMETERS = ("process_noise", "input_noise", "measurement_noise", "noise
 
 
 def declare_estimator_parameters(node, base: Rig) -> None:
-    """Declare the parameters every estimator node has (but rig_file,
-    heli_plant.rig_parameter), whatever its estimator."""
+    """Declare the parameters every estimator node has, whatever its estimator (but rig_file)."""
     d = descriptor
     node.declare_parameter("v_s0", base.params.v_s0, d(
         "Hover voltage sum of the rig the observer believes in, V: sets V_s* of the "
@@ -116,11 +115,11 @@ def declare_design_parameters(node) -> None:
 
 
 class ObserverDesigner:
-    """What the estimator's configuration ({parameter: plain value} of
-    DESIGN_PARAMETERS and initial_estimate) designs, for one rig and sample time, with
-    the controller's closed-loop poles heard last. The Luenberger poles, in order:
-    `poles` if set, as given; else the arc around r0 = max|eig| of `controller_poles`
-    if set; else the arc around the poles heard on /heli/controller/status."""
+    """What the estimator's configuration designs for one rig, sample time and heard poles.
+
+    The Luenberger poles, in order: `poles` if set, as given; else the arc around r0 =
+    max|eig| of `controller_poles` if set; else the arc around the poles heard on
+    /heli/controller/status."""
 
     def __init__(self, rig: Rig, sample_time: float, config: dict):
         self.rig = rig
@@ -139,9 +138,8 @@ class ObserverDesigner:
         return dict(self.config, **{k: v for k, v in changes.items() if k in self.config})
 
     def build(self, config: dict | None = None) -> DiscreteObserver | None:
-        """The observer a configuration (default: the one in force) asks for, or None
-        when it follows the controller and none has been heard (the measured set is
-        checked all the same)."""
+        """Build the configuration's observer, or None while following a controller not yet
+        heard."""
         config = self.config if config is None else config
         measured = [str(m) for m in config["measured"]]
         method = config["method"]
@@ -176,8 +174,7 @@ class ObserverDesigner:
 
     def check(self, changes: dict, in_force: DiscreteObserver | None
               ) -> tuple[dict, DiscreteObserver | None]:
-        """(configuration, observer) with changes applied, in_force being the observer
-        running; raises ObserverDesignError when the change is refused."""
+        """Return (configuration, observer) with changes applied; ObserverDesignError if refused."""
         config = self.with_changes(changes)
         initial_estimate(config["initial_estimate"])
         if set(changes) & set(DESIGN_PARAMETERS):

@@ -1,6 +1,4 @@
-"""The estimator's status message: an estimator's report (gain, poles, noise
-covariances) as /heli/estimator/status carries it, so a bag knows which design was in
-force."""
+"""The estimator's status message, so a bag knows which design was in force."""
 
 from __future__ import annotations
 
