@@ -1,24 +1,18 @@
-"""`heli analyze <bag> [--compare BAG] [--compare-sim] -o DIR`: the lab's figures and
-step metrics of a recorded run, read with rosbags and the type definitions the bag
-carries (no ROS needed).
+"""`heli analyze`: the lab's figures and step metrics of a recorded run, without ROS.
 
-Figures (PNG in DIR), each drawn when the bag has its topics:
+The bag is read with rosbags and the type definitions it carries. Figures (PNG), each drawn
+when the bag has its topics:
 - references.png: each reference in use with the response it asks for;
-- compare.png (with --compare): both runs' responses on shared axes;
-- estimates.png: estimate vs measurement per state, and the truth where the bag has it
-  (a rig's run has none: its estimate against its measurement, the lab's observer figure);
+- compare.png (--compare): both runs' responses on shared axes;
+- estimates.png: estimate vs measurement per state, and the truth where the bag has it;
 - voltages.png: motor voltages applied (after saturation) and commanded, limits marked;
-- poles.png: closed-loop poles of the controller and observer poles, from the status;
-- compare_sim.png (with --compare-sim): the run's scenario flown offline from its
-  recorded initial state through its recorded references, on the rig file or --rig
-  (an identified overlay), beside the run's measurement per state, with the RMS
-  difference (heli_analysis.compare_sim).
-Metrics (printed, and metrics.json): per reference step rise time, overshoot,
-settling time (2 %), steady-state error (heli_analysis.metrics), measured on the true
-state where the bag has it (a simulator's run), else on the estimate, else on the
-measurement (quantized angles, filtered-derivative rates), the one used named; RMS
-estimation error per state. A printed number below ZERO_BELOW is float dust and
-prints as 0.
+- poles.png: the controller's closed-loop poles and the observer poles, from the status;
+- compare_sim.png (--compare-sim): the run's scenario flown offline beside the run's
+  measurement per state, with the RMS difference (heli_analysis.compare_sim).
+Metrics (printed, and metrics.json): per reference step rise time, overshoot, settling time
+(2 %), steady-state error, measured on the true state where the bag has it, else on the
+estimate, else on the measurement, the one used named; RMS estimation error per state. A
+printed number below ZERO_BELOW is float dust and prints as 0.
 """
 
 from __future__ import annotations
@@ -139,15 +133,14 @@ def load_run(path, label: str | None = None) -> Run:
     return run
 
 def is_rig_run(run: Run) -> bool:
-    """Whether the run's plant was the rig (the hardware bridge, on the Q8-USB or the
-    emulated board): it has measurements and no true state, which a simulator publishes
-    with every sample and a rig cannot."""
+    """Whether the run's plant was the rig: measurements and no true state.
+
+    A simulator publishes the true state with every sample; a rig cannot."""
     return MEASUREMENT in run.topics and STATE_TRUE not in run.topics
 
 
 def response_source(run: Run) -> str:
-    """What the references are compared with: the true state if the bag has it at every
-    sample, else the estimate if it has that at every sample, else the measurement."""
+    """Return what the references are compared with: truth, estimate or measurement, if complete."""
     for name in ("truth", "estimate"):
         signals = getattr(run, name)
         if signals and all(np.all(np.isfinite(v)) for v in signals.values()):
@@ -361,11 +354,12 @@ FIGURES = (
 
 def analyze(bag, out_dir, compare=None, echo=print, compare_sim=None, scenario=None,
             rig_file=None, compare_sim_when: str = "asked") -> dict:
-    """Figures into out_dir, metrics dict (also out_dir/metrics.json). compare_sim (a
-    heli_analysis.compare_sim.Fly): fly the run's scenario (`scenario`, else the one
-    named like the run) offline beside it, on rig_file if given; compare_sim_when
-    "asked": for any run, a run that cannot be flown raising CompareError; "rig": for a
-    rig's run only (is_rig_run), one that cannot be flown said among the skipped."""
+    """Write the figures into out_dir and return the metrics (also out_dir/metrics.json).
+
+    compare_sim (a compare_sim.Fly) flies the run's scenario (`scenario`, else the one named
+    like the run) offline beside it, on rig_file if given. compare_sim_when "asked": for any
+    run, one that cannot be flown raising CompareError; "rig": for a rig's run only, one
+    that cannot be flown listed among the skipped."""
     if compare_sim_when not in ("asked", "rig"):
         raise ValueError(f"compare_sim_when={compare_sim_when!r} must be 'asked' or 'rig'")
     out = Path(out_dir)
@@ -463,9 +457,10 @@ def table(report: dict) -> str:
     return "\n".join(lines)
 
 def qos_summary(offered: dict[str, list[dict]]) -> str:
-    """The topics grouped by the reliability and durability their publishers offered
-    (what decides a late reader's match on playback), e.g. "reliable transient_local:
-    /heli/controller/status; reliable volatile: /heli/measurement, ..."."""
+    """Group the topics by the reliability and durability offered (a late reader's match).
+
+    E.g. "reliable transient_local: /heli/controller/status; reliable volatile:
+    /heli/measurement, ..."."""
     groups: dict[str, list[str]] = {}
     for topic, profiles in sorted(offered.items()):
         kinds = sorted({f"{p['reliability']} {p['durability']}" for p in profiles})
@@ -493,8 +488,8 @@ def add_arguments(parser) -> None:
 
 
 def default_output(bag) -> str:
-    """analysis-NAME: NAME the run's (a bag directory's name, or for a bag named bag its
-    directory's; a storage file's stem, or its bag's NAME)."""
+    """Return analysis-NAME: NAME the bag directory's (of `bag`: its parent's) or the file's
+    stem."""
     path = Path(bag).resolve()
     if path.is_file() and path.parent.name != "bag":
         return f"analysis-{path.stem}"

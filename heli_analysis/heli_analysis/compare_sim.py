@@ -1,19 +1,13 @@
-"""A run against its model (`heli analyze RUN --compare-sim`, and `heli report` of a rig
-run): the run's scenario flown offline (heli_offline) from the run's recorded initial
-state, through the run's recorded references, for the run's length, its simulator on
-the rig file or an identified overlay; per state the model's measurement beside the
-run's, with the RMS of their difference.
+"""A run against its model: its scenario flown offline, per state beside the run.
 
-The time axis is the run's: t = 0 at the plant's first sample (its first measurement's
-stamp, where a scripted profile's t = 0 is too). The initial state is the true state at
-that sample where the bag has one (a simulator's run), else the first measurement
-(angles and rig-filtered rates, as a rig's run gives them). The references are the
-/heli/reference messages as the run received them: each is handed to the model's
-controller once the run's clock reached the time it was received (in lockstep the
-recorder stamps a reference with its own stamp), holding from its stamp on, so a
-landing, a joystick or a late reference is flown as the rig flew it. Only the plant's
-rig may change: the controller and the estimator stay the scenario's, so the model is
-flown by the design the run was. A lockstep run of the simulator on the same rig comes
+For `heli analyze --compare-sim` and `heli report` of a rig's run; the simulator on the rig
+file or an identified overlay, with the RMS of the difference per state. The time axis is
+the run's: t = 0 at the plant's first measurement stamp (where a scripted profile's t = 0 is
+too). The initial state is the true state there where the bag has one, else the first
+measurement. Each recorded /heli/reference is handed to the model's controller once the
+run's clock reached the time it was received, holding from its stamp on, so a landing, a
+joystick or a late reference is flown as the rig flew it. Only the plant's rig may change:
+controller and estimator stay the scenario's. A lockstep simulator run on the same rig comes
 back sample for sample.
 """
 
@@ -41,8 +35,8 @@ class CompareError(ValueError):
 
 @dataclass(frozen=True)
 class Comparison:
-    """The run's measurement and the model's at the run's sample times t (s from its
-    first sample), per state, and the RMS difference per state."""
+    """The run's and the model's measurement per state at the run's times, and their RMS
+    difference."""
 
     scenario: str
     rig_file: str | None                # None: the scenario's own rig file
@@ -70,8 +64,7 @@ def initial_state(measured: dict[str, np.ndarray], truth: dict[str, np.ndarray]
 
 def on_run_axis(received_ns: Sequence[int], stamps_ns: Sequence[int],
                 values: Sequence[Sequence[float]], t0_ns: int) -> list[RecordedReference]:
-    """The recorded references on the run's time axis (t0_ns: the first sample's stamp),
-    in the order they were received."""
+    """Return the recorded references on the run's time axis, in the order they were received."""
     out = [(int(r) - t0_ns, int(s) - t0_ns, tuple(float(v) for v in vals))
            for r, s, vals in zip(received_ns, stamps_ns, values)]
     out.sort(key=lambda ref: ref[0])   # stable: same receive time, recorded order
@@ -88,9 +81,7 @@ Fly = Callable[[Path, list, float, "str | None", "Sequence[RecordedReference] | 
 def compare(t: np.ndarray, measured: dict[str, np.ndarray], truth: dict[str, np.ndarray],
             scenario_path: Path, fly: Fly, rig_file: str | None = None,
             references: Sequence[RecordedReference] | None = None) -> Comparison:
-    """Fly the scenario offline from the run's initial state for its length (on
-    rig_file, if given; through `references`, the run's on its axis) and set its
-    measurement beside the run's."""
+    """Fly the scenario offline from the run's initial state and set it beside the run."""
     if t is None or t.size < 2:
         raise CompareError("the run has fewer than two measurements: nothing to compare")
     x0, source = initial_state(measured, truth)

@@ -1,18 +1,12 @@
-"""`heli design <params.yaml> [--json]`: the rig's constants (K_f, K1, K2, K3, ...)
-and, when the file configures them, the controller's and the estimator's designs, each
-the design's own as_dict() (heli_control.design, heli_estimator) plus, for the
-estimator, the error of the simulated sensors (quantization plus the file's simulator
-noise_std, heli_plant.encoder) and the estimate noise it would give.
+"""`heli design`: the rig's constants and the controller's and estimator's designs.
 
-The rig is the one in the file's `rig_file` (default config/helicopter.yaml), with the
-controller's `v_s0` if it sets one: the numbers the controller designs with. The
-estimator's arc rule needs the controller's closed-loop poles: the estimator section's
-`controller_poles` if set, else those of the file's controller design.
-
-Where the file names a class of one's own (the controller's `law`, the estimator's
-`estimator`: docs/your-own-controller.md), its section is what that class reports of
-itself (LawReport / EstimatorReport as_dict, with `law` or `estimator` naming it),
-made as the node makes it: the built-in design's parameters do not apply to it.
+Each design is its own as_dict(), plus for the estimator the simulated sensors' error
+(quantization plus the file's noise_std) and the estimate noise it would give. The rig is
+the file's `rig_file` (default config/helicopter.yaml) with the controller's `v_s0` if set:
+the numbers the controller designs with. The estimator's arc rule takes the estimator's
+`controller_poles` if set, else the file's controller design's poles. A class of one's own
+(the controller's `law`, the estimator's `estimator`) is reported as it reports itself, made
+as the node makes it; the built-in design's parameters do not apply to it.
 """
 
 from __future__ import annotations
@@ -35,8 +29,7 @@ Params = dict[str, dict[str, Any]]
 
 
 class DesignError(ValueError):
-    """A design the file asks for that cannot be made; printed, exit non-zero. `report`:
-    what could be reported before the refusal, printed first."""
+    """A design the file asks for that cannot be made; `report` is what could be reported first."""
 
     def __init__(self, message: str, report: dict | None = None):
         super().__init__(message)
@@ -55,8 +48,7 @@ def rig_for(params: Params) -> Rig:
 
 
 def build_report(params: Params) -> dict[str, Any]:
-    """{"rig": ..., "controller": ..., "estimator": ...}; a section only when the file
-    configures that node."""
+    """Return {"rig", "controller", "estimator"}, a section only for a node the file configures."""
     rig = rig_for(params)
     report: dict[str, Any] = {"rig": rig.constants()}
     for key, section in (("controller", controller_section), ("estimator", estimator_section)):
@@ -69,9 +61,9 @@ def build_report(params: Params) -> dict[str, Any]:
 # -- the controller ------------------------------------------------------------------------
 
 def controller_section(rig: Rig, params: Params) -> dict | None:
-    """The controller's design (ControllerDesign.as_dict; a law of one's own: its
-    report) for the file's controller section, made as the node makes it
-    (heli_control.build), or None when it has none; DesignError when refused."""
+    """Return the controller's design as the node makes it, or None; DesignError if refused.
+
+    A law of one's own gives its report."""
     if "controller" not in params:
         return None
     try:
@@ -86,10 +78,10 @@ def controller_section(rig: Rig, params: Params) -> dict | None:
 # -- the estimator -------------------------------------------------------------------------
 
 def estimator_section(rig: Rig, params: Params) -> dict | None:
-    """The estimator's design (DiscreteObserver or KalmanFilter as_dict) for the file's
-    estimator section, with the simulated sensors' error std (sensor_noise_std) and the
-    estimate noise it gives, or None when the file has none. An unobservable set or
-    poles that cannot be placed raise DesignError, with the observability reported."""
+    """Return the estimator's design with the sensors' error and its estimate noise, or None.
+
+    An unobservable set or poles that cannot be placed raise DesignError, with the
+    observability reported."""
     spec = node_params(params, "estimator").get("estimator") if "estimator" in params \
         else None
     if spec:
@@ -111,18 +103,16 @@ def estimator_section(rig: Rig, params: Params) -> dict | None:
 
 
 def estimator_for(rig: Rig, params: Params):
-    """(the DiscreteObserver or KalmanFilter the file's estimator section designs, the
-    rig it believes in), or None when the file has none; DesignError when refused, with
-    the observability reported."""
+    """Return (observer, the rig it believes in) of the estimator section, or None; DesignError."""
     parts = estimator_parts(rig, params)
     return None if parts is None else (parts.estimation.observer, parts.rig)
 
 
 def estimator_parts(rig: Rig, params: Params) -> EstimatorParts | None:
-    """The built-in estimator of the file's estimator section, made as the node makes it
-    (heli_estimator.build) with the poles of the file's controller design heard when
-    the arc rule follows them, or None when the file has none; DesignError when refused,
-    with the observability reported."""
+    """Build the file's built-in estimator as the node does, or None; DesignError if refused.
+
+    When the arc rule follows the controller, it has heard the poles of the file's
+    controller design."""
     if "estimator" not in params:
         return None
     p = node_params(params, "estimator")
@@ -172,8 +162,7 @@ def _controller_poles(rig: Rig, params: Params) -> list[complex]:
 
 
 def _sensor_noise(rig: Rig, params: Params, measured) -> list[float]:
-    """The std of the simulated sensors' error on the measured channels, rad:
-    sqrt(q^2/12 + noise_std^2) with the file's simulator noise_std (heli_plant.encoder)."""
+    """Return the simulated sensors' error std (rad) per measured channel: sqrt(q^2/12 + std^2)."""
     std = node_params(params, "sim").get("noise_std") or [0.0, 0.0, 0.0]
     try:
         variance = Encoders.of_rig(rig).measurement_variance(_floats(std), measured)

@@ -1,20 +1,13 @@
-"""`heli estimate-noise <bag> [--start S --end S] [--measured ...]`: the measurement-noise
-variance of each encoder channel from a still segment of a recorded run, for the
-Kalman filter's `measurement_noise` (tuning from data, as the newer lab versions do).
+"""`heli estimate-noise`: each encoder's noise variance from a still segment of a run.
 
-On a still rig the measured angle is the constant true angle plus the sensor's
-error; over the segment each channel is detrended (a least-squares line removed, so a
-slow drift of the rig or of its zero does not count as noise) and the residual's
-variance is the noise variance. It is printed with the encoder's quantization floor
-q^2/12 (the rig file's encoders, heli_plant.encoder) and as a params snippet to paste.
-
-The still segment is the --start/--end window (seconds from the first measurement),
-or found: the longest run of BLOCK-second blocks in which every channel is still.
-A block is still when its fitted line moves less than two counts plus one residual
-std over the block, and its residual is white: lag-1 autocorrelation below
-MAX_AUTOCORRELATION (noise is white; motion left in a block is smooth, autocorrelation
-near 1). Reads the bag with heli_analysis.analyze's reader (rosbags, the bag's own
-type definitions).
+For the Kalman filter's `measurement_noise`. On a still rig the measured angle is the
+constant true angle plus the sensor's error: each channel is detrended (a least-squares line
+removed, so a slow drift of the rig or its zero is not noise) and the residual's variance is
+the noise variance, printed with the quantization floor q^2/12 and as a params snippet. The
+segment is the --start/--end window (s from the first measurement), or found: the longest
+run of BLOCK-second blocks in which every channel is still, i.e. its fitted line moves less
+than two counts plus one residual std and its residual is white (lag-1 autocorrelation below
+MAX_AUTOCORRELATION; motion left in a block is smooth, autocorrelation near 1).
 """
 
 from __future__ import annotations
@@ -54,9 +47,7 @@ class ChannelNoise:
 
     @property
     def suggested(self) -> float:
-        """The variance for `measurement_noise`: the measured one, but not below the
-        quantization floor (a still encoder may read one constant count: its error
-        is still uniform over a count once the rig moves)."""
+        """The variance to suggest: not below q^2/12, as a still encoder may read one count."""
         return max(self.variance, self.quantization_variance)
 
     def as_dict(self) -> dict:
@@ -119,8 +110,7 @@ def find_still_segment(t: np.ndarray, angles: dict[str, np.ndarray],
 def estimate(t: np.ndarray, angles: dict[str, np.ndarray], encoders: Encoders,
              start: float | None = None, end: float | None = None
              ) -> tuple[tuple[float, float], list[ChannelNoise], bool]:
-    """((t_start, t_end) from the first sample, per-channel noise, found automatically),
-    against the quantization of the rig's encoders."""
+    """Return ((t_start, t_end), per-channel noise, found automatically) of a run."""
     t = np.asarray(t, dtype=float)
     rel = t - t[0]
     resolution = {c: encoders[c].resolution for c in angles}

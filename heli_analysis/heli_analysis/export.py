@@ -1,14 +1,11 @@
-"""`heli export BAG [--format csv|mat|parquet] [-o DIR]`: a recorded run as tables for
-MATLAB, GNU Octave, spreadsheets and notebooks (heli_analysis.tables has the columns).
+"""`heli export`: a recorded run as tables for MATLAB, Octave, spreadsheets and notebooks.
 
-- csv: DIR/<table>.csv, one per table, a header row of column names (with units);
-  numbers as Python writes them back exactly (repr), NaN as NaN.
-- parquet: DIR/<table>.parquet, one per table (pyarrow).
-- mat: DIR/<run>.mat (MATLAB 5 format, scipy.io.savemat): a struct per table whose
-  fields are its columns as column vectors (text as cell arrays of char), and
-  `controller` / `estimator` as struct arrays, one element per status message, with
-  the matrices whole (K, P, Q, R, L) and the poles as complex column vectors. Loads
-  with `load` in MATLAB and in Octave.
+- csv: DIR/<table>.csv, a header row of column names (with units); numbers as repr writes
+  them back exactly, NaN as NaN.
+- parquet: DIR/<table>.parquet (pyarrow).
+- mat: DIR/<run>.mat (MATLAB 5, scipy.io.savemat): a struct per table of column vectors
+  (text as cell arrays of char), and `controller` / `estimator` as struct arrays, one
+  element per status message, matrices whole and poles as complex column vectors.
 """
 
 from __future__ import annotations

@@ -1,26 +1,23 @@
-"""Rig constants from a recorded run: the lab's model regressed on the measured angles
-over the voltages the rig was given, each channel on its own (docs/lab-report.md).
+"""Rig constants from a recorded run: the lab's model regressed on the measured angles.
 
-In the constants it identifies, V_s0 and the lab's K1, K2, K3, the model (docs/model.md)
-is, channel by channel,
+Each channel on its own, over the voltages the rig was given (docs/lab-report.md). In the
+constants it identifies, V_s0 and the lab's K1, K2, K3, the model (docs/model.md) is
     p'' = K1 V_d,   e'' = K2 (V_s cos p - V_s0 cos e),   l'' = (K3 / V_s0) V_s cos e sin p
 and, integrated twice over a window from its own initial angle and rate, each angle is
-linear in its constants: p(t) = p0 + v0 t + K1 [[V_d]](t), and so on, the double
-integrals [[.]] taken of the applied voltages (held over each sample, as the rig holds
-them) and the measured angles. So each channel is a linear least-squares problem
-(numpy.linalg.lstsq) over the whole run, cut into windows off the stops, the windows'
-initial angles and rates projected out. Its Fisher information is the regressor's
-X^T X / sigma^2: a constant is returned only when that information, and then the
-fit's own residual, bound it within `max_rel_halfwidth` (95 %), and only at a value a
-rig can have; otherwise it is refused by name with the manoeuvre that would excite it.
-The intervals are the larger of s^2 (X^T X)^-1, scaled for a residual that is not
-white (quantization of a slow angle repeats), and the sandwich with the windows as
+linear in its constants: p(t) = p0 + v0 t + K1 [[V_d]](t), and so on, the double integrals
+[[.]] taken of the applied voltages (held over each sample) and the measured angles. So each
+channel is a linear least-squares problem (numpy.linalg.lstsq) over the run cut into windows
+off the stops, the windows' initial angles and rates projected out. A constant is returned
+only when its Fisher information X^T X / sigma^2, and then the fit's residual, bound it
+within `max_rel_halfwidth` (95 %), and only at a value a rig can have; otherwise it is
+refused by name with the manoeuvre that would excite it. The intervals are the larger of s^2
+(X^T X)^-1, scaled for a residual that is not white, and the sandwich with the windows as
 clusters, at Student's t of the windows' degrees of freedom.
 
-The rig file holds inertias: K1 = K_f l_p / J_p, K2 = K_f l_h / J_e, K3 = L2 / J_lambda,
-K_f = -L2 / (l_h V_s0), L2 = g (m_c l_c - 2 m_p l_h). The overlay writes the inertias
-that give the fitted K's at the overlay's V_s0; an inertia is reported only when every
-constant it is made of was fitted.
+The rig file holds inertias: K1 = K_f l_p / J_p, K2 = K_f l_h / J_e, K3 = L2 / J_lambda, K_f
+= -L2 / (l_h V_s0), L2 = g (m_c l_c - 2 m_p l_h). The overlay writes the inertias that give
+the fitted K's at the overlay's V_s0; an inertia is reported only when every constant it is
+made of was fitted.
 """
 
 from __future__ import annotations
@@ -71,9 +68,7 @@ class IdentificationError(ValueError):
 
 @dataclass(frozen=True)
 class Data:
-    """A run's samples: times t (s), seq, measured angles (N, 3) [p, e, travel] and the
-    voltage sum and difference applied over the sample before each (what the
-    Measurement carries; the first sample's are unused)."""
+    """A run's samples: t (s), seq, angles (N, 3) [p, e, travel] and the voltages before each."""
 
     t: np.ndarray
     seq: np.ndarray
@@ -111,8 +106,7 @@ class Estimate:
 
 @dataclass(frozen=True)
 class Identification:
-    """What a run gave: the estimates of the constants it identifies (fitted and derived),
-    those refused with why, the fit's residuals and extent."""
+    """What a run gave: the constants' estimates, those refused with why, residuals and extent."""
 
     estimates: dict[str, Estimate]      # only what the run identifies
     fitted: dict[str, float]            # rig-file keys -> value (the overlay)
@@ -142,10 +136,11 @@ class Identification:
 
 def windows(data: Data, rig: Rig, window: float, margin_deg: float = 1.0
             ) -> list[tuple[int, int]]:
-    """(start, steps) of the windows covering every stretch of the run that has no gap
-    in seq and keeps pitch and elevation more than margin_deg from their stops: each
-    stretch of at least round(window / dt) steps cut into as many equal windows of at
-    least that length as it holds, so that no sample off the stops is left out."""
+    """Return (start, steps) of windows covering every stretch off the stops without seq gaps.
+
+    Off the stops: pitch and elevation more than margin_deg from them. Each stretch of at
+    least round(window / dt) steps is cut into as many equal windows of at least that length
+    as it holds, so no sample off the stops is left out."""
     dt = rig.params.sample_time
     n = max(2, int(round(window / dt)))
     margin = math.radians(margin_deg)
@@ -168,9 +163,10 @@ def windows(data: Data, rig: Rig, window: float, margin_deg: float = 1.0
 
 
 def double_integral(a_start: np.ndarray, a_end: np.ndarray, dt: float) -> np.ndarray:
-    """[[a]] at the n + 1 samples of a window from rest at 0: the position of an
-    acceleration linear over each of its n steps, from a_start[k] to a_end[k] (a
-    voltage held over the step, an angle's function between its samples)."""
+    """Return [[a]] at a window's n + 1 samples from rest, a linear over each step.
+
+    a goes from a_start[k] to a_end[k] over step k: a voltage held over the step, an angle's
+    function between its samples."""
     dv = 0.5 * dt * (a_start + a_end)
     v = np.concatenate([[0.0], np.cumsum(dv)])
     dx = v[:-1] * dt + dt * dt * (a_start / 3.0 + a_end / 6.0)
@@ -179,9 +175,7 @@ def double_integral(a_start: np.ndarray, a_end: np.ndarray, dt: float) -> np.nda
 
 @dataclass
 class _Channel:
-    """One channel's regression over the windows: the measured angle y and the
-    regressors X (columns), both with each window's initial angle and rate projected
-    out, and the window each row belongs to."""
+    """One channel's regression: angle y and regressors X, initial angle and rate projected out."""
 
     name: str
     y: np.ndarray
@@ -195,9 +189,10 @@ class _Channel:
 
 
 class _Windows:
-    """The run's windows and the regressors of each channel over them: pitch [[V_d]];
-    elevation [[V_s cos p]], [[cos e]]; travel [[V_s cos e sin p]], each window's
-    initial angle and rate projected out (an orthonormal basis of 1, t per window)."""
+    """The run's windows and each channel's regressors over them.
+
+    Pitch [[V_d]]; elevation [[V_s cos p]], [[cos e]]; travel [[V_s cos e sin p]]; each
+    window's initial angle and rate projected out (an orthonormal basis of 1, t per window)."""
 
     def __init__(self, data: Data, spans: Sequence[tuple[int, int]], dt: float,
                  sigma: np.ndarray):
@@ -227,9 +222,10 @@ class _Windows:
         return self._channel("pitch", columns)
 
     def pitch_path(self, K1: float) -> list[np.ndarray]:
-        """Each window's pitch as the pitch model fitted with K1 tells it: the measured
-        angle averaged through p'' = K1 V_d, finer than one count (a held pitch reads
-        one count for seconds: up to q / 2 off, which [[sin p]] would carry whole)."""
+        """Return each window's pitch as the model fitted with K1 tells it, finer than one count.
+
+        A held pitch reads one count for seconds: up to q / 2 off, which [[sin p]] would
+        carry whole."""
         out = []
         for w, (k, n) in enumerate(self.spans):
             v_d = self.data.v_d[k + 1:k + n + 1]
@@ -241,8 +237,8 @@ class _Windows:
 
     def columns(self, name: str, pitch: list[np.ndarray], w: int, dp: float = 0.0,
                 de: float = 0.0) -> np.ndarray:
-        """Window w's regressors of the elevation or the travel, (n + 1, m), with the
-        pitch path and the elevation moved by dp, de (rad)."""
+        """Return window w's regressors (n + 1, m) of the elevation or travel, angles moved by
+        dp, de."""
         k, n = self.spans[w]
         v_s = self.data.v_s[k + 1:k + n + 1]               # held over step k -> k + 1
         p, e = pitch[w] + dp, self.data.angles[k:k + n + 1, 1] + de
@@ -258,10 +254,11 @@ class _Windows:
 
     def held_shifts(self, name: str, pitch: list[np.ndarray], coef: np.ndarray,
                     quanta: np.ndarray) -> list[np.ndarray]:
-        """The change of the channel's prediction (rows of all windows) when one window's
-        pitch or elevation is off by its quantum's q / sqrt(12) throughout: a held angle
-        reads one count for seconds, so its error does not average out within a window
-        (it does over windows). coef: the prediction's weights of the columns."""
+        """Return the prediction's change when one window's pitch or elevation is off by q /
+        sqrt(12).
+
+        A held angle reads one count for seconds, so its error does not average out within a
+        window (it does over windows). coef: the prediction's weights of the columns."""
         out = []
         rows = np.cumsum([0] + [n + 1 for _, n in self.spans])
         for w in range(len(self.spans)):
@@ -281,9 +278,10 @@ class _Windows:
 # -- the statistics ---------------------------------------------------------------------
 
 def _autocorrelation_factor(r: np.ndarray, cluster: np.ndarray, max_lag: int) -> float:
-    """1 + 2 sum of the residual's autocorrelation within windows up to max_lag, until
-    it first falls to zero or below: the variance of a mean of correlated samples over
-    that of as many white ones, >= 1."""
+    """Return 1 + 2 sum of the residual's autocorrelation within windows, >= 1.
+
+    Summed up to max_lag or until it first falls to zero: the variance of a mean of
+    correlated samples over that of as many white ones."""
     var = float(np.mean(r * r))
     if var == 0.0:
         return 1.0
@@ -303,11 +301,11 @@ def _autocorrelation_factor(r: np.ndarray, cluster: np.ndarray, max_lag: int) ->
 
 def _covariance(J: np.ndarray, r: np.ndarray, cluster: np.ndarray, windows: int,
                 max_lag: int) -> tuple[np.ndarray, float]:
-    """Covariance of the constants of a linear(ized) fit with Jacobian J, residual r: on
-    the diagonal the larger of the white estimate s^2 (J^T J)^-1 times the residual's
-    autocorrelation factor and the cluster sandwich A^-1 B A^-1 (B from each window's
-    score J_w^T r_w), whatever the correlation within a window. Returns it and the
-    factor."""
+    """Return the constants' covariance of a linear(ized) fit, and the autocorrelation factor.
+
+    On the diagonal, the larger of s^2 (J^T J)^-1 times the factor and the cluster sandwich
+    A^-1 B A^-1 (B from each window's score J_w^T r_w), whatever the correlation within a
+    window."""
     A = J.T @ J
     A_inv = np.linalg.inv(A)
     dof = max(1, r.size - J.shape[1] - 2 * windows)
@@ -323,8 +321,8 @@ def _covariance(J: np.ndarray, r: np.ndarray, cluster: np.ndarray, windows: int,
 
 
 def _t95(windows: int) -> float:
-    """Two-sided 95 % quantile of Student's t with the windows' degrees of freedom (the
-    cluster estimate knows no more than its windows)."""
+    """Return Student's t 95 % quantile at the windows' degrees of freedom (clusters, not
+    samples)."""
     from scipy.stats import t
 
     return float(t.ppf(0.975, max(1, windows - 1)))
@@ -336,12 +334,12 @@ def identify(data: Data, rig: Rig, wanted: Sequence[str] | None = None, *,
              window: float = 2.0, max_rel_halfwidth: float = 0.01,
              noise: Sequence[float] | None = None,
              on_evaluation: Callable[[], None] | None = None) -> Identification:
-    """Fit the constants `wanted` (FITTED names or their ALIASES; None: every one the
-    run excites) to the run. With `wanted` given, a constant the run does not excite
-    raises IdentificationError naming it and the manoeuvre that would; with None, it
-    keeps the rig file's value and is listed in `refused`. `noise` (rad per channel)
-    is the measurement's noise level the excitation is judged at; default the encoders'
-    quantization q / sqrt(12) (what a noiseless rig shows)."""
+    """Fit the constants `wanted` (FITTED names or ALIASES; None: every one excited) to the run.
+
+    With `wanted` given, a constant the run does not excite raises IdentificationError
+    naming it and the manoeuvre that would; with None it keeps the rig file's value and is
+    listed in `refused`. `noise` (rad per channel) is the level excitation is judged at;
+    default q / sqrt(12), what a noiseless rig shows."""
     p = rig.params
     dt = p.sample_time
     asked = list(FITTED) if wanted is None else [ALIASES.get(w.lower(), w) for w in wanted]
@@ -414,8 +412,8 @@ class _Fit:
         self.quanta = np.sqrt(Encoders.of_rig(rig).quantization_variance())[:2]
 
     def run(self, name: str) -> None:
-        """Fit the channel that shows `name`, and those it needs before it: the pitch
-        (its path enters the others), the elevation (V_s0 enters the travel)."""
+        """Fit the channel that shows `name`, after those it needs (pitch, then elevation's
+        V_s0)."""
         if "pitch" not in self.channels:
             self.channels["pitch"] = self.windows.pitch()
             self._pitch()
@@ -481,9 +479,10 @@ class _Fit:
         self._accept(["K3"], [K3], X, ch.y - X[:, 0] * K3, ch, [K3 / self.value["V_s0"]])
 
     def _weak(self, names, J, ch) -> list[str]:
-        """The constants whose Cramer-Rao bound at the sensor's noise, relative 95 %
-        half-width, is not within the limit (inf where the information is singular);
-        each is refused, saying so. J: d angle / d constants at the rig file's values."""
+        """Refuse the constants whose Cramer-Rao bound at the sensor's noise exceeds the limit.
+
+        The bound as a relative 95 % half-width, inf where the information is singular. J: d
+        angle / d constants at the rig file's values."""
         try:
             var = np.diag(np.linalg.inv(J.T @ J)) * ch.sigma**2
         except np.linalg.LinAlgError:
@@ -498,9 +497,11 @@ class _Fit:
         return weak
 
     def _accept(self, names, values, J, r, ch, coef=None) -> None:
-        """Keep the constants whose interval is within the limit at a rig's value, refuse
-        the others. The covariance adds, to the residual's, what the held angles in the
-        regressors (coef: the prediction's weights of the columns) can move them."""
+        """Keep the constants whose interval is within the limit at a rig's value; refuse the
+        others.
+
+        The covariance adds, to the residual's, what the held angles in the regressors can
+        move them (coef: the prediction's weights of the columns)."""
         try:
             cov, factor = _covariance(J, r, ch.cluster, self.W, self.max_lag)
         except np.linalg.LinAlgError:
@@ -545,8 +546,8 @@ class _Fit:
                 f"{MANOEUVRES[name]}")
 
     def estimates(self, keep: set[str]) -> dict[str, Estimate]:
-        """The fitted constants in `keep` with their intervals, then the derived ones
-        whose parts are all among them, by the delta method (channels independent)."""
+        """Return the fitted constants in `keep`, then the derived ones of kept parts (delta
+        method)."""
         std: dict[str, float] = {}
         cov_of: dict[str, tuple[tuple[str, ...], int]] = {}
         for key, cov in self.cov.items():
@@ -597,9 +598,10 @@ def _pct(x: float) -> str:
 
 
 def _overlay(rig: Rig, values: dict[str, float]) -> dict[str, float]:
-    """The rig-file keys that give the fitted constants: v_s0, and each inertia that
-    gives its fitted K at the overlay's V_s0 (so an unfitted K keeps the rig file's
-    inertia)."""
+    """Return the rig-file keys that give the fitted constants: v_s0 and the inertias.
+
+    Each inertia gives its fitted K at the overlay's V_s0, so an unfitted K keeps the rig
+    file's inertia."""
     p = rig.params
     v_s0 = values.get("V_s0", p.v_s0)
     K_f = -rig.L2 / (p.l_h * v_s0)

@@ -1,12 +1,10 @@
-"""`heli identify BAG [--params NAMES] [-o rig_overlay.yaml]`: the rig's constants
-fitted to a recorded run (heli_analysis.identification), each with its 95 % interval
-and the fit's residual, written as a rig overlay that `rig_file` takes (the nodes,
-and `heli design` through a params file). A constant the run does not excite is
-refused by name, with the manoeuvre that would excite it, and left out of the overlay.
+"""`heli identify`: the rig's constants fitted to a recorded run, written as a rig overlay.
 
-Exit status: 0; 2 for a bag it cannot use (unreadable, no /heli/measurement, no
-stretch off the stops) or a constant named in --params that the run does not excite,
-in one line naming what is missing.
+Each constant with its 95 % interval and the fit's residual; `rig_file` takes the overlay. A
+constant the run does not excite is refused by name, with the manoeuvre that would excite
+it, and left out. Exit status 2, in one line naming what is missing, for a bag it cannot use
+(unreadable, no /heli/measurement, no stretch off the stops) or a constant named in --params
+that the run does not excite.
 """
 
 from __future__ import annotations
@@ -56,8 +54,7 @@ def identify_bag(bag, rig: Rig, wanted=None, window: float = 2.0, enabled=None
 
 
 def overlay_text(result: ident.Identification, base: Path, bag: Path, rig: Rig) -> str:
-    """A rig overlay: `base:` the rig file fitted against, `rig:` the fitted keys, and
-    the estimates with their intervals as comments."""
+    """Return a rig overlay: `base:`, `rig:` the fitted keys, the intervals as comments."""
     lines = [f"# Rig overlay: the constants heli identify fitted to {bag}",
              f"# on {datetime.now().isoformat(timespec='seconds')}, over the base rig file.",
              "# rig_file:=<this file> for the simulator, controller and estimator, or",

@@ -1,6 +1,4 @@
-"""A realtime run's loop delay, sample to answer, as its plant measured it: the figures
-the recorder keeps in the bag's metadata (custom_data heli.loop_delay, from the last
-/heli/loop_delay of the run)."""
+"""A realtime run's loop delay as its plant measured it, from the bag's metadata."""
 
 from __future__ import annotations
 
@@ -13,8 +11,7 @@ KEY = "heli.loop_delay"
 
 
 def of_bag(bag) -> dict | None:
-    """{run_id, samples, answered, deadline_met, p50_s, p99_s, max_s} of the bag, or
-    None (a lockstep run, or a bag without the figures)."""
+    """Return the bag's loop-delay figures, or None (lockstep, or a bag without them)."""
     text = bagio.custom_data(bag).get(KEY)
     if text is None:
         return None
@@ -26,8 +23,7 @@ def of_bag(bag) -> dict | None:
 
 
 def text(figures: dict) -> str:
-    """One line: 'loop delay p50 0.82 ms, p99 2.05 ms, max 4.1 ms; 99.2 % of 12500
-    samples answered within one sample'."""
+    """Say the figures in one line, e.g. 'loop delay p50 0.82 ms, p99 2.05 ms, max 4.1 ms; ...'."""
     def ms(key: str) -> str:
         v = figures.get(key)
         return "—" if v is None else f"{v * 1e3:.3g} ms"

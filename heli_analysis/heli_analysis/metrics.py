@@ -45,8 +45,7 @@ class Step:
 
 
 def find_steps(t, r, min_jump: float | None = None) -> list[int]:
-    """Indices k where r jumps between samples k-1 and k by more than min_jump
-    (default: 1 % of r's range, at least 1e-9): the reference steps."""
+    """Return the indices k where r jumps by more than min_jump (default 1 % of its range)."""
     t, r = np.asarray(t, float), np.asarray(r, float)
     if r.size < 2:
         return []
@@ -127,8 +126,7 @@ def estimation_rms(estimate, truth, names) -> dict[str, float]:
 
 
 def hold_reference(stamps, values, t) -> np.ndarray:
-    """The reference in force at each time of t: the newest value whose stamp <= t
-    (0 before the first), as the controller takes it."""
+    """Return the reference in force at each t: the newest value stamped <= t (0 before)."""
     stamps, values, t = (np.asarray(stamps, float), np.asarray(values, float),
                          np.asarray(t, float))
     if stamps.size == 0:

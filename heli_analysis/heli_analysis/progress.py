@@ -1,5 +1,4 @@
-"""Progress bars of the long verbs (reading a bag, writing tables, a fit): tqdm on
-stderr, drawn only when stderr is a terminal unless asked for."""
+"""Progress bars of the long verbs: tqdm on stderr, drawn only on a terminal unless asked."""
 
 from __future__ import annotations
 
@@ -7,8 +6,7 @@ import sys
 
 
 class Progress:
-    """One tqdm bar, fed by calls: `to(done, total)` (read_bag's progress callback)
-    or `step()` (one more unit of work). A context manager; closed on exit."""
+    """One tqdm bar, fed by `to(done, total)` or `step()`; a context manager."""
 
     def __init__(self, desc: str, unit: str = "it", total: int | None = None,
                  enabled: bool | None = None, file=None):

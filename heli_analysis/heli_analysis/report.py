@@ -1,19 +1,12 @@
-"""`heli report RUN_DIR [--scenario NAME|FILE] [--rig FILE] [-o report.html]`: one
-self-contained HTML page of a recorded run, to hand in: the scenario and its
-configuration, the gains and poles in force, the lab's figures (heli analyze's,
-inlined), the step and estimation metrics, the rig constants (the rig file's, and those
-the run identifies), and the commands that reproduce it. Nothing on the page loads from
-elsewhere.
+"""`heli report`: one self-contained HTML page of a recorded run, to hand in.
 
-A rig's run (heli_analysis.analyze.is_rig_run) is set against its model by default:
-the scenario flown offline from the run's recorded initial state through its recorded
-references (heli analyze --compare-sim; on --rig, e.g. an identified overlay), with
-the RMS difference per state; --compare-sim asks it of a simulator's run too,
---no-compare-sim of none. The model is flown by heli_offline, which registers the verb.
-
-RUN_DIR is a bag directory, or a run directory holding one as `bag/` (as `heli demo`
-writes them). The scenario is `--scenario`, else the one named like the run (the
-demo's directories are), looked up in $HELI_CONFIG_PATH, every installed package's
+The scenario and its configuration, the gains and poles in force, heli analyze's figures
+(inlined), the metrics, the rig constants (the rig file's and those the run identifies), and
+the commands that reproduce it; nothing loads from elsewhere. A rig's run is set against its
+model by default (compare_sim, on --rig if given); --compare-sim asks it of a simulator's
+run too, --no-compare-sim of none. The model is flown by heli_offline, which registers the
+verb. RUN_DIR is a bag directory or holds one as `bag/`; the scenario is `--scenario`, else
+the one named like the run, looked up in $HELI_CONFIG_PATH, each installed package's
 share/<package>/config and the source tree's config/.
 """
 
@@ -103,8 +96,7 @@ def config_dirs() -> list[Path]:
 
 
 def find_scenario(name: str | None, label: str) -> Path | None:
-    """The scenario file: `name` (a file or a scenario name), else one named `label`;
-    None when nothing is named and nothing matches the label."""
+    """Find the scenario file: `name` (a file or scenario name), else one named `label`, or None."""
     if name and (Path(name).suffix in (".yaml", ".yml") or os.sep in name):
         if not Path(name).is_file():
             raise ReportError(f"--scenario {name}: no such file")
@@ -332,10 +324,10 @@ def reproduce_section(run_dir: Path, bag: Path, scenario: str | None,
 def build_report(run_dir, out: Path, scenario: str | None = None, compare=None,
                  identify: bool = True, enabled: bool | None = None, fly=None,
                  compare_sim: bool | None = None, rig_file: str | None = None) -> dict:
-    """Write the page to `out`; returns what it holds ({"figures": [...], ...}). fly (a
-    heli_analysis.compare_sim.Fly) flies the model: of a rig's run when compare_sim is
-    None, of any run when True, of none when False (or without fly); on rig_file if
-    given."""
+    """Write the page to `out` and return what it holds.
+
+    fly (a compare_sim.Fly) flies the model: of a rig's run when compare_sim is None, of any
+    run when True, of none when False or without fly; on rig_file if given."""
     bag = find_bag(Path(run_dir))
     with Progress("heli report: reading", unit="msg", enabled=enabled) as bar:
         run = run_tables.read_run(bag, progress=bar.to)

@@ -1,16 +1,13 @@
-"""A recorded run as tables: one per topic, one aligned by sample (seq), and the gains
-and poles in force; what `heli export` writes and `load_run` returns in a notebook
-(docs/lab-report.md).
+"""A recorded run as tables: per topic, per sample (seq), and the gains in force.
 
-Column names carry their units: `_rad`, `_rad_s` (rad/s), `_V`, `_s`. Times `t_s` are
-header stamps in s from the first measurement's (sim time in lockstep);
-`received_s` is when the recorder got the message, in s from the bag's first one.
-The `samples` table has one row per measurement seq: the measurement (angles,
-filtered rates, the voltages applied over the sample before it, `v_s_V` and `v_d_V`
-their sum and difference), the true state (`true_`) and the estimate (`est_`) of that
-seq, the voltages that answered it (`cmd_`, applied over the sample after it), and the
-reference in force at its time (`ref_`). Lockstep repeats are folded there (the first
-of each seq); the topic tables keep every message as recorded.
+What `heli export` writes and `load_run` returns (docs/lab-report.md). Column names carry
+their units: `_rad`, `_rad_s`, `_V`, `_s`. `t_s` is the header stamp in s from the first
+measurement's (sim time in lockstep); `received_s` when the recorder got it, from the bag's
+first message. The `samples` table has one row per measurement seq: the measurement (its
+voltages applied over the sample before; `v_s_V`, `v_d_V` their sum and difference), the
+true state (`true_`) and estimate (`est_`) of that seq, the voltages that answered it
+(`cmd_`, applied over the sample after), and the reference in force (`ref_`). Lockstep
+repeats are folded there (the first of each seq); the topic tables keep every message.
 """
 
 from __future__ import annotations
@@ -71,9 +68,9 @@ def column(name: str) -> str:
 
 @dataclass
 class RunTables:
-    """The tables of one run: {name: {column: 1-D array}}; `designs` holds each status
-    message with its matrices whole (for .mat structs): {"controller": [...],
-    "estimator": [...]}; `missing` the topics the bag lacks, with what they carry."""
+    """The tables of one run: {name: {column: 1-D array}}, the designs, the topics missing.
+
+    `designs` holds each status message with its matrices whole (for .mat structs)."""
 
     bag: Path
     label: str
@@ -109,8 +106,7 @@ def label_of(bag: Path) -> str:
 
 
 def read_run(bag, progress: Callable[[int, int], None] | None = None) -> RunTables:
-    """The tables of a bag directory (or .mcap / .db3 file). Raises BagError for a bag
-    that cannot be read, or that holds none of the heli topics."""
+    """Read the tables of a bag directory or file; BagError if unreadable or without heli topics."""
     bag = Path(bag)
     series, notes = bagio.read_bag(bag, TOPIC_TABLES, progress=progress)
     present = {t: s for t, s in series.items() if s.messages}
@@ -176,8 +172,7 @@ def _estimator_design(m, t_s: float) -> dict[str, Any]:
 
 
 def _status_columns(designs: list[dict[str, Any]]) -> dict[str, np.ndarray]:
-    """The scalar and text entries of the designs as columns (lists joined by spaces);
-    the matrices go to the gains table."""
+    """Return the designs' scalar and text entries as columns; matrices go to the gains table."""
     out: dict[str, np.ndarray] = {}
     for key, value in designs[0].items():
         if key == "t_s" or isinstance(value, np.ndarray):
@@ -252,10 +247,11 @@ def _info(bag: Path, present, missing, origin: int, notes) -> dict[str, np.ndarr
 # -- the notebook API -------------------------------------------------------------------
 
 def load_run(bag) -> dict[str, Any]:
-    """The run's tables as pandas DataFrames ({name: DataFrame}, names as in TABLES;
-    numpy record arrays where pandas is not installed), e.g.
-    `run = load_run("runs/p3i"); run["samples"].plot(x="t_s", y="elevation_rate_rad_s")`.
-    `design(run, "controller")` gives the gains in force as matrices."""
+    """Return the run's tables as pandas DataFrames (numpy record arrays without pandas).
+
+    E.g. `run = load_run("runs/p3i"); run["samples"].plot(x="t_s",
+    y="elevation_rate_rad_s")`; `design(run, "controller")` gives the gains in force as
+    matrices."""
     tables = read_run(bag).tables
     try:
         import pandas as pd
@@ -271,8 +267,7 @@ def _records(table: dict[str, np.ndarray]) -> np.recarray:
 
 def design(run: dict[str, Any], source: str = "controller", status: int = -1
            ) -> dict[str, np.ndarray]:
-    """The matrices of one status of the `gains` table ({name: 2-D array}): the last
-    (status=-1) or the n-th design `source` ("controller" or "estimator") published."""
+    """Return the matrices of one status in the `gains` table: the last, or the n-th."""
     gains = run.get("gains")
     if gains is None:
         raise KeyError("the run has no gains table (the bag lacks both status topics)")
