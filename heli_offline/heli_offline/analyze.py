@@ -1,5 +1,4 @@
-"""`heli analyze`: heli_analysis's figures and metrics of a bag, with `--compare-sim`'s
-model flown by this package's engine (heli_offline.replay)."""
+"""`heli analyze`, with `--compare-sim`'s model flown by this package's engine."""
 
 from __future__ import annotations
 

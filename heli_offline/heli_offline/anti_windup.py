@@ -1,6 +1,6 @@
-"""The anti-windup comparison of docs/control.md: each lab scenario with integral action
-flown offline under each scheme (heli_offline.engine: the lockstep graph's run), and
-the figures of its elevation-rate step.
+"""The anti-windup comparison of docs/control.md, flown offline under each scheme.
+
+Each lab scenario with integral action, and the figures of its elevation-rate step.
 
     python -m heli_offline.anti_windup [SCENARIO ...]      # the tables of docs/control.md
 """
@@ -34,21 +34,22 @@ UNSATURATED = ("part2_pd", "part2_travel_rate", "part4_two_sensors")
 # -- schemes ------------------------------------------------------------------------------
 
 def conditioning(gains: Gains, design: ControllerDesign) -> Law:
-    """Hanus's conditioning technique: the integrators see the realizable reference r^r,
-    the one for which the law would ask what the motors give (F_r r^r = u_sat - F_x x -
-    G z), i.e. z_dot = H_x x + H_r r + H_r F_r^+ (u_sat - u): back-calculation with the
-    gain H_r F_r^+ in place of (1/T_t) G^+ (for a PI loop, T_t = T_i = K_p/K_i)."""
+    """Hanus's conditioning technique: back-calculation with gain H_r F_r^+ in place of G^+/T_t.
+
+    The integrators see the realizable reference r^r, for which the law asks what the motors
+    give (F_r r^r = u_sat - F_x x - G z): z_dot = H_x x + H_r r + H_r F_r^+ (u_sat - u) (for
+    a PI loop, T_t = T_i = K_p/K_i)."""
     M = affine_matrices(design)
     gain = M["Hr"] @ np.linalg.pinv(M["Fr"])
     return Law(replace(gains, aw=tuple((float(a), float(b)) for a, b in gain), hold=None))
 
 
 class ModelRecovery(Law):
-    """Model-recovery anti-windup (Zaccarian and Teel) on the Part III model: x_aw follows
-    the linear model driven by what saturation took away, x_aw+ = Phi x_aw + Gamma
-    (u_sat - u_c); the law runs on x - x_aw, so it sees the response the unsaturated
-    loop would have, and u = u_c + K_aw x_aw brings x_aw back to 0 (K_aw = -K: the LQR's
-    own state gains). LQR modes only."""
+    """Model-recovery anti-windup (Zaccarian and Teel) on the Part III model; LQR modes only.
+
+    x_aw follows the linear model driven by what saturation took away, x_aw+ = Phi x_aw +
+    Gamma (u_sat - u_c); the law runs on x - x_aw, so it sees the unsaturated loop's
+    response, and u = u_c + K_aw x_aw brings x_aw back to 0 (K_aw = -K)."""
 
     def __init__(self, gains: Gains, design: ControllerDesign):
         super().__init__(gains)
@@ -78,8 +79,7 @@ class ModelRecovery(Law):
 
 @dataclass(frozen=True)
 class Scheme:
-    """An anti-windup to compare: controller parameters over the scenario's, and the law
-    made from the gains (default: heli_control.laws.Law)."""
+    """An anti-windup to compare: controller parameters over the scenario's, and its law."""
 
     label: str
     controller: dict = field(default_factory=dict)
@@ -105,11 +105,11 @@ SCHEMES = (
 
 @dataclass(frozen=True)
 class StepFigures:
-    """The elevation-rate step [t_start, t_end) of a flight and what followed it, until
-    the next reference change (or the end): the true elevation rate at the step's last
-    sample, the samples saturated during it, the elevation's peak after it and how far
-    the rig then sank back; over the whole flight, the closest approach to the upper
-    stop and the time spent on it; the pitch at each pitch step's last sample and its
+    """The elevation-rate step [t_start, t_end) of a flight and what followed it.
+
+    Until the next reference change: the elevation rate at the step's last sample, the
+    samples saturated, the elevation's peak and how far it sank back. Over the flight: the
+    closest approach to the upper stop and the time on it; each pitch step's final pitch and
     overshoot."""
 
     t_start: float

@@ -1,12 +1,10 @@
-"""An offline run as the bag `heli up --lockstep --record` writes of the same run: the
-recorder's topics and connections (heli_record.recording), each message as the CDR bytes
-its node publishes, stamped with the sim time at which the recorder would take it
-(sample k's messages at t_k, the references when the clock reached the time they were
-sent at, the statuses at 0). `heli analyze` reads it as it reads a recorded run.
+"""An offline run as the bag `heli up --lockstep --record` writes of the same run.
 
-The per-sample messages (Measurement, State, Voltages, Reference) have a fixed CDR
-layout: they are packed in one go per topic from numpy structured arrays; the statuses
-go through rosbags' serializer. test_offline holds both to the nodes' bytes.
+The recorder's topics and connections, each message as the CDR bytes its node publishes,
+stamped with the sim time the recorder would take it at (sample k's at t_k, the references
+when the clock reached their sending time, the statuses at 0). The per-sample messages have
+a fixed CDR layout and are packed per topic from numpy structured arrays; the statuses go
+through rosbags' serializer. test_offline holds both to the nodes' bytes.
 """
 
 from __future__ import annotations
@@ -45,8 +43,7 @@ _FIXED = ("encapsulation", "sec", "nanosec", "frame_id_length", "frame_id", "pad
 
 
 def with_string(layout: np.dtype, name: str, text: str) -> np.dtype:
-    """layout, then the CDR string field `name` holding text in every message (its
-    length with the NUL, its bytes), zeros to a multiple of 4 as the middleware sends."""
+    """Append the CDR string field `name` holding text to layout (length with NUL, bytes, pad 4)."""
     n = len(text.encode()) + 1
     fields = [*layout.descr, (f"{name}_length", "<u4"), (name, f"S{n}")]
     end = -(layout.itemsize + 4 + n) % 4
@@ -55,9 +52,10 @@ def with_string(layout: np.dtype, name: str, text: str) -> np.dtype:
 
 def pack(layout: np.dtype, stamps_ns, values, seqs=None, run_id: int = OFFLINE_RUN_ID,
          strings: dict[str, str] | None = None) -> list[bytes]:
-    """The CDR bytes of one message per row: header stamped stamps_ns, then seq (if the
-    layout has one), the float fields in order from values (rows), run_id, and the
-    string fields of with_string holding strings[name]."""
+    """Return the CDR bytes of one message per row of values.
+
+    Header stamped stamps_ns, then seq (if the layout has one), the float fields in order,
+    run_id, and the string fields of with_string holding strings[name]."""
     n = len(stamps_ns)
     a = np.zeros(n, dtype=layout)
     stamps = np.asarray(stamps_ns, dtype=np.int64)
@@ -111,8 +109,7 @@ def _header(T):
 
 def controller_status(typestore, report, state_source: str, run_id: int = 0,
                       node: str = "") -> bytes:
-    """/heli/controller/status as the controller node `node` of run run_id fills it
-    (stamped 0: sim time at its start, when it began to answer its run)."""
+    """Return /heli/controller/status as controller `node` of run run_id fills it, stamped 0."""
     T = typestore.types
     re, im = _poles(report.poles)
     msg = T["heli_msgs/msg/ControllerStatus"](
@@ -143,8 +140,7 @@ def estimator_status(typestore, report) -> bytes:
 
 def write(flight: Flight, output: Path, storage: str = "mcap",
           overwrite: bool = False) -> dict[str, int]:
-    """The bag of a flight at output; {topic: messages}. RecordError when it cannot be
-    made (an existing path without overwrite, a storage that is none)."""
+    """Write the bag of a flight at output; return {topic: messages}. RecordError if it cannot."""
     rec = Recording(Path(output), storage, TopicSelection(), overwrite=overwrite)
     try:
         for topic, msgtype, _latched in rec.initial_topics():

@@ -1,18 +1,14 @@
-"""Many designs of one scenario flown at once: the offline engine's loop with numpy
-arrays over the design axis, for sweeps. The scalar engine (heli_offline.engine, the
-nodes' own objects) stays the reference: the rig's RK4 and stops are its functions
-(heli_plant.plant.rk4, apply_stops, broadcast over the designs), and the rest repeats
-its arithmetic per sample operation for operation (the zero-order hold, the encoders,
-the seeded noise drawn from the same stream, the rate filter; the observer's M [x; u;
-y]; the reference clamped to the reachable set; the affine law with its bounded
-integrators, frozen under an unreachable reference, and back-calculation), and
-test_offline holds the metrics of both equal within 1e-9.
+"""Many designs of one scenario flown at once, arrays over the design axis, for sweeps.
 
-A batch is designs of one scenario whose graphs differ only in numbers: the built-in
-law (one mode), the built-in observer with a constant gain (Luenberger, steady-state
-Kalman) or none, the same sample time, duration, measured set and noise draws.
-`reason_not_batched` says why a design is not (a law or estimator of one's own, a
-time-varying Kalman filter): such designs fly the scalar engine.
+The scalar engine (heli_offline.engine, the nodes' own objects) stays the reference: the
+rig's RK4 and stops are its functions (heli_plant.plant.rk4, apply_stops) broadcast over the
+designs, and the rest repeats its arithmetic operation for operation (hold, encoders, seeded
+noise from the same stream, rate filter, observer, reachable-set clamp, the affine law with
+bounded, freezable integrators and back-calculation); test_offline holds both equal within
+1e-9. A batch is designs whose graphs differ only in numbers: the built-in law (one mode), a
+constant-gain observer or none, the same sample time, duration, measured set and noise
+draws. `reason_not_batched` says why a design is not (a law or estimator of one's own, a
+time-varying Kalman filter): those fly the scalar engine.
 """
 
 from __future__ import annotations
@@ -78,8 +74,7 @@ def _dense(row, n: int) -> np.ndarray:
 
 
 class _Laws:
-    """The designs' affine laws as arrays (each row with the pruned coefficients of its
-    Gains, so the terms are the scalar law's)."""
+    """The designs' affine laws as arrays, each row the pruned coefficients of its Gains."""
 
     def __init__(self, gains: Sequence[Gains]):
         nz = gains[0].n_integrators
@@ -99,8 +94,7 @@ class _Laws:
 
 
 class _Observers:
-    """The designs' constant-gain observers: M = [F | G | L_d] and the first sample's
-    correction x0 + L_d (y - C x0)."""
+    """The designs' constant-gain observers: M = [F | G | L_d] and the first correction."""
 
     def __init__(self, estimations: Sequence[Estimation]):
         obs: list[DiscreteObserver] = [e.observer for e in estimations]
@@ -113,9 +107,10 @@ class _Observers:
 
 
 def noise_draws(rig: SimulatedRig, reads: int) -> np.ndarray:
-    """The standard normal draws of the rig's noise for its next reads of the encoders,
-    (reads, 3): what its seeded stream gives (0 where a channel has no noise), in the
-    order the rig draws them; the rig adds 0.0 + z * std."""
+    """Return the rig's next standard normal noise draws, (reads, 3), in the rig's order.
+
+    What its seeded stream gives, 0 where a channel has no noise; the rig adds 0.0 + z *
+    std."""
     rng = random.Random()
     rng.setstate(rig._rng.getstate())
     out = np.zeros((reads, 3))
@@ -129,13 +124,13 @@ def noise_draws(rig: SimulatedRig, reads: int) -> np.ndarray:
 
 @dataclass
 class BatchFlight:
-    """What designs of one batch did, per sample k and design i: the stamps (s), the
-    references in force, the measured responses (outcome.RESPONSES' fields), whether
-    the rig sat on a stop and the answer was clipped, each design's peak demand and
-    summed squared estimation errors; the true states and the estimates (samples, 6,
-    n) if asked; whether a design's state ever left the controller's bounds (the node's
-    SafeLaw would then have answered in the law's place: such a design is flown again
-    in the scalar engine)."""
+    """What designs of one batch did, per sample k and design i.
+
+    Stamps (s), references in force, measured responses (outcome.RESPONSES), stops and
+    clipping, each design's peak demand and summed squared estimation errors; the true
+    states and estimates (samples, 6, n) if asked; and whether a design's state ever left
+    the controller's bounds (the node's SafeLaw would have answered: such a design is flown
+    again in the scalar engine)."""
 
     t: np.ndarray
     held: dict[str, np.ndarray]
@@ -151,8 +146,7 @@ class BatchFlight:
 
 
 def fly_batch(graphs: Sequence[Graph]) -> list[dict | None]:
-    """The rows (heli_offline.outcome.summarize) of designs of one batch_key; None for a
-    design whose state left the controller's bounds (fly it in the scalar engine)."""
+    """Return the rows of designs of one batch_key; None for one to fly in the scalar engine."""
     f = fly_arrays(graphs)
     n = len(graphs)
     dt = graphs[0].plant.rig.dt
@@ -172,8 +166,7 @@ def fly_batch(graphs: Sequence[Graph]) -> list[dict | None]:
 
 
 def fly_arrays(graphs: Sequence[Graph], truth: bool = False) -> BatchFlight:
-    """The flight of designs of one batch_key as arrays (truth: keep the true states and
-    the estimates of every sample)."""
+    """Fly designs of one batch_key as arrays; truth keeps every sample's states and estimates."""
     t0 = time.perf_counter()
     g0 = graphs[0]
     n = len(graphs)

@@ -1,14 +1,11 @@
-"""The designs of a sweep: which parameter each `--vary NAME=VALUES` names, the values it
-takes, and the designs they make (a grid, or a seeded random sample of the same box),
-with the scenario's own design always first. Plain Python, no ROS.
+"""The designs of a sweep: what each `--vary NAME=VALUES` names, its values, the designs.
 
-NAME is `[node.]parameter[index]`: `Q[3]` (the 4th weight of the controller's Q),
-`controller.R[0]`, `omega0`, `K_rp`, `anti_windup_time`, `fr` (the observer's radius
-factor), `sim.noise_std[*]` (every entry), `noise_seed`. Without a node the parameter
-is looked up in the controller, the estimator and the simulator, in that order, and
-must be found in one only. VALUES is `V1,V2,...` (numbers, or words such as
-`none,back_calculation`), `LO:HI:N` (N points evenly from LO to HI) or `LO:HI:N:log`
-(N points evenly in log).
+A grid or a seeded random sample of the same box, the scenario's own design first. NAME is
+`[node.]parameter[index]`: `Q[3]` (the 4th weight of the controller's Q), `controller.R[0]`,
+`omega0`, `fr`, `sim.noise_std[*]` (every entry), `noise_seed`. Without a node the parameter
+is looked up in the controller, the estimator and the simulator and must be found in one
+only. VALUES is `V1,V2,...` (numbers or words such as `none,back_calculation`), `LO:HI:N` (N
+points evenly) or `LO:HI:N:log`. Plain Python, no ROS.
 """
 
 from __future__ import annotations
@@ -46,9 +43,10 @@ class SweepError(ValueError):
 
 @dataclass(frozen=True)
 class Axis:
-    """One varied parameter: its column name, node (section name), parameter, index
-    (None: the whole value; -1: every entry), the values, and whether they are spaced
-    in log (a random sample draws in log too)."""
+    """One varied parameter: column, node, parameter, index, values, whether in log.
+
+    index None: the whole value; -1: every entry. A random sample draws in log on a log
+    axis."""
 
     name: str
     node: str
@@ -169,8 +167,7 @@ def grid(axes: Sequence[Axis]) -> list[tuple[Any, ...]]:
 
 
 def sample(axes: Sequence[Axis], n: int, seed: int) -> list[tuple[Any, ...]]:
-    """n designs drawn uniformly (in log for a log axis) over each axis's range, or from
-    its words; the same seed, the same designs."""
+    """Draw n designs uniformly over each axis (in log on a log axis, or from its words), seeded."""
     rng = random.Random(seed)
     out = []
     for _ in range(n):

@@ -33,15 +33,14 @@ PROGRESS_EVERY = 500
 
 @dataclass
 class Flight:
-    """What a run published, per sample k = 0 .. last: the stamps t_k (ns), the
-    measurement (pitch, elevation, travel, their rates, v_f, v_b), the true state, the
-    estimate (None: no estimator) and the voltages answering k, the references as the
-    scripted reference sent them ((sent at, stamp, (pitch, elevation_rate, travel_rate,
-    elevation))), whether the controller clipped its answer to k (its saturated flag),
-    whether its safety wrapper answered k in the law's place (held or 0 V: fallback),
-    and what the law asked for before the clipping (V_s, V_d: the built-in law's
-    demand; None for a law that does not say), the status reports, and the wall time
-    of the loop (s)."""
+    """What a run published, per sample k = 0 .. last.
+
+    The stamps t_k (ns), the measurement (angles, rates, v_f, v_b), the true state, the
+    estimate (None: no estimator), the voltages answering k, the references as sent ((sent
+    at, stamp, (pitch, elevation_rate, travel_rate, elevation))), whether the answer was
+    clipped (saturated) or given by the safety wrapper (fallback), the law's demand before
+    clipping (V_s, V_d; None for a law that does not say), the status reports, and the
+    loop's wall time (s)."""
 
     graph: Graph
     t_ns: list[int]

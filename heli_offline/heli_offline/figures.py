@@ -1,11 +1,10 @@
-"""A sweep's files and figures: sweep.csv and sweep.parquet (a row per design),
-sweep.json (what was swept), and figures drawn from the CSV alone, so that each can be
-redrawn from it (`heli sweep --replot DIR`):
+"""A sweep's files and figures, drawn from the CSV alone so that `--replot` can redraw them.
 
+sweep.csv and sweep.parquet (a row per design), sweep.json (what was swept), and:
 - vs_<parameter>.png: each chosen metric against each varied parameter;
-- pareto.png: two metrics against each other, the designs no other beats in both
-  (lower is better; a steady-state error counts by its size) joined as the front,
-  the lab's design marked.
+- pareto.png: two metrics against each other, the designs no other beats in both (lower is
+  better; a steady-state error counts by its size) joined as the front, the lab's design
+  marked.
 """
 
 from __future__ import annotations
@@ -39,8 +38,8 @@ def _metrics(rows: Sequence[dict]) -> list[str]:
 
 
 def pareto_front(a: Sequence[float], b: Sequence[float]) -> list[int]:
-    """Indices of the points no other point beats in both (both lower is better), in
-    increasing a."""
+    """Return the indices of the points no other beats in both (lower is better), by increasing
+    a."""
     order = sorted((i for i in range(len(a)) if math.isfinite(a[i]) and math.isfinite(b[i])),
                    key=lambda i: (a[i], b[i]))
     front, best = [], math.inf

@@ -1,10 +1,9 @@
-"""A lockstep scenario's nodes as the plain objects they call, made from their sections of
-the params file as each node makes them (its parameters' defaults, its refusals), for
-one offline run without the middleware: the simulated rig and its lockstep rule, the
-estimator, the controller with its reference schedule, the scripted reference stream.
+"""A lockstep scenario's nodes as the plain objects they call, for one offline run.
 
-Only what a lockstep graph of these nodes runs: a scenario flown by a person (a gamepad,
-the keyboard) or on the real rig is refused by name (OfflineError).
+Made from their params-file sections by each node's own builder (defaults, refusals): the
+simulated rig and its lockstep rule, the estimator, the controller with its schedule, the
+scripted reference stream. A scenario flown by a person (gamepad, keyboard) or on the real
+rig is refused by name (NotOffline).
 """
 
 from __future__ import annotations
@@ -51,13 +50,11 @@ LawFactory = Callable[[Gains, ControllerDesign], Law]
 OFFLINE_RUN_ID = 0
 
 class OfflineError(ValueError):
-    """A node's refusal of its configuration in an offline run; the message names the
-    node and the value."""
+    """A node's refusal of its configuration in an offline run, naming the node and the value."""
 
 
 class NotOffline(OfflineError):
-    """A scenario no offline run can fly (a person or the real rig flies it, or its graph
-    has no lockstep counterpart); the message names the scenario and the node."""
+    """A scenario no offline run can fly (a person or the real rig flies it), naming the node."""
 
 
 def seconds_to_ns(t: float) -> int:
@@ -79,8 +76,7 @@ class Plant:
 
 @dataclass
 class Controller:
-    """The `controller` node: its law inside the safety wrapper, its references, and on
-    estimates the stale-estimate watch."""
+    """The `controller` node: its law in the safety wrapper, references, stale-estimate watch."""
 
     name: str
     rig: Rig
@@ -176,13 +172,12 @@ def _load_rig(path: str | None) -> Rig:
 def build(scenario: Scenario, duration: float | None = None,
           changes: Mapping[str, Mapping[str, Any]] | None = None, *,
           plant_rig: Mapping[str, Any] | None = None, law: LawFactory | None = None) -> Graph:
-    """The run of a scenario for `duration` s of sim time (default: the scenario's), with
-    `changes` {node: {parameter: value}} over its params file (a design of a sweep).
+    """Build the run of a scenario for `duration` s of sim time, with `changes` over its params.
 
-    plant_rig: rig parameters of the simulated rig alone (RigParameters fields: an
-    unmodeled motor lag, say), which the controller and the estimator do not know.
-    law: a law made from the controller's design (law(gains, design)) in place of the
-    built-in one, inside the same safety wrapper (an anti-windup scheme to compare)."""
+    changes: {node: {parameter: value}} (a sweep's design). plant_rig: RigParameters fields
+    of the simulated rig alone (an unmodeled motor lag, say), unknown to controller and
+    estimator. law: law(gains, design) in place of the built-in one, inside the same safety
+    wrapper."""
     _refuse_live(scenario)
     duration = scenario.duration if duration is None else float(duration)
     if not (math.isfinite(duration) and duration > 0):
@@ -253,8 +248,7 @@ def _controller(s: _Section, dt: float, law: LawFactory | None) -> Controller:
 
 
 def _estimator(s: _Section, controller: Controller | None) -> Estimator:
-    """The estimator (heli_estimator.build), once it has heard the controller's status
-    (published at the controller's start, before sample 0)."""
+    """Build the estimator once it has heard the controller's status (sent before sample 0)."""
     try:
         parts = build_estimator(s.values, _rig(s))
     except EstimatorRefused as err:

@@ -1,12 +1,10 @@
-"""What a design did in one run, as named numbers (a sweep's row, heli sim's summary):
-per reference step the step metrics `heli analyze` prints (heli_analysis.metrics, on
-the measured response and the reference in force, as the controller took it); the peak
-motor voltage the law asked for and the time its answer was clipped to +-v_max; the
-RMS estimation error per state; whether the rig touched a mechanical stop once it had
-left the one it started on.
+"""What a design did in one run, as named numbers: a sweep's row, heli sim's summary.
 
-The same function (summarize) turns the arrays of the scalar engine and of the
-vectorized flight (heli_offline.batch) into rows, so both are measured alike.
+Per reference step the metrics `heli analyze` prints (on the measured response and the
+reference as the controller took it); the peak voltage the law asked for and the time its
+answer was clipped to +-v_max; RMS estimation error per state; whether the rig touched a
+stop after leaving the one it started on. summarize measures the scalar engine and the batch
+alike.
 """
 
 from __future__ import annotations
@@ -53,9 +51,7 @@ def summarize(t: np.ndarray, held: Mapping[str, np.ndarray],
               response: Mapping[str, np.ndarray], on_stop: np.ndarray,
               saturated: np.ndarray, peak_voltage: float,
               estimation_ms: Mapping[str, float] | None, dt: float) -> dict:
-    """The row of one run: step metrics of every active reference (response[field] the
-    measured signal), the voltage figures, the stops, the estimation RMS (from the mean
-    squared errors)."""
+    """Return the row of one run: step metrics, voltage figures, stops, estimation RMS."""
     row: dict = {}
     for field in REFERENCE_FIELDS:
         r = held[field]

@@ -1,12 +1,9 @@
-"""A recorded run's scenario flown offline from the run's initial state, through the
-run's recorded references: the model that `heli analyze --compare-sim` and `heli
-report` set beside the rig (heli_analysis.compare_sim.Fly).
+"""A recorded run's scenario flown offline from its initial state through its references.
 
-The scenario is flown as the lockstep graph of its simulator, estimator and controller
-whatever mode the run had (a rig's run is realtime; its model is not): with recorded
-references, the nodes that made them (a scripted reference, a gamepad's teleop) are
-not flown, their references are; a hardware bridge becomes the simulator it stands in
-for.
+The model `heli analyze --compare-sim` and `heli report` set beside the rig. It is flown as
+the lockstep graph of simulator, estimator and controller whatever the run's mode: the nodes
+that made the recorded references (a scripted reference, teleop) are not flown, their
+references are; a hardware bridge becomes the simulator it stands in for.
 """
 
 from __future__ import annotations
@@ -28,9 +25,9 @@ REFERENCE_SOURCES = {graph.REFERENCE, ("heli_joystick", "teleop"), ("heli_joysti
 
 
 class RecordedStream:
-    """The recorded references as the engine asks a scripted reference for them
-    (heli_joystick.profile.ReferenceStream.due): each once, when the clock reaches the
-    time it was received."""
+    """The recorded references, each handed once when the clock reaches its receipt time.
+
+    As the engine asks a scripted reference (heli_joystick.profile.ReferenceStream.due)."""
 
     def __init__(self, references: Sequence[RecordedReference]):
         self._refs = sorted(references, key=lambda ref: ref[0])
@@ -49,8 +46,9 @@ class RecordedStream:
 
 
 def model_scenario(scenario, recorded: bool):
-    """The scenario as the model flies it: lockstep; the bridge as the simulator; with
-    recorded references, without the nodes that made them."""
+    """Return the scenario as the model flies it: lockstep, the bridge as the simulator.
+
+    With recorded references, without the nodes that made them."""
     nodes = []
     for spec in scenario.nodes:
         kind = (spec.package, spec.executable)
@@ -65,9 +63,9 @@ def model_scenario(scenario, recorded: bool):
 def fly_from(scenario_path: Path, x0: list, duration: float, rig_file: str | None = None,
              references: Sequence[RecordedReference] | None = None
              ) -> tuple[np.ndarray, np.ndarray]:
-    """The scenario's simulator started at x0 (on rig_file, if given), flown for
-    duration s through `references` (None: the scenario's own): the samples' times
-    from the first (s) and their measurements."""
+    """Fly the scenario's simulator from x0 for duration s; return times (s) and measurements.
+
+    On rig_file if given, through `references` (None: the scenario's own)."""
     try:
         scenario = model_scenario(load_scenario(str(scenario_path)), references is not None)
         sims = [s.name for s in scenario.nodes if (s.package, s.executable) == graph.SIM]

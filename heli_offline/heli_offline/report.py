@@ -1,5 +1,4 @@
-"""`heli report`: heli_analysis's page of a run, with a rig's run set against its model
-flown by this package's engine (heli_offline.replay)."""
+"""`heli report`, with a rig's run set against its model flown by this package's engine."""
 
 from __future__ import annotations
 

@@ -1,12 +1,9 @@
-"""`heli sim <scenario> [--duration S] [--record DIR] [-p NODE.PARAM:=VALUE ...]`: a
-lockstep scenario flown offline, its nodes' plain objects in one Python loop
-(heli_offline.engine), no middleware; -p sets a node's parameter over the scenario file. With
---record it writes the bag `heli up <scenario> --lockstep --record DIR` writes, message
-for message, for `heli analyze` and the other tools. Prints the run's step metrics.
+"""`heli sim`: a lockstep scenario flown offline in one Python loop, no middleware.
 
-A scenario flown by a person (gamepad, keyboard) or on the real rig is refused by name,
-exit 2; a node's refusal of its configuration (an unobservable sensor set, a Q that is
-not positive semi-definite) exits 1 with the node's own message.
+-p sets a node's parameter over the scenario file. --record writes the bag `heli up
+<scenario> --lockstep --record DIR` writes, message for message. Prints the run's step
+metrics. A scenario flown by a person or on the real rig is refused by name, exit 2; a
+node's refusal of its configuration exits 1 with the node's own message.
 """
 
 from __future__ import annotations

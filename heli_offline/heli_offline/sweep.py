@@ -1,16 +1,10 @@
-"""`heli sweep <scenario> --vary NAME=V1,V2,...|LO:HI:N [...] [--random N] [--jobs N]
-[--cluster ADDRESS] [-o DIR]`: every design of a grid (or a seeded random sample) of
-controller, estimator or simulator parameters flown offline over the scenario, the
-scenario's own design always first. Prints a table, writes DIR/sweep.csv and
-DIR/sweep.parquet (a row per design: its parameters and heli_offline.outcome's
-metrics), DIR/sweep.json (what was swept) and the trade-off figures
-(heli_offline.figures, redrawn from the CSV by `heli sweep --replot DIR`).
+"""`heli sweep`: every design of a grid or random sample of parameters, flown offline.
 
-Designs a node refuses (a Q that is not positive semi-definite, a travel-rate gain too
-fast for the pitch loop, observer poles beyond Nyquist) are rows too, with the reason.
-Designs fly in vectorized batches (heli_offline.batch) where their graphs allow it,
-else in the scalar engine; chunks of them in --jobs local processes, or on the workers
-of a Dask distributed cluster (--cluster ADDRESS): the same rows either way.
+The scenario's own design first. Prints a table, writes DIR/sweep.csv and .parquet (a row
+per design: its parameters and outcome's metrics), DIR/sweep.json and the trade-off figures.
+Designs a node refuses are rows too, with the reason. Designs fly in vectorized batches
+where their graphs allow, else in the scalar engine; in --jobs local processes or on a Dask
+cluster (--cluster ADDRESS): the same rows either way.
 """
 
 from __future__ import annotations
@@ -67,9 +61,10 @@ def add_arguments(parser) -> None:
 
 def fly_chunk(scenario: Scenario, duration: float | None, items: Sequence[tuple[int, dict]],
               scalar: bool = False) -> list[dict]:
-    """The rows of designs [(index, changes)] (a work item: run where it is sent), on one
-    BLAS thread: a design's Riccati solves are small, and the threads of several
-    workers on a few cores only contend (five times the CPU on a loaded 2-core VM)."""
+    """Return the rows of designs [(index, changes)] on one BLAS thread.
+
+    A design's Riccati solves are small, and the threads of several workers on a few cores
+    only contend."""
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
@@ -110,8 +105,7 @@ def _scalar_row(flight) -> dict:
 
 
 def chunks(items: Sequence, jobs: int) -> list[list]:
-    """items in equal chunks of at most CHUNK, their number a multiple of jobs (each
-    worker gets as many), or one per item when there are fewer items than that."""
+    """Split items into chunks of at most CHUNK, a multiple of jobs in number (or one per item)."""
     jobs = max(1, jobs)
     count = math.ceil(math.ceil(len(items) / CHUNK) / jobs) * jobs
     size = max(1, math.ceil(len(items) / count))
@@ -142,8 +136,7 @@ def run_local(scenario, duration, items, jobs: int, scalar: bool,
 
 def run_cluster(address, scenario, duration, items, scalar: bool,
                 done: Callable[[int], None]) -> list[dict]:
-    """The same chunks on a Dask distributed cluster: `address` of its scheduler, or a
-    dask.distributed Client already made (a LocalCluster's, in the tests)."""
+    """Run the same chunks on a Dask cluster: `address` of its scheduler, or a Client."""
     def work(workers: int):
         parts = chunks(items, workers)
         return [(fly_chunk, (scenario, duration, part, scalar)) for part in parts]
@@ -155,9 +148,10 @@ def run_cluster(address, scenario, duration, items, scalar: bool,
 
 
 def on_cluster(address, work, done: Callable[[Any], None]) -> list:
-    """The results of tasks [(function, args)] on a Dask distributed cluster, in their
-    order (`work` may be a function of the cluster's thread count giving them), done()
-    called with each result as it arrives; `address` of its scheduler or a Client."""
+    """Return the results of tasks [(function, args)] on a Dask cluster, in their order.
+
+    `work` may be a function of the cluster's thread count; done() is called with each
+    result as it arrives."""
     from dask.distributed import Client, as_completed
 
     client = address if isinstance(address, Client) else Client(address)
@@ -179,8 +173,7 @@ def on_cluster(address, work, done: Callable[[Any], None]) -> list:
 def sweep(scenario: Scenario, axes: Sequence[d.Axis], points: Sequence[tuple], *,
           duration: float | None = None, jobs: int = 1, cluster=None, scalar: bool = False,
           progress: Callable[[int], None] | None = None) -> list[dict]:
-    """The rows of the lab's design (design 0) and of every point (designs 1 ..; a point
-    equal to the lab's is left out: it is design 0), sorted by design."""
+    """Return the rows of the lab's design (0) and every other point, sorted by design."""
     lab = tuple(d.lab_values(scenario, axes))
     points = [p for p in points if tuple(p) != lab]
     values = [lab] + list(points)

@@ -1,6 +1,4 @@
-"""A scenario flown offline (heli_offline.engine) as arrays a study reads: per sample
-the true state, the state the law was given, the reference in force and whether the
-motors saturated."""
+"""A scenario flown offline as arrays a study reads."""
 
 from __future__ import annotations
 
@@ -24,9 +22,7 @@ _STATE_OF_MEASUREMENT = (0, 3, 1, 4, 2, 5)
 
 @dataclass
 class Trace:
-    """One offline run: per sample k (t = k T) the true state, the state the law was
-    given (the estimate, or the measurement), the reference as the controller took it
-    (REFERENCE_FIELDS), whether the law's answer was clipped, and the simulated rig."""
+    """One offline run per sample k (t = k T): truth, the law's input, reference, clipping."""
 
     rig: Rig
     t: np.ndarray
@@ -55,10 +51,10 @@ def trace(flight: engine.Flight) -> Trace:
 def fly(scenario: str, controller: Mapping[str, Any] | None = None,
         law: LawFactory | None = None, duration: float | None = None,
         plant_rig: Mapping[str, Any] | None = None) -> Trace:
-    """The scenario (a name or a path) flown offline, with controller parameters over its
-    own and the law made by `law` from the design (graph.build's law); plant_rig: rig
-    parameters of the simulated rig alone, which the controller and the estimator do
-    not know."""
+    """Fly a scenario (name or path) offline, with controller parameters over its own.
+
+    law: graph.build's; plant_rig: rig parameters of the simulated rig alone, unknown to
+    controller and estimator."""
     s = load_scenario(scenario)
     name = next(n.name for n in s.nodes if (n.package, n.executable) == graph.CONTROLLER)
     g = graph.build(s, duration, {name: dict(controller or {})}, plant_rig=plant_rig, law=law)

@@ -1,8 +1,8 @@
-"""The unmodeled-dynamics study of docs/model.md: a scenario flown offline
-(heli_offline.trace) on a simulated rig with one of the rig's optional
-dynamics switched on (motor lag, viscous friction, transport delay), the controller
-and the estimator designing on the lab's model as always; per run, whether the pitch
-and the elevation stay holdable.
+"""The unmodeled-dynamics study of docs/model.md: can pitch and elevation still be held?
+
+A scenario flown offline on a simulated rig with one optional dynamic switched on (motor
+lag, viscous friction, transport delay), controller and estimator designing on the lab's
+model.
 
     python -m heli_offline.unmodeled [SCENARIO]      # default part4_two_sensors
 """
@@ -36,9 +36,9 @@ CASES: tuple[tuple[str, dict], ...] = (
 
 @dataclass(frozen=True)
 class Holdability:
-    """Over a flight after take-off (from 5 s): the pitch's largest error from its
-    reference and the time it spent on a pitch stop; the elevation's time on its
-    upper stop and its value at the end."""
+    """After take-off (from 5 s): pitch's largest error and time on a stop; elevation's on top.
+
+    The elevation's time on its upper stop and its value at the end."""
 
     pitch_error: float
     on_pitch_stop: float
