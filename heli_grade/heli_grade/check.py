@@ -1,10 +1,8 @@
-"""`heli check SPEC [--config FILE] [--law pkg.mod:Class] [--estimator pkg.mod:Class]`:
-a design flown offline on the spec's scenario (heli_offline, lockstep) and judged
-against the spec's bounds; `--bag RUN` judges a recorded run instead. Prints each bound,
-the value measured, the margin, and for a failure the time where it shows.
+"""`heli check`: a design flown offline on a spec's scenario and judged against its bounds.
 
-Exit status: 0 every bound passes, 1 any fails, 2 a spec, design or run it cannot use
-(the message names it and what would be right).
+`--bag RUN` judges a recorded run instead. Prints each bound, the value measured, the
+margin, and for a failure the time where it shows. Exit status: 0 every bound passes, 1 any
+fails, 2 a spec, design or run it cannot use (the message names it and what would be right).
 """
 
 from __future__ import annotations
@@ -213,9 +211,7 @@ def _class(args, s) -> int:
 
 
 def on_rigs(s, d, n: int, spread: dict[str, float], seed: int):
-    """(the rigs drawn, per bound the rigs passing and the worst): the design flown on n
-    rigs of the family, at once on the batch engine where the design allows it
-    (heli_offline.batch), else one by one in the scalar engine."""
+    """Fly the design on n rigs of the family (batched where it can); per bound passes and worst."""
     from heli_grade import design, family, judge
     from heli_offline import batch
 
@@ -273,8 +269,8 @@ def _number(v: float) -> str:
 
 
 def rows(verdicts: list[Verdict]) -> list[list[str]]:
-    """The table's rows: bound, measured, at most, margin, verdict (with the time of a
-    failure, and why a value could not be measured)."""
+    """Return the table's rows: bound, measured, at most, margin, verdict (a failure's time,
+    why)."""
     out = []
     for v in verdicts:
         verdict = "pass" if v.passed else "FAIL" + (f" at {v.at:.3f} s" if v.at is not None

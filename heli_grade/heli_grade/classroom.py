@@ -1,11 +1,11 @@
-"""A class graded: every design in a folder judged against one spec, one row each, in
-parallel, each design in a process of its own bounded in time, so a design that raises,
-is refused or hangs is a failed row with its reason, never the end of the batch.
+"""A class graded: every design in a folder judged against one spec, one row each.
 
-The folder's layout (docs/grading.md): `NAME.yaml` is a params file (as `--config`);
-`NAME/design.yaml` names `config` (a params file, relative to NAME/), `law` and
-`estimator` (pkg.mod:Class) with NAME/ put first on the import path, so a student's
-modules import as they do in their own checkout. Anything else is not a design.
+In parallel, each design in a process of its own bounded in time, so a design that raises,
+is refused or hangs is a failed row with its reason, never the end of the batch. The
+folder's layout (docs/grading.md): `NAME.yaml` is a params file (as `--config`);
+`NAME/design.yaml` names `config` (relative to NAME/), `law` and `estimator` (pkg.mod:Class)
+with NAME/ first on the import path, so a student's modules import as in their own checkout.
+Anything else is not a design.
 """
 
 from __future__ import annotations
@@ -36,8 +36,7 @@ class ClassError(ValueError):
 
 @dataclass(frozen=True)
 class Entry:
-    """One design of the folder: its name, the design's files, the folder put on the
-    import path, or why it is no design (`error`, a failed row)."""
+    """One design of the folder: name, files, import folder, or why it is none (`error`)."""
 
     name: str
     config: str | None = None
@@ -90,9 +89,10 @@ def _subfolder(p: Path) -> Entry:
 
 def grade(spec, entry: Entry, rigs: int | None = None, spread=None, seed: int = 0
           ) -> dict[str, Any]:
-    """The row of one design: status pass/fail with its bounds [(name, bound, measured,
-    passed fraction)], or refused/error with the reason. Runs where it is called: the
-    entry's folder joins sys.path for good (a child process per design)."""
+    """Return one design's row: pass/fail with its bounds, or refused/error with the reason.
+
+    Bounds as [(name, bound, measured, passed fraction)]. The entry's folder joins sys.path
+    for good: call it in a child process per design."""
     from heli_grade import check, design, family, judge
 
     if entry.error:
@@ -146,8 +146,7 @@ def _child(conn, spec, entry, rigs, spread, seed) -> None:
 
 def run_local(spec, entries: list[Entry], jobs: int, timeout: float, rigs=None,
               spread=None, seed: int = 0, done=None) -> list[dict]:
-    """Each design in a forked process of its own, `jobs` at a time; one still running
-    after `timeout` s is killed and its row says so."""
+    """Grade each design in a forked process, `jobs` at a time, killed after `timeout` s."""
     import multiprocessing
     from multiprocessing.connection import wait
 
@@ -194,8 +193,7 @@ def run_local(spec, entries: list[Entry], jobs: int, timeout: float, rigs=None,
 
 def grade_bounded(spec_path: str, entry: Entry, rigs, spread, seed: int,
                   timeout: float) -> dict:
-    """One design on a Dask worker: in a child interpreter (a worker is a daemon process,
-    which may not fork children of multiprocessing), killed after `timeout` s."""
+    """Grade one design on a Dask worker in a child interpreter (a daemon may not fork), bounded."""
     import json
     import subprocess
 
@@ -235,8 +233,10 @@ def columns(rows: list[dict]) -> list[str]:
 
 
 def table(entries: list[Entry], rows: list[dict]) -> list[dict[str, Any]]:
-    """The CSV's records: HEAD, then per bound its measured value (the worst rig's on a
-    family) and `NAME passed` (1/0, the fraction of rigs on a family)."""
+    """Return the CSV's records: HEAD, then per bound the measured value (a family's worst) and
+    pass.
+
+    `NAME passed` is 1/0, or on a family the fraction of rigs."""
     names = columns(rows)
     out = []
     for entry, row in zip(entries, rows):
@@ -318,8 +318,7 @@ def grade_class(spec, folder: Path, *, jobs: int = 0, cluster=None, timeout: flo
 
 
 def _main(argv: list[str]) -> int:
-    """`python -m heli_grade.classroom JSON`: one design's row as a JSON line (a task of
-    grade_bounded)."""
+    """`python -m heli_grade.classroom JSON`: one design's row as a JSON line."""
     import json
 
     from heli_grade import spec

@@ -1,11 +1,10 @@
-"""A design to grade (a params file over the scenario's, a law or an estimator of one's
-own), flown offline on the spec's scenario: heli_offline's graph.build and engine.fly,
-so the law runs inside the controller node's own safety wrapper (SafeLaw).
+"""A design to grade, flown offline on the spec's scenario inside the node's SafeLaw.
 
-A design sets the controller's and the estimator's parameters only: the rig, the
-simulator and the references are the spec's, or the grade would not be of the lab part.
-A copy of the scenario file is a design: its other sections must be the scenario's, its
-heli_scenario section is not read.
+A params file over the scenario's, a law or an estimator of one's own; flown by
+heli_offline's graph.build and engine.fly. A design sets the controller's and estimator's
+parameters only: the rig, simulator and references are the spec's, or the grade would not be
+of the lab part. A copy of the scenario file is a design: its other sections must be the
+scenario's, its heli_scenario section is not read.
 """
 
 from __future__ import annotations
@@ -28,9 +27,8 @@ class DesignError(ValueError):
 
 @dataclass(frozen=True)
 class Design:
-    """What is graded: `config` a params file whose controller and estimator sections
-    replace the scenario's (each node then has that section and its defaults), `law`
-    and `estimator` classes of one's own (pkg.mod:Class)."""
+    """What is graded: a params file's controller and estimator sections, and classes of one's
+    own."""
 
     config: Path | None = None
     law: str | None = None
@@ -49,8 +47,7 @@ def _node_name(scenario: Scenario, kind: tuple[str, str]) -> str | None:
 
 
 def sections(scenario: Scenario, design: Design) -> dict[str, dict[str, Any]]:
-    """{node: {parameter: value}}: the design's sections, each in place of the
-    scenario's section of that node, then its own classes set over them."""
+    """Return {node: {parameter: value}}: the design's sections, its own classes set over them."""
     controller = _node_name(scenario, graph.CONTROLLER)
     estimator = _node_name(scenario, graph.ESTIMATOR)
     allowed = [n for n in (controller, estimator) if n]
@@ -96,9 +93,10 @@ def _same_as_scenario(path: Path, scenario: Scenario, node: str, values: dict,
 
 
 def build(spec: Spec, design: Design, sim: dict[str, Any] | None = None) -> graph.Graph:
-    """The spec's scenario with the design, as heli_offline builds it (graph.OfflineError
-    for a node's refusal, DesignError for a design that is none); `sim` sets simulator
-    parameters over the scenario's (another rig of a family: heli_grade.family)."""
+    """Build the spec's scenario with the design, as heli_offline builds it.
+
+    graph.OfflineError for a node's refusal, DesignError for a design that is none. `sim`
+    sets simulator parameters over the scenario's (another rig of a family)."""
     try:
         scenario = load_scenario(spec.scenario)
     except ScenarioError as err:

@@ -1,11 +1,10 @@
-"""A family of rigs drawn around the rig file, as lab rigs differ: each rig's parameters
-scaled by 1 + u, u uniform in +-spread (seeded), flown with the same design, which
-still believes the rig file (the controller's and estimator's rig). Each drawn rig is a
-rig overlay (heli_plant.model.load_rig's `base:` format) given to the simulator only.
+"""A family of rigs drawn around the rig file, as lab rigs differ.
 
-The default family: the hover voltage V_s0 +-10 % (the lab's rigs hover at 6.6-7.7 V;
-the motor gain K_f follows from V_s0 and the masses), each motor's mass m_p and the
-counterweight m_c +-2 % (the inertias J_p, J_e, J_lambda follow from them).
+Each rig's parameters are scaled by 1 + u, u uniform in +-spread (seeded), and flown with
+the same design, which still believes the rig file. Each drawn rig is a rig overlay given to
+the simulator only. The default family: V_s0 +-10 % (the lab's rigs hover at 6.6-7.7 V; K_f
+follows from V_s0 and the masses), each motor's mass m_p and the counterweight m_c +-2 %
+(the inertias follow).
 """
 
 from __future__ import annotations
@@ -91,8 +90,7 @@ class BoundOverRigs:
 
 
 def over_rigs(per_rig: list[list[Verdict]]) -> list[BoundOverRigs]:
-    """Per bound (the spec's order), the rigs passing and the worst rig (the smallest
-    margin; an unmeasurable value is worst)."""
+    """Return per bound the rigs passing and the worst (smallest margin; unmeasurable is worst)."""
     out = []
     for column in zip(*per_rig):
         margins = [v.margin if math.isfinite(v.margin) else -math.inf for v in column]

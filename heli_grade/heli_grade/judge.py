@@ -1,7 +1,7 @@
-"""A run judged against a spec: each bound, the value measured, its margin and where it
-shows. The step metrics are heli_analysis.metrics' (python-control's step_info) on the
-true states, the stops outcome.on_a_stop's, the estimation error metrics.estimation_rms;
-the same Run arrays come from an offline flight (run_of_flight) or a bag (run_of_bag).
+"""A run judged against a spec: each bound, the value measured, its margin, where it shows.
+
+The same Run arrays come from an offline flight (run_of_flight) or a bag (run_of_bag),
+judged by heli_analysis.metrics, outcome.on_a_stop and metrics.estimation_rms.
 """
 
 from __future__ import annotations
@@ -25,10 +25,11 @@ SATURATION_TOLERANCE = 1e-9
 
 @dataclass(frozen=True)
 class Run:
-    """A run as arrays per sample: times t (s), true states (n, 6) in STATE_NAMES order
-    (measured angles and filtered rates for a run without truth: `source` says which),
-    estimates (n, 6) or None, the references in force {field: (n,)}, whether the answer
-    was at saturation, whether it was the safety wrapper's fallback; the rig flown."""
+    """A run as arrays per sample: t (s), states, estimates, references, saturation, fallback.
+
+    States (n, 6) in STATE_NAMES order are the true ones, or measured angles and filtered
+    rates for a run without truth (`source` says which); estimates (n, 6) or None;
+    references in force {field: (n,)}; and the rig flown."""
 
     t: np.ndarray
     truth: np.ndarray
@@ -43,9 +44,9 @@ class Run:
 
 @dataclass(frozen=True)
 class Verdict:
-    """One bound of a spec on one run: measured <= bound passes; margin = bound - measured
-    (negative: by how much it fails); at: the time (s) where it shows; note: why a value
-    could not be measured."""
+    """One bound on one run: passes if measured <= bound; margin = bound - measured.
+
+    at: the time (s) where it shows; note: why a value could not be measured."""
 
     name: str
     bound: float
@@ -79,9 +80,9 @@ def run_of_flight(flight) -> Run:
 
 
 def runs_of_batch(graphs) -> list[Run | None]:
-    """The Runs of designs of one batch (heli_offline.batch.batch_key), flown at once;
-    None for a design whose state left the controller's bounds (the node's safety
-    wrapper would have answered: fly it in the scalar engine, design.fly)."""
+    """Fly the designs of one batch at once; None for one that left the controller's bounds.
+
+    The node's safety wrapper would have answered: fly it in the scalar engine (design.fly)."""
     from heli_offline import batch
 
     f = batch.fly_arrays(graphs, truth=True)
@@ -97,10 +98,11 @@ def runs_of_batch(graphs) -> list[Run | None]:
 
 
 def run_of_bag(bag, rig: Rig) -> Run:
-    """The Run of a recorded bag (heli_analysis.tables, on heli_bag). Saturation is an
-    answer at +-v_max on a motor; a fallback an answer of exactly 0 V on both motors or
-    an estimate that is not finite (the wrapper's held output of a lone bad sample
-    leaves no trace in a bag)."""
+    """Return the Run of a recorded bag.
+
+    Saturation is an answer at +-v_max on a motor; a fallback an answer of exactly 0 V on
+    both motors or a non-finite estimate (a held output of a lone bad sample leaves no trace
+    in a bag)."""
     from heli_analysis import tables
 
     run = tables.read_run(bag)
@@ -132,8 +134,7 @@ def run_of_bag(bag, rig: Rig) -> Run:
 
 
 def judge(spec: Spec, run: Run) -> list[Verdict]:
-    """Every bound of the spec on the run, in the spec's order (SpecError: the run does
-    not have what the spec bounds, e.g. no step of that reference at that time)."""
+    """Judge every bound, in the spec's order; SpecError if the run lacks what a bound needs."""
     out: list[Verdict] = []
     for step in spec.steps:
         out.extend(_step_verdicts(step, run))
@@ -184,8 +185,7 @@ def _step_verdicts(step: StepSpec, run: Run) -> list[Verdict]:
 
 
 def _sink_back(run: Run, s: metrics.Step, k1: int, label: str) -> tuple[float, float]:
-    """How far the elevation sinks after its peak, from the step's end to the next change
-    of any reference (or the run's end)."""
+    """Return how far the elevation sinks after its peak, until the next reference change."""
     if k1 >= run.t.size:
         raise SpecError(f"{label}: sink_back needs the step to end before the run does")
     changed = np.zeros(run.t.size, bool)

@@ -1,17 +1,15 @@
-"""A lab part's spec: the scenario it flies and the upper bounds a design must keep, read
-from a YAML file (config/specs/<part>.yaml) and checked before anything flies.
+"""A lab part's spec: its scenario and the upper bounds a design must keep.
 
-Every bound is an upper bound ("at most"), in the metric's unit:
-
+Read from config/specs/<part>.yaml and checked before anything flies. Every bound is "at
+most", in the metric's unit:
 - per reference step (`steps`, the step of `reference` at `at` s): `rise_time` (s),
   `overshoot_pct` (%), `settling_time` (s, 2 % band), `steady_state_error` (|r - y_final|),
   and for an elevation-rate step `sink_back` (rad the elevation sinks after its peak once
   the step has ended);
-- per run (`run`): `saturated_s` (s a motor was at +-v_max), `time_on_stop_s` (s on a
-  mechanical stop once the rig left the one it started on), `fallback_s` (s answered
-  by the safety wrapper's held or safe output);
-- with an estimator (`estimation`): `rms` per state of estimate - truth, over the samples
-  from `after` s on.
+- per run (`run`): `saturated_s` (s a motor was at +-v_max), `time_on_stop_s` (s on a stop
+  once the rig left the one it started on), `fallback_s` (s answered by the safety wrapper's
+  held or safe output);
+- with an estimator (`estimation`): `rms` per state of estimate - truth, from `after` s on.
 """
 
 from __future__ import annotations
@@ -71,8 +69,7 @@ class Spec:
 
 
 def spec_dirs() -> list[Path]:
-    """Where spec names are looked up: specs/ under each scenario directory
-    ($HELI_CONFIG_PATH, the installed config, the source tree's), then heli_grade's share."""
+    """Return where spec names are looked up: each scenario directory's specs/, then the share."""
     from heli_common.scenario import config_dirs
 
     dirs = [d / "specs" for d in config_dirs()]
