@@ -1,30 +1,22 @@
-"""Bag files for heli, on `rosbags` alone (no rclpy): a rosbag2 writer that stays
-readable when the recorder is killed, the type store built from .msg files, and
-reading a bag back with the definitions it carries.
+"""Bag files for heli on `rosbags` alone (no rclpy): writing, the type store, reading.
 
-SIGKILL safety. rosbags' writers keep everything until close(): the MCAP writer holds
-the current chunk (up to 1 MiB) in memory and writes the summary and footer, without
-which no reader opens the file, only at close; the SQLite3 writer commits only at
-close; metadata.yaml, which the directory reader needs, is written last. BagWriter
-adds `checkpoint()`, which the recorder calls every checkpoint_period (1 s):
-- MCAP: the pending chunk is written, then a complete summary and footer after it,
-  and the file flushed and fsync'd; the next chunk overwrites that summary (the file
-  is one ordinary MCAP file, with chunks and a summary, at every checkpoint);
-- SQLite3: the transaction is committed (synchronous=FULL: SQLite fsyncs the file and
-  its journal keeps it whole);
-- metadata.yaml is rewritten (temporary file fsync'd, then renamed, then the
-  directory fsync'd) with the counts so far.
-So a kill, or a power loss, loses at most what came since the last checkpoint (not
-the kernel's writeback delay). A kill in the few microseconds while a checkpoint
-writes an MCAP file leaves a file with no footer, and a power loss can leave
-metadata.yaml missing, empty or cut.
+SIGKILL safety. rosbags' writers keep everything until close(): the MCAP writer holds the
+current chunk (up to 1 MiB) and writes the summary and footer, without which no reader opens
+the file, only at close; the SQLite3 writer commits only at close; metadata.yaml is written
+last. BagWriter adds `checkpoint()`, which the recorder calls every checkpoint_period:
+- MCAP: the pending chunk is written, then a complete summary and footer, flushed and
+  fsync'd; the next chunk overwrites that summary (the file is one ordinary MCAP file at
+  every checkpoint);
+- SQLite3: the transaction is committed (synchronous=FULL);
+- metadata.yaml is rewritten atomically with the counts so far.
+So a kill or a power loss loses at most what came since the last checkpoint. A kill during
+the few microseconds a checkpoint writes an MCAP file leaves a file with no footer, and a
+power loss can leave metadata.yaml missing, empty or cut.
 
-Reading never writes. `read_bag` opens a whole bag where it is, read-only; a bag a
-killed recorder left is read through `readable()`: a temporary directory where each
-whole file is a symbolic link to the bag's, an MCAP file without a footer is a copy up
-to its last complete chunk with a footer after it, and metadata.yaml is rebuilt from
-the storage file. Only `repair()` (`heli bag repair RUN`) makes such a bag whole where
-it is.
+Reading never writes. A bag a killed recorder left is read through `readable()`: a temporary
+directory of symbolic links to the bag's whole files, an MCAP file without a footer copied
+up to its last complete chunk with a footer after it, metadata.yaml rebuilt from the storage
+file. Only `repair()` (`heli bag repair RUN`) makes such a bag whole where it is.
 """
 
 from __future__ import annotations
@@ -93,8 +85,7 @@ def register_msg_files(typestore, files: Iterable[Path], package: str) -> list[s
 
 
 def project_typestore(packages: Iterable[str] = ("heli_msgs",)):
-    """A Jazzy typestore with the packages' installed .msg files registered: the
-    definitions the recorder writes into each bag."""
+    """Return a Jazzy typestore with the packages' .msg files: what the recorder writes in bags."""
     typestore = get_typestore(Stores.ROS2_JAZZY)
     for package in packages:
         files = msg_files(package)
@@ -106,8 +97,7 @@ def project_typestore(packages: Iterable[str] = ("heli_msgs",)):
 
 
 def bag_typestore(connections) -> Any:
-    """A fresh typestore holding exactly the definitions a bag carries (one per
-    connection), so a bag reads without the project installed."""
+    """Return a fresh typestore of exactly the bag's definitions: it reads without the project."""
     from rosbags.interfaces import MessageDefinitionFormat
     from rosbags.typesys import get_types_from_idl
 
@@ -128,9 +118,10 @@ def qos(history: str, depth: int, reliability: str, durability: str, *,
         deadline_ns: int = INFINITE_NS, lifespan_ns: int = INFINITE_NS,
         liveliness: str = "AUTOMATIC", liveliness_lease_duration_ns: int = INFINITE_NS,
         avoid_ros_namespace_conventions: bool = False) -> Qos:
-    """A publisher's QoS profile as rosbag2 records it in offered_qos_profiles, from the
-    policies' names (rclpy's, e.g. "KEEP_LAST", "TRANSIENT_LOCAL"; one it does not know is
-    "unknown") and durations in ns (2^63 - 1: not set)."""
+    """Return a publisher's QoS profile as rosbag2 records it in offered_qos_profiles.
+
+    Policies by rclpy's names (e.g. "KEEP_LAST", "TRANSIENT_LOCAL"; an unknown one is
+    "unknown"), durations in ns (2^63 - 1: not set)."""
     def policy(enum, name):
         return enum.__members__.get(str(name).upper(), enum.UNKNOWN)
 
@@ -144,14 +135,12 @@ def qos(history: str, depth: int, reliability: str, durability: str, *,
 
 
 def qos_as_dicts(profiles: Iterable[Qos]) -> list[dict]:
-    """The profiles as metadata.yaml (rosbag2 version 9) writes them: history,
-    depth, reliability, durability, deadline, lifespan, liveliness, ..."""
+    """Return the profiles as metadata.yaml (rosbag2 version 9) writes them."""
     return dump_qos_v9(list(profiles))
 
 
 def _qos_text(profiles: list[Qos]) -> str:
-    """The profiles as the YAML text a storage file's offered_qos_profiles holds (the MCAP
-    channel's metadata, the SQLite3 topics table), as rosbags' own writer puts it."""
+    """Return the profiles as a storage file's offered_qos_profiles YAML, as rosbags writes it."""
     import yaml
 
     return yaml.safe_dump(dump_qos_v9(profiles), default_flow_style=False,
@@ -199,8 +188,7 @@ class BackgroundSync:
 
 
 class _KeepOpen:
-    """The MCAP storage's file as its close() sees it during a checkpoint: close()
-    only cuts off what an older summary left beyond the new end, and flushes."""
+    """The MCAP file during a checkpoint: close() only cuts off a stale summary, and flushes."""
 
     def __init__(self, f):
         self._f = f
@@ -214,12 +202,11 @@ class _KeepOpen:
 
 
 class CheckpointMcapWriter(McapWriter):
-    """rosbags' MCAP storage plus checkpoint(): pending chunk, summary and footer out;
-    and offer_qos(): a channel's offered QoS profiles, in the summary's channel record.
+    """rosbags' MCAP storage plus checkpoint() and offer_qos() (in the channel record).
 
-    After a checkpoint the file position is back at the end of the data: the next
-    chunk first cuts the old summary off (so no chunk is ever written over stale
-    bytes) and a repair only has to find the last complete record."""
+    After a checkpoint the file position is back at the end of the data: the next chunk
+    first cuts the old summary off (so no chunk is written over stale bytes) and a repair
+    only has to find the last complete record."""
 
     _checkpointed = False
 
@@ -249,8 +236,8 @@ class CheckpointMcapWriter(McapWriter):
         self.bio.close()
 
     def _finish(self, version: int, metadata: str) -> None:
-        """Pending chunk, then rosbags' own summary and footer, flushed; the position
-        is left at the end of the data."""
+        """Write the pending chunk, then rosbags' summary and footer; leave the position at the
+        data."""
         if self.chunk.bio.tell():
             self.close_chunk()
         end_of_data = self.bio.tell()
@@ -263,9 +250,9 @@ class CheckpointMcapWriter(McapWriter):
 
 
 class CheckpointSqlite3Writer(Sqlite3Writer):
-    """rosbags' SQLite3 storage plus checkpoint(): commit what was written, durably
-    (synchronous=FULL, SQLite's default, set so that it stays so); and offer_qos(): a
-    topic's offered QoS profiles, in the topics table."""
+    """rosbags' SQLite3 storage plus a durable checkpoint() commit and offer_qos().
+
+    synchronous=FULL is SQLite's default, set so that it stays so."""
 
     def __init__(self, path, compression):
         super().__init__(path, compression)
@@ -297,8 +284,8 @@ class BagWriter(Writer):
         self._sync = BackgroundSync() if background_sync else None
 
     def open(self) -> None:
-        """Create the bag directory with its metadata.yaml, durably: the parent of each
-        directory created is fsync'd too, or a power loss could leave no bag at all."""
+        """Create the bag directory and metadata.yaml durably: each new directory's parent
+        fsync'd."""
         created = []
         for directory in (self.path, *self.path.parents):
             if directory.exists():
@@ -310,8 +297,8 @@ class BagWriter(Writer):
             _fsync_directory(directory.parent)
 
     def write(self, connection, timestamp: int, data) -> None:
-        """Writer.write without its per-message checks (the recorder only writes to
-        connections it added, uncompressed): the recorder's hot path."""
+        """Writer.write without its per-message checks: the recorder's hot path, to its own
+        connections."""
         self.storage.write(connection, timestamp, data)
         self.counts[connection.id] += 1
         if timestamp < self.min_timestamp:
@@ -320,10 +307,11 @@ class BagWriter(Writer):
             self.max_timestamp = timestamp
 
     def offer_qos(self, connection, profiles: Iterable[Qos]) -> None:
-        """The QoS profiles the topic's publishers offer, for its offered_qos_profiles:
-        in metadata.yaml from the next checkpoint on, and in an MCAP file's summary (its
-        channel record). rosbag2's player offers them again on playback (a
-        transient-local topic stays transient-local)."""
+        """Record the QoS profiles the topic's publishers offer.
+
+        In metadata.yaml from the next checkpoint on, and in an MCAP file's channel record.
+        rosbag2's player offers them again on playback (a transient-local topic stays
+        transient-local)."""
         profiles = list(profiles)
         offered = connection.ext.offered_qos_profiles
         if offered == profiles:
@@ -376,8 +364,8 @@ REQUIRED_METADATA = {"storage_identifier", "relative_file_paths", "topics_with_m
 
 
 def _bag_information(bag: Path) -> dict | None:
-    """bag/metadata.yaml's rosbag2_bagfile_information; None when it is missing, empty,
-    cut or not rosbag2 metadata."""
+    """Return metadata.yaml's rosbag2_bagfile_information; None if missing, empty, cut or
+    foreign."""
     import yaml
 
     try:
@@ -391,8 +379,7 @@ def _bag_information(bag: Path) -> dict | None:
 
 
 def custom_data(bag) -> dict[str, str]:
-    """The custom_data of a bag directory's metadata.yaml ({} when it has none, or no
-    readable metadata; a storage file alone has none)."""
+    """Return the custom_data of a bag directory's metadata.yaml ({} if none or unreadable)."""
     path = Path(bag)
     info = _bag_information(path) if path.is_dir() else None
     data = info.get("custom_data") if info is not None else None
@@ -400,8 +387,7 @@ def custom_data(bag) -> dict[str, str]:
 
 
 def _metadata_files(bag: Path) -> list[str] | None:
-    """The storage files bag/metadata.yaml names; None when it is missing, empty, cut
-    or not rosbag2 metadata."""
+    """Return the storage files metadata.yaml names; None if missing, empty, cut or foreign."""
     info = _bag_information(bag)
     if info is None:
         return None
@@ -412,9 +398,10 @@ def _metadata_files(bag: Path) -> list[str] | None:
 
 
 def remove_bag(path: Path) -> None:
-    """Delete an existing bag: a directory whose metadata.yaml names exactly the
-    storage files in it (besides it: its temporary copy, SQLite's journals of those
-    files). Anything else raises BagError and stays untouched."""
+    """Delete a bag: a directory whose metadata.yaml names exactly the storage files in it.
+
+    Besides it, only its temporary copy and SQLite's journals may be there. Anything else
+    raises BagError and stays untouched."""
     path = Path(path)
     if not path.is_dir():
         raise BagError(f"{str(path)!r} exists and is not a bag directory; not deleting it")
@@ -474,8 +461,7 @@ def _yaml(data) -> str:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    """path holds text, durably: the old text or the new one after a kill or a power
-    loss (a temporary file fsync'd, renamed over path, the directory fsync'd)."""
+    """Write text to path atomically and durably (temporary file fsync'd, renamed, dir fsync'd)."""
     tmp = path.with_suffix(path.suffix + ".tmp")
     with open(tmp, "w", encoding="utf8") as f:
         f.write(text)
@@ -511,8 +497,7 @@ def _mcap_footer_ok(f) -> bool:
 
 
 def mcap_cut_at(path: Path) -> int | None:
-    """None when the MCAP file at path ends with its footer; otherwise the offset just
-    after its last complete chunk (and that chunk's message indexes). Reads only."""
+    """Return where an MCAP file's last complete chunk and its indexes end; None if it is whole."""
     with open(path, "rb") as f:
         if _mcap_footer_ok(f):
             return None
@@ -536,9 +521,9 @@ def mcap_cut_at(path: Path) -> int | None:
 
 
 def repair_mcap(path: Path) -> bool:
-    """Make an MCAP file whose writer was killed whole where it is: cut it after its
-    last complete chunk and append MCAP_END. Returns True if the file was changed; a
-    whole file is opened read-only and left untouched."""
+    """Make a killed writer's MCAP file whole: cut after its last chunk, append MCAP_END.
+
+    Returns whether the file changed; a whole file is opened read-only and left untouched."""
     good = mcap_cut_at(path)
     if good is None:
         return False
@@ -571,9 +556,10 @@ def _hot_journal(db3: Path) -> bool:
 
 @dataclass(frozen=True)
 class Damage:
-    """What a killed recorder left in a bag directory, found without writing a byte:
-    MCAP files without a footer (name: offset after the last complete chunk), SQLite
-    files with a hot journal, and why metadata.yaml needs rebuilding ('' if it doesn't)."""
+    """What a killed recorder left in a bag directory, found without writing a byte.
+
+    MCAP files without a footer (name: offset after the last complete chunk), SQLite files
+    with a hot journal, and why metadata.yaml needs rebuilding ('' if it doesn't)."""
 
     cut: dict[str, int]
     journals: list[str]
@@ -618,9 +604,10 @@ def damage(bag: Path) -> Damage:
 
 
 def repair(bag: Path) -> list[str]:
-    """Make a bag directory a killed recorder left whole where it is (`heli bag
-    repair`): MCAP files cut after the last complete chunk, open SQLite transactions
-    rolled back, metadata.yaml rebuilt; returns what was done ([] for a whole bag)."""
+    """Make a bag a killed recorder left whole where it is; return what was done ([] if whole).
+
+    MCAP files cut after the last complete chunk, open SQLite transactions rolled back,
+    metadata.yaml rebuilt."""
     import sqlite3
 
     bag = Path(bag)
@@ -638,9 +625,10 @@ def repair(bag: Path) -> list[str]:
 
 @contextmanager
 def readable(bag) -> Iterator[tuple[Path, list[str]]]:
-    """(path to read, notes): the bag itself when whole, else a temporary directory
-    that reads as the bag made whole (see the module doc), removed on exit. Never
-    writes in the bag: a read-only bag, or one being recorded, reads as it is."""
+    """Yield (path to read, notes): the bag when whole, else a temporary whole view of it.
+
+    The view is removed on exit. Never writes in the bag: a read-only bag, or one being
+    recorded, reads as it is."""
     import sqlite3
 
     bag = Path(bag)
@@ -686,8 +674,7 @@ def _rebuild_metadata(bag: Path, storage_file: Path) -> None:
 
 @dataclass
 class Series:
-    """The messages of one topic, decoded: receive times (ns) and messages, and the QoS
-    profiles its publishers offered (qos_as_dicts; [] when the bag does not say)."""
+    """One topic's decoded messages: receive times (ns), messages, offered QoS ([] if unknown)."""
 
     topic: str
     msgtype: str
@@ -699,11 +686,11 @@ class Series:
 def read_bag(path, topics: Iterable[str] | None = None,
              progress: Callable[[int, int], None] | None = None
              ) -> tuple[dict[str, Series], list[str]]:
-    """{topic: Series} of a bag (all topics, or those named that it has), decoded with
-    the definitions the bag carries; and notes on what a killed recorder left, read
-    around without writing (readable()).
-    `progress(done, total)`, if given, is called every PROGRESS_EVERY messages and at
-    the end (total: the messages of those topics that the bag's index counts)."""
+    """Read {topic: Series} of a bag with the definitions it carries, and notes on its damage.
+
+    All topics, or those named that it has; a bag a killed recorder left is read around
+    without writing (readable()). `progress(done, total)` is called every PROGRESS_EVERY
+    messages and at the end (total: the messages of those topics the bag's index counts)."""
     path = Path(path)
     if not path.exists():
         raise BagError(f"{path}: no such bag")

@@ -1,6 +1,6 @@
-"""`heli bag repair RUN`: make a bag a killed recorder left whole where it is (its
-MCAP files cut after their last complete chunk and given a footer, an open SQLite
-transaction rolled back, metadata.yaml rebuilt). Reading a bag never does this."""
+"""`heli bag repair RUN`: make a bag a killed recorder left whole where it is.
+
+Reading a bag never does this."""
 
 from __future__ import annotations
 

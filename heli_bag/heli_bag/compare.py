@@ -1,14 +1,10 @@
-"""Two bags compared message by message: the same topics, and on each the same messages
-in the same order: the same serialized CDR bytes, or else the same fields (floats bit
-for bit) but those ignored.
+"""Two bags compared message by message: same topics, same messages in the same order.
 
-Receive stamps are the recorder's, not the run's: on the wall clock they differ between
-two identical runs (on sim time a stamped message has its own). Lockstep repeats (a
-sample re-sent because its answer was late, answered again with the same bytes) differ
-too: consecutive identical messages on a topic count once. The run id (`run_id`,
-heli_common.runs) is drawn per run, so two runs of the same inputs differ in it and
-nothing else: it is ignored by default, and a bag recorded before the field existed
-compares equal to one with it.
+The same CDR bytes, or else the same fields (floats bit for bit) but those ignored. Receive
+stamps are the recorder's: on the wall clock they differ between identical runs. Lockstep
+repeats (a sample re-sent and answered again with the same bytes) differ too: consecutive
+identical messages on a topic count once. The run id is drawn per run, so it is ignored by
+default, and a bag recorded before the field existed compares equal to one with it.
 """
 
 from __future__ import annotations
@@ -24,8 +20,7 @@ IGNORED = ("run_id",)
 
 @dataclass(frozen=True)
 class TopicDifference:
-    """How one topic differs: message counts (repeats collapsed) and the first index
-    at which the two differ (None: one is a prefix of the other)."""
+    """How one topic differs: message counts (repeats collapsed), first differing index or None."""
 
     topic: str
     count_a: int
@@ -46,8 +41,7 @@ class _Topic:
 
 
 def _read(path: str | Path, skip: tuple[str, ...]):
-    """({topic: _Topic} in time order, consecutive repeats collapsed; the bag's
-    typestore)."""
+    """Return ({topic: _Topic} in time order, repeats collapsed; the bag's typestore)."""
     from rosbags.rosbag2 import Reader
 
     from heli_bag.bagio import bag_typestore, readable
@@ -73,8 +67,7 @@ def messages_by_topic(path: str | Path, skip: tuple[str, ...] = ()) -> dict[str,
 
 
 def _fields(value, ignore: tuple[str, ...]):
-    """A decoded message as nested tuples of its fields but the ignored ones, each
-    float as its bits (NaN equal to the same NaN, -0.0 not equal to 0.0)."""
+    """Return a message's fields but the ignored ones as tuples, floats as bits (-0.0 != 0.0)."""
     if isinstance(value, float):
         return struct.pack("<d", value)
     if dataclasses.is_dataclass(value):
@@ -90,8 +83,9 @@ def _fields(value, ignore: tuple[str, ...]):
 def compare_bags(a: str | Path, b: str | Path, skip: tuple[str, ...] = (),
                  ignore: tuple[str, ...] = IGNORED,
                  stamps: bool = False) -> list[TopicDifference]:
-    """The topics on which bags a and b differ (empty: the same messages), fields
-    named in ignore not compared; with stamps, each message's bag stamp too (two
+    """Return the topics on which bags a and b differ (empty: the same messages).
+
+    Fields named in ignore are not compared; with stamps, each message's bag stamp is (two
     lockstep bags, or a lockstep bag and heli sim's: on sim time the stamps are the
     messages' own)."""
     A, store_a = _read(a, skip)
