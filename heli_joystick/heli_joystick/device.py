@@ -1,15 +1,13 @@
-"""Reading a joystick: device events, the state they build, and the backends that
-produce them (SDL2 through pygame for a real gamepad; a recorded-events file to
-replay one). No ROS here: the `joy` node polls a backend and publishes the state.
+"""Reading a joystick: device events, the state they build, and the backends. No ROS.
 
-A backend has `poll() -> list of events` (never blocks) and `close()`. Events carry
-SDL's orientation as pygame reports it (axes in [-1, 1], stick right and stick
-*back* positive; hats (x, y) with right and up positive). JoyState turns them into
-the ROS joy convention of sensor_msgs/Joy: stick left and forward are +1, each hat
-adds two axes after the sticks (left +1, up +1), buttons are 0/1.
+Backends: SDL2 through pygame for a real gamepad, a recorded-events file to replay one; each
+has `poll() -> list of events` (never blocks) and `close()`. Events carry SDL's orientation
+(axes in [-1, 1], stick right and *back* positive; hats (x, y), right and up positive).
+JoyState turns them into sensor_msgs/Joy's convention: stick left and forward +1, each hat
+two axes after the sticks (left +1, up +1), buttons 0/1.
 
-Recorded events (backend `replay`, and what `record_file` writes) are JSON lines,
-`t` in s from the start of the replay:
+Recorded events (backend `replay`, and what `record_file` writes) are JSON lines, `t` in s
+from the start of the replay:
 
     {"t": 0.0, "event": "added", "name": "Pad", "axes": 4, "buttons": 8, "hats": 0}
     {"t": 0.5, "event": "axis", "axis": 0, "value": 0.5}
@@ -79,8 +77,8 @@ class Backend(Protocol):
 class JoyState:
     """The joystick's state in the ROS joy convention, built from events.
 
-    Removal puts every axis and button to neutral (0) at once, and `connected`
-    turns False: the rig must never keep the last deflection."""
+    Removal puts every axis and button to neutral at once and `connected` to False: the rig
+    must never keep the last deflection."""
 
     def __init__(self) -> None:
         self.name = ""
@@ -129,8 +127,7 @@ def _clip(v: float) -> float:
 # -- SDL2 through pygame ----------------------------------------------------------------
 
 def sdl_environment() -> None:
-    """Environment SDL needs here: no window (dummy video driver), joystick events
-    while no window has focus, no pygame banner. A user's own settings win."""
+    """Set SDL's environment: no window, joystick events without focus, no banner (user's wins)."""
     os.environ.setdefault("SDL_VIDEODRIVER", "dummy")
     os.environ.setdefault("SDL_AUDIODRIVER", "dummy")
     os.environ.setdefault("SDL_JOYSTICK_ALLOW_BACKGROUND_EVENTS", "1")
@@ -140,9 +137,8 @@ def sdl_environment() -> None:
 class SdlBackend:
     """A USB gamepad through SDL2 (pygame), as ROS's own joy node reads it.
 
-    SDL reports hot-plugging as events, so poll() (which pumps SDL's event queue) also
-    finds a pad plugged in later. The first pad whose name contains `name` (any pad
-    for "") is used; others are ignored."""
+    poll() pumps SDL's event queue, which reports hot-plugging, so it also finds a pad
+    plugged in later. The first pad whose name contains `name` (any for "") is used."""
 
     def __init__(self, name: str = "") -> None:
         sdl_environment()
@@ -227,8 +223,9 @@ _SDL_JOYSTICK_TYPE_GAMECONTROLLER = 1
 
 
 class VirtualPad:
-    """A gamepad SDL believes in (SDL_JoystickAttachVirtual in the libSDL2 pygame
-    loaded), so SdlBackend's real code path reads it: tests and benchmarks without
+    """A virtual gamepad SDL believes in, read through SdlBackend's real code path.
+
+    SDL_JoystickAttachVirtual in the libSDL2 pygame loaded: tests and benchmarks without
     hardware or /dev/uinput. Values are SDL's raw ones (axes -32768..32767)."""
 
     def __init__(self, axes: int = 4, buttons: int = 8, hats: int = 0):

@@ -1,5 +1,4 @@
-"""The executables of heli_joystick (lib/heli_joystick/<name>, as `ros2 run heli_joystick
-<name>` starts them)."""
+"""The executables of heli_joystick, as `ros2 run heli_joystick <name>` starts them."""
 
 from heli_common.entry import run
 

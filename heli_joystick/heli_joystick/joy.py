@@ -1,11 +1,9 @@
-"""Joystick device node `joy`: a USB gamepad (SDL2 through pygame) on /joy as
-sensor_msgs/Joy at the rig's joystick rate (100 Hz), axes in [-1, 1] (ROS joy
-convention: stick left and forward +1).
+"""Joystick device node `joy`: a USB gamepad on /joy as sensor_msgs/Joy at 100 Hz.
 
-No pad: says so once and checks for one every `hotplug_period` s (no busy loop).
-Pad unplugged: publishes neutral axes and released buttons at once, says so, and
-goes back to waiting. `backend: replay` plays a recorded-events file instead of a
-pad (see heli_joystick.device); `record_file` records the pad's events to one.
+Axes in [-1, 1], ROS joy convention (stick left and forward +1). No pad: says so once and
+checks every `hotplug_period` s. Pad unplugged: publishes neutral axes and released buttons
+at once, says so, and waits again. `backend: replay` plays a recorded-events file
+(heli_joystick.device); `record_file` records the pad's events.
 """
 
 from __future__ import annotations

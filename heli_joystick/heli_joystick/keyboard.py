@@ -1,12 +1,10 @@
-"""Keyboard teleop `keyboard`: fly from a terminal without a gamepad. Arrow keys and a
-few letters step the references (heli_joystick.keys.HELP), published on
-/heli/reference like the joystick teleop (stamped now), on every key and at rate_hz.
+"""Keyboard teleop `keyboard`: fly from a terminal without a gamepad.
 
-The terminal goes to cbreak mode (keys without Enter, no echo; Ctrl-C still signals)
-and is restored on every way out: q, Ctrl-C (SIGINT), SIGTERM, end of input, error.
-Ctrl-Z (SIGTSTP) gives the terminal back before the process stops, as a shell user
-expects, and `fg` (SIGCONT) takes it again; meanwhile nothing is published, so the
-controller holds the last reference.
+Keys step the references (heli_joystick.keys.HELP), published on /heli/reference (stamped
+now) on every key and at rate_hz. The terminal goes to cbreak mode and is restored on every
+way out (q, Ctrl-C, SIGTERM, end of input, error). Ctrl-Z gives the terminal back before the
+process stops and `fg` takes it again; meanwhile nothing is published, so the controller
+holds the last reference.
 """
 
 from __future__ import annotations
@@ -144,8 +142,8 @@ class KeyboardTeleop(Node):
             pass
 
     def restore_terminal(self) -> None:
-        """Give the terminal back as it was (idempotent; also runs at exit). Ctrl-Z is
-        held off meanwhile, so that it cannot find the terminal half given back."""
+        """Give the terminal back as it was (idempotent; also at exit), Ctrl-Z held off
+        meanwhile."""
         if getattr(self, "_saved", None) is None:
             return
         held = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGTSTP})
@@ -162,9 +160,10 @@ class KeyboardTeleop(Node):
             signal.pthread_sigmask(signal.SIG_SETMASK, held)
 
     def _suspend(self, signum, frame) -> None:
-        """Ctrl-Z: the terminal as it was, then stop as the default action would (the
-        kernel discards that for a process group no shell could continue); continued
-        (`fg`), cbreak again."""
+        """Ctrl-Z: restore the terminal, then stop; on `fg`, cbreak again.
+
+        The stop is the default action's, which the kernel discards for a process group no
+        shell could continue."""
         saved = self._saved
         if saved is not None:
             try:
@@ -190,8 +189,7 @@ class KeyboardTeleop(Node):
             self._show()
 
     def close(self) -> None:
-        """The terminal as it was, and the neutral reference as the last word: the rig
-        does not keep flying on keys nobody presses."""
+        """Restore the terminal and send the neutral reference last: no flying on unpressed keys."""
         self.restore_terminal()
         self.values = dict.fromkeys(FIELDS, 0.0)
         self._publish()

@@ -1,6 +1,4 @@
-"""Terminal keys for the keyboard teleop: decoding the bytes a terminal sends (arrow
-keys are escape sequences) and what each key does to the reference. Plain Python.
-"""
+"""Terminal keys for the keyboard teleop: decoding them and what each does. Plain Python."""
 
 from __future__ import annotations
 
@@ -31,8 +29,7 @@ heli keyboard teleop: each key press moves one reference by one step
 
 
 class KeyDecoder:
-    """Bytes from a terminal in, key names out ('up', 'left', 'a', ' ', ...). An
-    escape sequence split across reads is kept until the rest arrives."""
+    """Decode terminal bytes into key names ('up', 'a', ' ', ...), across split escape sequences."""
 
     def __init__(self) -> None:
         self._pending = b""
@@ -63,8 +60,7 @@ class KeyDecoder:
 
 def apply_key(key: str, values: dict[str, float], steps: dict[str, float],
               limits: dict[str, float]) -> bool:
-    """Move `values` for one key press (clamped to +-limit); True if it was a key that
-    changes the reference."""
+    """Move `values` for one key press (clamped to +-limit); True if it changes the reference."""
     if key in NEUTRAL_KEYS:
         for f in values:
             values[f] = 0.0

@@ -1,15 +1,15 @@
-"""From stick deflections to references and voltages: the rig's dead zone and gain,
-axis selection, scaling, inversion and the enable (dead-man) button; and the teleop's
-parameter values checked into one whole set of mappings. Plain Python.
+"""From stick deflections to references and voltages, and the teleop's mappings checked.
 
-The rig's joystick path (docs/model.md): a dead zone of +-0.1 (normalized), then a gain of
-10/9, so that the live travel 0.1..1 maps onto 0..1 with no jump at the edge:
+The rig's dead zone and gain, axis selection, scaling, inversion and the enable (dead-man)
+button. Plain Python. The rig's joystick path (docs/model.md): a dead zone of +-0.1
+(normalized), then a gain of 10/9, so the live travel 0.1..1 maps onto 0..1 with no jump at
+the edge:
 
     shaped(a) = 0                                  |a| <= w
               = sign(a) (|a| - w) g                |a| >  w      (w = 0.1, g = 10/9)
 
-Axes follow the ROS joy convention (sensor_msgs/Joy from the joy node): stick left
-and stick forward are +1. `invert` flips one axis's sign after shaping.
+Axes follow the ROS joy convention: stick left and forward are +1. `invert` flips one axis's
+sign after shaping.
 """
 
 from __future__ import annotations
@@ -29,8 +29,8 @@ NO_BUTTON = -1
 
 
 def dead_zone(a: float, width: float = DEAD_ZONE, gain: float = DEAD_ZONE_GAIN) -> float:
-    """The rig's shaping of one normalized axis: 0 inside +-width, then
-    sign(a)(|a| - width) gain. Input outside [-1, 1] is clipped first; NaN reads 0."""
+    """Shape one axis: 0 inside +-width, else sign(a)(|a| - width) gain; clipped to [-1, 1],
+    NaN 0."""
     if math.isnan(a):
         return 0.0
     a = max(-1.0, min(1.0, a))
@@ -41,8 +41,8 @@ def dead_zone(a: float, width: float = DEAD_ZONE, gain: float = DEAD_ZONE_GAIN) 
 
 @dataclass(frozen=True)
 class AxisMap:
-    """One output from one joystick axis: shaped(axes[axis]) * scale, sign flipped if
-    invert. axis = -1: the output is not driven (always 0)."""
+    """One output from one axis: shaped(axes[axis]) * scale, negated if invert; axis -1: always
+    0."""
 
     axis: int = NO_AXIS
     scale: float = 1.0
@@ -94,14 +94,12 @@ class ReferenceMapping:
 
 @dataclass(frozen=True)
 class ManualMapping:
-    """/joy -> heli_msgs/Voltages for open-loop flight (Part I.2 of the lab, docs/model.md):
+    """/joy -> heli_msgs/Voltages for open-loop flight (Part I.2, docs/model.md).
 
         V_s = v_s_offset + shaped(y) * v_s.scale     V_d = shaped(x) * v_d.scale
 
-    v_s_offset is V_s* by default, so the released (centred) stick hovers the nominal
-    rig and full deflection adds or takes v_s.scale volts: the stick straight to V_s,
-    around the voltage that holds it. With the dead-man released both are 0 V
-    (rig-safe: the motors stop)."""
+    v_s_offset is V_s* by default, so the centred stick hovers the nominal rig. With the
+    dead-man released both are 0 V (the motors stop)."""
 
     v_s: AxisMap
     v_d: AxisMap
@@ -130,10 +128,11 @@ class TeleopMappings:
 
 
 def teleop_mappings(values: Mapping[str, Any]) -> TeleopMappings:
-    """The mappings of the teleop's parameter values ({name: value}: dead_zone,
-    dead_zone_gain, enable_button, joy_timeout, v_s.offset, and <field>.axis, .scale,
-    .invert per Reference field and for v_s, v_d), every value checked first
-    (ParameterError naming it)."""
+    """Return the teleop's mappings from its parameter values, each checked first.
+
+    ParameterError names a bad value. Values: dead_zone, dead_zone_gain, enable_button,
+    joy_timeout, v_s.offset, and <field>.axis, .scale, .invert per Reference field and for
+    v_s, v_d."""
     dz = finite("dead_zone", values["dead_zone"])
     if not 0.0 <= dz < 1.0:
         raise ParameterError(f"dead_zone={dz!r} must be in [0, 1)")

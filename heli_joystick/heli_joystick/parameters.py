@@ -1,6 +1,6 @@
-"""The teleop's parameters, declared with descriptions and ranges: the stick shaping,
-the dead-man button, the time-out, and per Reference field (and, in manual mode, per
-voltage) its axis, scale and invert flag; heli_joystick.mapping checks their values."""
+"""The teleop's parameters: stick shaping, dead-man, time-out, per-field axis/scale/invert.
+
+heli_joystick.mapping checks their values."""
 
 from __future__ import annotations
 
@@ -49,8 +49,7 @@ def declare_teleop_parameters(node) -> None:
 
 
 def declare_manual_parameters(node, v_s_star: float) -> None:
-    """Manual mode's (declared in both modes): v_s_star, V_s* of the rig file, is the
-    default offset of V_s."""
+    """Declare manual mode's parameters (in both modes); V_s's offset defaults to v_s_star."""
     for name, (axis, scale, invert) in MANUAL_DEFAULTS.items():
         what = "voltage sum V_s" if name == "v_s" else "voltage difference V_d"
         node.declare_parameter(f"{name}.axis", axis, d(

@@ -47,8 +47,7 @@ LEAD = 1.0
 
 
 class ProfileError(ValueError):
-    """A segment that cannot be used; the message names its index, its text and the
-    field that is wrong."""
+    """A segment that cannot be used; the message names its index, its text and the bad field."""
 
 
 def usage(kind: str) -> str:
@@ -174,8 +173,7 @@ def _number(where: str, name: str, text: str) -> float:
 
 
 def parse_profile(lines: Iterable[str]) -> Profile:
-    """A Profile from the `profile` parameter's strings; blank strings and strings that
-    start with '#' are skipped (so a YAML list can carry comments)."""
+    """Parse the `profile` parameter's strings; blank ones and '#' comments are skipped."""
     segments = []
     for i, text in enumerate(lines):
         if isinstance(text, str) and (not text.strip() or text.lstrip().startswith("#")):
@@ -187,8 +185,7 @@ def parse_profile(lines: Iterable[str]) -> Profile:
 
 
 def next_sample_ns(t_ns: int, breaks: Sequence[int], period_ns: int, origin_ns: int = 0) -> int:
-    """The publication time after t_ns: the next grid time origin + j * period, or the
-    next breakpoint (absolute, sorted) if that comes first."""
+    """Return the next publication time after t_ns: grid time or breakpoint, whichever first."""
     grid = origin_ns + ((t_ns - origin_ns) // period_ns + 1) * period_ns
     for b in breaks:
         if b > t_ns:
@@ -198,8 +195,7 @@ def next_sample_ns(t_ns: int, breaks: Sequence[int], period_ns: int, origin_ns: 
 
 def sample_times_ns(profile: Profile, after_ns: int, until_ns: int, period_ns: int,
                     origin_ns: int = 0) -> list[int]:
-    """The times in (after_ns, until_ns] at which the reference is published: the grid
-    origin + j * period, and every breakpoint (so a step edge is never late)."""
+    """Return the publication times in (after_ns, until_ns]: the grid and every breakpoint."""
     out = []
     breaks = [origin_ns + b for b in profile.breakpoints_ns()]
     t = next_sample_ns(after_ns, breaks, period_ns, origin_ns)
@@ -210,14 +206,14 @@ def sample_times_ns(profile: Profile, after_ns: int, until_ns: int, period_ns: i
 
 
 class ReferenceStream:
-    """The samples a scripted reference publishes, each exactly once and in stamp order:
-    at clock time now, every sample stamped up to now + lead, from the first on (the
-    origin: sim time 0 in lockstep). Stamps lie on the grid origin + j period and on
-    every breakpoint (sample_times_ns); a sample holds profile.sample_ns(stamp - origin).
+    """The samples a scripted reference publishes, each once, in stamp order.
 
-    So the stream is a function of the profile and the clock times it is asked at,
-    whatever the timing of the asking: what the reference node publishes, what
-    `heli sim` feeds its controller, and what `heli up` waits for the recorder to hold."""
+    At clock time now, every sample stamped up to now + lead, from the origin (sim time 0 in
+    lockstep) on. Stamps lie on the grid origin + j period and on every breakpoint; a sample
+    holds profile.sample_ns(stamp - origin). So the stream is a function of the profile and
+    the clock times it is asked at, whatever their timing: what the reference node
+    publishes, what `heli sim` feeds its controller, and what `heli up` waits for the
+    recorder to hold."""
 
     def __init__(self, profile: Profile, period_ns: int, lead_ns: int, origin_ns: int = 0,
                  first_ns: int | None = None):
@@ -237,8 +233,7 @@ class ReferenceStream:
         self._next = self.first_ns  # stamp of the next sample to give out
 
     def due(self, now_ns: int) -> list[tuple[int, dict[str, float]]]:
-        """(stamp ns, {field: value}) of the samples not given out yet whose stamp is at
-        most now_ns + lead, in stamp order."""
+        """Return the samples not given out yet stamped at most now_ns + lead, in stamp order."""
         horizon = now_ns + self.lead_ns
         out = []
         origin, sample = self.origin_ns, self.profile.sample_ns
@@ -256,9 +251,10 @@ class ReferenceStream:
 
 
 def sim_time_stream(values: Mapping[str, Any]) -> ReferenceStream:
-    """The stream of a reference node on sim time (origin 0) from its parameters (a
-    params-file section: profile, rate_hz, lead; the node's defaults for those unset).
-    ProfileError names what is wrong."""
+    """Return a sim-time reference node's stream (origin 0) from its parameters.
+
+    The node's defaults for profile, rate_hz, lead where unset; ProfileError names what is
+    wrong."""
     try:
         lines = values["profile"]
     except KeyError:

@@ -1,19 +1,13 @@
-"""Scripted reference node `reference`: a profile (parameter `profile`, see
-heli_joystick.profile) on /heli/reference, following the node's clock (sim time in
-lockstep with use_sim_time:=true).
+"""Scripted reference node `reference`: a profile on /heli/reference, on the node's clock.
 
-It publishes ahead of the clock: at clock time `now` every sample with stamp up to
-`now + lead` is out, stamped with the time from which it holds (the controller uses,
-for measurement k, the newest reference stamped <= t_k: docs/conventions.md). Samples
-lie on the grid origin + j / rate_hz and on every segment boundary, so a step edge is
-exact. Each sample goes out exactly once, in stamp order, from the origin on: the
-stream is heli_joystick.profile.ReferenceStream, a function of the profile and the clock.
-The origin, t = 0 of the profile, is the run's: the stamp of the plant's first sample
-(measurement seq 0, where the analysis puts t = 0 too), on the simulator and on the rig.
-On sim time that is the clock's 0 (bit for bit the same stream); on the wall clock the
-node reads the measurement until the first sample comes, and publishes nothing before.
-Nothing goes out before `min_subscribers` readers have matched, so none of
-them misses the first samples (`heli up` counts them in lockstep).
+It publishes ahead of the clock: at clock time `now` every sample stamped up to `now + lead`
+is out, stamped with the time from which it holds (the controller uses, for measurement k,
+the newest reference stamped <= t_k: docs/conventions.md). The stream is
+heli_joystick.profile.ReferenceStream. The origin, t = 0 of the profile, is the stamp of the
+plant's first sample (measurement seq 0, where the analysis puts t = 0 too): on sim time the
+clock's 0; on the wall clock the node waits for the first measurement and publishes nothing
+before. Nothing goes out before `min_subscribers` readers have matched, so none misses the
+first samples.
 """
 
 from __future__ import annotations

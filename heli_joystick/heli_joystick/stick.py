@@ -1,7 +1,7 @@
-"""The pilot's stick as the teleop reads it, without ROS: the last /joy, its time-out
-(joy_timeout without one: the stick counts as centred, released), the dead-man
-button's transitions, and mapped axes or a button /joy does not have. It returns notes
-(heli_common.notes) for the node to log.
+"""The pilot's stick as the teleop reads it, without ROS, told as notes for the node to log.
+
+The last /joy and its time-out (after joy_timeout without one the stick is centred and
+released), the dead-man's transitions, mapped axes or buttons /joy lacks.
 """
 
 from __future__ import annotations
@@ -22,8 +22,7 @@ SHORT = "joy short"
 
 
 class Stick:
-    """mode: "reference" or "manual", what a released or silent stick means (the neutral
-    reference, or 0 V on both motors)."""
+    """The stick; mode "reference" or "manual" says what released means (neutral, or 0 V)."""
 
     def __init__(self, mode: str):
         self.mode = mode

@@ -1,12 +1,12 @@
 """Teleop node `teleop`: the pilot's stick on the rig.
 
-mode reference: /joy -> /heli/reference (stamped now), through the rig's dead zone
-+-0.1 and gain 10/9, one axis, scale and invert flag per Reference field, and an
-enable (dead-man) button: released, the reference is neutral (all 0).
-mode manual (Part I.2, open loop of the lab, docs/model.md): /joy -> /heli/voltages, answering each
-/heli/measurement with its seq and stamp (so it runs in realtime and in lockstep
-like a controller): V_s = v_s.offset (V_s*) + shaped(y) v_s.scale, V_d = shaped(x)
-v_d.scale; dead-man released, no /joy for joy_timeout, or shutdown: 0 V.
+mode reference: /joy -> /heli/reference (stamped now), through the rig's dead zone and gain,
+one axis, scale and invert flag per Reference field, and an enable (dead-man) button:
+released, the reference is neutral (all 0).
+mode manual (Part I.2, docs/model.md): /joy -> /heli/voltages, answering each
+/heli/measurement with its seq and stamp (so it runs in realtime and in lockstep like a
+controller): V_s = v_s.offset (V_s*) + shaped(y) v_s.scale, V_d = shaped(x) v_d.scale;
+dead-man released, no /joy for joy_timeout, or shutdown: 0 V.
 """
 
 from __future__ import annotations
@@ -179,8 +179,8 @@ class Teleop(Node):
         self.voltage_pub.publish(v)
 
     def close(self) -> None:
-        """The last word, so the rig never keeps flying on a stick nobody holds: 0 V in
-        manual mode, the neutral reference in reference mode."""
+        """Send the last word, 0 V (manual) or the neutral reference: no flying on a stick let
+        go."""
         if self.mode == "manual" and self.seq.last is not None:
             v = self._voltages
             v.v_s, v.v_d = 0.0, 0.0
