@@ -1,7 +1,4 @@
-"""Who can reach the bridge: the address it listens on (localhost unless asked), the
-TLS certificate and key it serves wss:// with, which web pages may open it (the Origin
-of a WebSocket handshake), and what a user is told when the rig is open to a network.
-No rclpy, no SDK."""
+"""Who can reach the bridge: address, TLS, allowed web origins, warnings. No rclpy, no SDK."""
 
 from __future__ import annotations
 
@@ -30,12 +27,12 @@ def is_loopback(address: str) -> bool:
 
 
 def origin_refusal(origins: list[str], allowed: tuple[str, ...] | list[str]) -> str | None:
-    """Why a WebSocket handshake with these Origin header values is refused, or None.
+    """Return why a WebSocket handshake with these Origin header values is refused, or None.
 
-    No Origin: a native client, which could connect whatever we checked. An Origin
-    that is not the app's: a web page the user opened, which must never reach the rig
-    (browsers apply no same-origin rule to WebSockets). Compared as RFC 6454
-    serializes an origin (scheme://host[:port], lower case, no trailing slash)."""
+    No Origin: a native client, which could connect whatever we checked. An Origin that is
+    not the app's: a web page the user opened, which must never reach the rig (browsers
+    apply no same-origin rule to WebSockets). Compared as RFC 6454 serializes an origin
+    (scheme://host[:port], lower case, no trailing slash)."""
     if not origins:
         return None
     if len(origins) > 1:
@@ -48,8 +45,7 @@ def origin_refusal(origins: list[str], allowed: tuple[str, ...] | list[str]) -> 
 
 
 def listening_refusal(address: str, tls: bool, insecure: bool) -> str | None:
-    """Why the bridge refuses to listen on address, or None: beyond this machine it
-    serves wss:// only, unless the user said insecure on purpose."""
+    """Return why the bridge refuses address, or None: off this machine wss:// only, or insecure."""
     if is_loopback(address) or tls or insecure:
         return None
     return (f"address={address!r} is not localhost: serve it with TLS (tls_cert and tls_key; "

@@ -1,18 +1,15 @@
-"""Foxglove bridge node (`ros2 run heli_foxglove bridge`, `heli foxglove`): a Foxglove
-WebSocket server (the official foxglove-sdk) that offers every heli topic as a channel
-with its ros2msg schema and CDR encoding and, only with read_only:=false, the
-controller's and estimator's parameters through the protocol's parameters capability.
+"""Foxglove bridge node: every heli topic as a Foxglove WebSocket channel (foxglove-sdk).
 
-A topic is read only while a client is subscribed to it: best effort (SCOPE_QOS; the
-status topics transient-local, so a client gets the gains in force at once), raw (the
-CDR bytes, never decoded), taken in batches every `take_period` on a second node that
-no executor spins, and forwarded at full rate or one in `decimation.<topic>`. Each
-message is logged with its receive time on the node's clock (sim time with
-use_sim_time), as the recorder stamps a bag. The process runs below the loop's
-priority (`priority`). Clients reach the SDK's server through a gate (heli_foxglove.gate)
-on `address` (localhost by default) that refuses a web page other than the Foxglove
-app's and serves TLS when `tls_cert` and `tls_key` are given; another address than
-localhost is refused without TLS unless `insecure`.
+Each channel has its ros2msg schema and CDR encoding; only with read_only:=false are the
+controller's and estimator's parameters offered (the protocol's parameters capability). A
+topic is read only while a client is subscribed to it (SCOPE_QOS, the status topics
+transient-local), raw, taken in batches every `take_period` on a second node no executor
+spins, and forwarded at full rate or one in `decimation.<topic>`. Each message is logged
+with its receive time on the node's clock, as the recorder stamps a bag. The process runs
+below the loop's priority (`priority`). Clients reach the SDK's server through a gate
+(heli_foxglove.gate) on `address` (localhost by default) that refuses a web page other than
+the Foxglove app's and serves TLS when `tls_cert` and `tls_key` are given; another address
+than localhost is refused without TLS unless `insecure`.
 """
 
 from __future__ import annotations
@@ -182,8 +179,7 @@ class FoxgloveBridge(Node):
                                    data=schema.encode()))
 
     def bypassed(self) -> bool:
-        """Cut any connection that reached the SDK's server around the gate; whether
-        there was one (a request then is not answered: it may be that one's)."""
+        """Cut connections that reached the SDK's server around the gate; whether there were any."""
         cut = self.gate.cut_bypassers()
         if cut:
             self.get_logger().warn(f"cut {len(cut)} connection(s) that bypassed the gate "
@@ -218,8 +214,7 @@ class FoxgloveBridge(Node):
             self.counts.setdefault(topic, 0)
 
     def _take_all(self) -> int:
-        """Take what every reader holds and log it to its channel: a message costs a
-        take and a copy into the SDK, no executor callback and no decode."""
+        """Take what every reader holds and log it: a take and a copy, no callback, no decode."""
         self.tuning.pump()
         self._sync_readers()
         n = 0

@@ -1,7 +1,4 @@
-"""What the bridge offers a Foxglove client: the heli topics as channels (CDR messages
-with their ros2msg schema, the same definitions a bag of the recorder carries), the
-QoS it reads each with, and the decimation of what it forwards. No rclpy, no SDK.
-"""
+"""What the bridge offers a Foxglove client: channels, the QoS of each, decimation."""
 
 from __future__ import annotations
 
@@ -49,16 +46,14 @@ def message_class(msgtype: str):
 
 
 def schema_text(typestore, msgtype: str) -> str:
-    """The ros2msg schema of msgtype: its .msg text, then each type it uses after a
-    line of '=' and 'MSG: pkg/Name' (as rosbag2's MCAP files carry it)."""
+    """Return msgtype's ros2msg schema, the used types after '=' lines, as MCAP carries it."""
     text, _ = typestore.generate_msgdef(msgtype, ros_version=2)
     return text
 
 
 @dataclass
 class Decimator:
-    """Forwards message k of a topic (counted from 0 as taken) when k % every == 0:
-    every=1 forwards all of them, every=5 one in five."""
+    """Forward message k of a topic (counted from 0 as taken) when k % every == 0."""
 
     every: int = 1
     count: int = 0

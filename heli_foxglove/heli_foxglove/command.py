@@ -1,10 +1,7 @@
-"""`heli foxglove [--port N] [--address A] [--allow-tuning] [--tls-cert F --tls-key F |
---insecure] [--decimate NAME=N] [--sim-time]`: the Foxglove bridge (`heli run
-heli_foxglove bridge`) with convenient flags, run in this process as its executable
-runs it. Viewers only unless --allow-tuning.
+"""`heli foxglove`: the Foxglove bridge with convenient flags, in this process.
 
-Then, in the Foxglove app (on this machine or, with --address, another one): Open
-connection, Foxglove WebSocket, ws://localhost:8765; and the layout `heli foxglove
+Run as its executable runs it; viewers only unless --allow-tuning. Then, in the Foxglove
+app: Open connection, Foxglove WebSocket, ws://localhost:8765, and the layout `heli foxglove
 --layout` prints the path of. Ctrl-C stops it. Extra ROS arguments go after --ros-args.
 """
 

@@ -1,5 +1,4 @@
-"""The executables of heli_foxglove (lib/heli_foxglove/<name>, as
-`ros2 run heli_foxglove <name>` starts them)."""
+"""The executables of heli_foxglove, as `ros2 run heli_foxglove <name>` starts them."""
 
 from heli_common.entry import run
 

@@ -1,13 +1,12 @@
-"""The bridge's front door: a TCP server (asyncio, on a thread of its own) that reads
-each WebSocket handshake, refuses one whose Origin is not the Foxglove app's with
-403, and passes the others byte for byte to the SDK's server on a loopback port. It
-also ends TLS, so that it can read the handshake. No rclpy, no SDK.
+"""The bridge's front door: refuses a WebSocket handshake from a foreign Origin with 403.
 
-foxglove-sdk's server has no hook on the handshake: it accepts any Origin. So the
-SDK listens on 127.0.0.1 at a free port and this front listens where the user asked.
-A page could still find that port (browsers let a page open ws://127.0.0.1:N for any
-N): `cut_bypassers()` shuts every connection to it that the gate did not open; the
-bridge calls it each second and before it answers any request.
+A TCP server (asyncio, on a thread of its own) that reads each handshake and passes the
+accepted ones byte for byte to the SDK's server on a loopback port; it also ends TLS, so it
+can read the handshake. No rclpy, no SDK. foxglove-sdk's server has no hook on the handshake
+and accepts any Origin, so it listens on 127.0.0.1 at a free port and this front where the
+user asked. A page could still find that port (browsers let a page open ws://127.0.0.1:N for
+any N): `cut_bypassers()` shuts every connection to it the gate did not open; the bridge
+calls it each second and before it answers any request.
 """
 
 from __future__ import annotations
@@ -43,9 +42,9 @@ def forbidden(reason: str) -> bytes:
 
 
 class Gate:
-    """Listen on (host, port), check each handshake's Origin against allowed, and
-    forward the accepted connections to 127.0.0.1:backend_port. refused(reason) is
-    called for each refusal, on the gate's thread."""
+    """Listen on (host, port), check each Origin, forward accepted ones to backend_port.
+
+    refused(reason) is called for each refusal, on the gate's thread."""
 
     def __init__(self, host: str, port: int, backend_port: int, allowed: list[str], *,
                  tls: ssl.SSLContext | None = None,
@@ -128,8 +127,7 @@ class Gate:
             pass
 
     def cut_bypassers(self) -> list[str]:
-        """Shut every connection to the backend port that the gate did not open (this
-        process holds both ends' sockets: the SDK's server runs in it); their peers."""
+        """Shut every backend connection the gate did not open (both ends are ours); their peers."""
         import psutil
 
         cut = []

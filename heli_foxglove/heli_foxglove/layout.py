@@ -1,13 +1,11 @@
-"""The Foxglove layout of the lab (layouts/heli_lab.json, Import from file… in the app):
-each reference with the measured, estimated and true response (pitch, elevation rate,
-travel rate), the elevation, the motor voltages applied and commanded against the
-rig's limits; beside them the Parameters panel and the gains in force.
+"""The lab's Foxglove layout (layouts/heli_lab.json), generated from this module.
 
-The plots are on header stamps, so the same layout draws a live bridge and a bag of
-`heli up --record` alike (in lockstep both carry sim time). The commanded voltages and
-the limits come from a user script in the layout over /heli/voltages; v_max is the
-rig file's. The file is generated: `python -m heli_foxglove.layout FILE` writes it, and
-a test checks the committed one against this module.
+Each reference with the measured, estimated and true response, the elevation, the motor
+voltages applied and commanded against the rig's limits, the Parameters panel and the gains
+in force. Plots are on header stamps, so the layout draws a live bridge and a `heli up
+--record` bag alike. The commanded voltages and limits come from a user script over
+/heli/voltages; v_max is the rig file's. `python -m heli_foxglove.layout FILE` writes it; a
+test checks the committed one against this module.
 """
 
 from __future__ import annotations

@@ -1,19 +1,17 @@
-"""Tuning from Foxglove: the parameters of the controller and the estimator offered
-through the WebSocket protocol's parameters capability, read with and forwarded to each
-node's standard ROS 2 parameter services (rclpy's AsyncParameterClient), so the
-Parameters panel retunes the running nodes and the nodes' own checks decide.
+"""Tuning from Foxglove: the controller's and estimator's parameters, via the nodes' services.
 
-Names: parameter p of node /n is '/n.p' to a client (as ROS's foxglove_bridge names
-them). Values go out with the SDK's type hints (a double as float64, so 90.0 stays a
-double); a value a client sends is typed to what the node declared (90 for a double
-is 90.0), and one that does not fit is refused here, naming value and type
-(heli_common.parameter_values, as `heli param` and the scope type them). A refusal,
-the node's or ours, reaches the clients as an error status with the reason; the values
-sent back are read from the node afterwards, so a refused value never shows as set.
+Offered through the protocol's parameters capability, read and forwarded with rclpy's
+AsyncParameterClient, so the Parameters panel retunes the running nodes and their own checks
+decide. Parameter p of node /n is '/n.p' to a client (as ROS's foxglove_bridge names them).
+Values go out with the SDK's type hints (a double as float64, so 90.0 stays a double); a
+value a client sends is typed to what the node declared, and one that does not fit is
+refused here, naming value and type. A refusal, the node's or ours, reaches the clients as
+an error status with the reason; values sent back are read from the node afterwards, so a
+refused value never shows as set.
 
-Threads: the SDK calls get() and set() on a thread of its own and waits there for the
-answer; each request is a coroutine that pump() advances on the thread that spins the
-node, so rclpy is only ever used from that thread.
+Threads: the SDK calls get() and set() on its own thread and waits there; each request is a
+coroutine that pump() advances on the thread that spins the node, so rclpy is only used from
+that thread.
 """
 
 from __future__ import annotations
@@ -102,9 +100,7 @@ class _Job:
 
 
 class Tuning:
-    """The parameters of the `targets` nodes (e.g. /controller, /estimator), for the
-    clients of one server. `report(key, message)` and `clear(key)` publish and withdraw
-    an error status (set by the bridge once its server runs)."""
+    """The `targets` nodes' parameters for one server's clients, with an error status to report."""
 
     def __init__(self, node, targets: Iterable[str], *, read_only: bool = False,
                  timeout: float = ANSWER_TIMEOUT):
@@ -123,8 +119,8 @@ class Tuning:
     # -- the SDK's thread -------------------------------------------------------------
 
     def get(self, names: list[str]) -> list[foxglove.Parameter]:
-        """The values of `names` ('/node.param'; none: every parameter of every node
-        that answers)."""
+        """Return the values of `names` ('/node.param'; none: every parameter of each answering
+        node)."""
         return self._call(self._get(names))
 
     def set(self, parameters: list[foxglove.Parameter]) -> list[foxglove.Parameter]:
@@ -190,8 +186,8 @@ class Tuning:
         return list((await self.clients[target].list_parameters()).result.names)
 
     async def _values(self, target: str, names: list[str] | None = None) -> list:
-        """The values in force of target's parameters `names` that it declares (all of
-        them: None); nothing from a node that does not answer."""
+        """Return target's values in force of `names` it declares (None: all); none if it is
+        silent."""
         client = self.clients[target]
         if not await self._ready(target):
             return []
