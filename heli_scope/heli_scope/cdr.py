@@ -1,12 +1,10 @@
-"""The fields the scope draws, read straight from the CDR bytes of the loop's messages
-(no rclpy): the scope takes its samples raw and in batches, and reading a header stamp
-and a few doubles costs well under a microsecond against ~20 µs for rclpy's
-deserialization of a Measurement.
+"""The fields the scope draws, read straight from the loop messages' CDR bytes (no rclpy).
 
-Layout (ROS 2's CDR, XCDR1): a 4-byte encapsulation header (byte 1: 1 little-endian,
-0 big-endian), then std_msgs/Header (int32 sec, uint32 nanosec, frame_id as uint32
-length with its NUL and the bytes), then the fields, each aligned to its size counted
-from the end of the encapsulation header.
+A header stamp and a few doubles cost well under a microsecond against ~20 µs for rclpy's
+deserialization of a Measurement. Layout (ROS 2's CDR, XCDR1): a 4-byte encapsulation header
+(byte 1: 1 little-endian, 0 big-endian), then std_msgs/Header (int32 sec, uint32 nanosec,
+frame_id as uint32 length with its NUL and the bytes), then the fields, each aligned to its
+size counted from the end of the encapsulation header.
 """
 
 from __future__ import annotations

@@ -1,11 +1,9 @@
-"""The scope's data path in plain numpy (no Qt, no rclpy): thread-safe ring buffers
-that the ROS thread fills at the loop's rate, the window of each that the drawing
-thread copies out, min/max decimation to a bounded number of points per curve, the
-staircase of a held reference, frame-time statistics, and the frame period that keeps
-the scope within its CPU budget.
+"""The scope's data path in plain numpy (no Qt, no rclpy).
 
-Time is the samples' header stamp in seconds (sim time in lockstep, ROS time in
-realtime), so the scope follows whichever clock the plant runs on.
+Thread-safe ring buffers the ROS thread fills, each one's window the drawing thread copies
+out, min/max decimation, the staircase of a held reference, frame-time statistics, and the
+frame period that keeps the scope within its CPU budget. Time is the samples' header stamp
+in s, so the scope follows whichever clock the plant runs on.
 """
 
 from __future__ import annotations
@@ -28,9 +26,9 @@ class RingBuffer:
     append() is called from the ROS thread, window() from the drawing thread; one lock
     guards both, held only for an index update or one copy. Samples must come in stamp
     order: one at or before the newest is a repeat (lockstep re-publishes the sample it
-    waits on) and is dropped; one more than `restart_gap` s before it starts a new run
-    (the buffer is cleared first). restart_gap=None: never (references, which are
-    re-sent up to their lead ahead when a reader matches late).
+    waits on) and is dropped; one more than `restart_gap` s before it starts a new run (the
+    buffer is cleared first). restart_gap=None: never (references, which are re-sent up to
+    their lead ahead when a reader matches late).
     """
 
     def __init__(self, fields: Sequence[str], capacity: int,
@@ -82,9 +80,11 @@ class RingBuffer:
             self._next = self._count = 0
 
     def window(self, t_from: float, keep_before: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """Copies (t, Y) of the samples with t >= t_from, oldest first; Y has one column
-        per field. keep_before: also the last sample before t_from (a held value that
-        is still in force at the window's left edge)."""
+        """Return copies (t, Y) of the samples with t >= t_from, oldest first, a column per
+        field.
+
+        keep_before: also the last one before t_from (a held value still in force at the
+        edge)."""
         with self._lock:
             n, nxt = self._count, self._next
             if n < self.capacity:
@@ -105,16 +105,15 @@ class RingBuffer:
 
 
 def decimate(t: np.ndarray, y: np.ndarray, max_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """At most max_points of (t, y), keeping each bucket's minimum and maximum in time
-    order, so a spike or the envelope of noise survives as a line would show it; the
-    first and last samples stay, so the curve spans the same time."""
+    """Decimate (t, y) to at most max_points, keeping each bucket's min and max in time order.
+
+    So a spike or the noise envelope survives; the first and last samples stay."""
     return decimate_columns(t, y[:, None], max_points)[0]
 
 
 def decimate_columns(t: np.ndarray, Y: np.ndarray, max_points: int
                      ) -> list[tuple[np.ndarray, np.ndarray]]:
-    """decimate(t, Y[:, j], max_points) for every column j of Y, the buckets' minima and
-    maxima found for all columns at once (one pass over a source's window per frame)."""
+    """Decimate every column of Y as decimate does, in one pass over the window."""
     n, m = t.size, Y.shape[1]
     if n <= max_points:
         return [(t, Y[:, j]) for j in range(m)]
@@ -138,8 +137,7 @@ def decimate_columns(t: np.ndarray, Y: np.ndarray, max_points: int
 
 
 def hold(t: np.ndarray, y: np.ndarray, t_end: float) -> tuple[np.ndarray, np.ndarray]:
-    """The staircase of a held signal: y[i] from t[i] until t[i+1], the last one until
-    t_end (a reference holds from its stamp until the next one)."""
+    """Return the staircase of a held signal: y[i] from t[i] until t[i+1], the last until t_end."""
     if t.size == 0:
         return t, y
     t_end = max(float(t_end), float(t[-1]))
@@ -151,9 +149,7 @@ def hold(t: np.ndarray, y: np.ndarray, t_end: float) -> tuple[np.ndarray, np.nda
 
 
 class FrameStats:
-    """Of the last `keep` frames: when each was done (monotonic s), its wall time and
-    the CPU time of the drawing thread (s; what it costs, without the time other
-    processes or the ROS thread held the CPU)."""
+    """The last `keep` frames: when each was done (monotonic s), its wall and drawing CPU time."""
 
     def __init__(self, keep: int = 600):
         self.durations: deque = deque(maxlen=keep)
@@ -190,10 +186,10 @@ class FrameBudget:
     """The frame period that keeps the scope's process within `budget` of one core.
 
     A frame costs c s of the drawing thread's CPU (the median of the last `recent`); the
-    rest of the process (its ROS thread, Qt's own) uses r of a core. Drawing every T s
-    costs c / T + r, so T = max(1 / fps, c / (budget - r)); should r alone take the
-    budget, the frames still get a tenth of it. `limited` while T is longer than the
-    asked 1 / fps: the scope then draws fewer frames instead of taking CPU the loop needs.
+    rest of the process uses r of a core. Drawing every T s costs c / T + r, so T = max(1 /
+    fps, c / (budget - r)); should r alone take the budget, the frames still get a tenth of
+    it. `limited` while T is longer than 1 / fps: the scope draws fewer frames instead of
+    taking CPU the loop needs.
     """
 
     def __init__(self, fps: float, budget: float, recent: int = 10):

@@ -1,13 +1,10 @@
-"""The scope's ROS side, without Qt: a node in a Context of its own, spun by a
-background thread (EventsExecutor, spin_once loop), that reads the loop topics best
-effort (SCOPE_QOS: the scope never holds the loop back, a sample it is too slow for is
-simply not drawn) and the status topics (transient-local), and fills the ring buffers
-of a ScopeStore; it also carries the tuning panel's parameter clients.
+"""The scope's ROS side, without Qt: a private node on a background thread, filling a store.
 
-The loop topics are taken in batches: raw readers on a second node that no executor
-spins, emptied every TAKE_PERIOD by the same thread, each message's stamp and fields
-read from its CDR bytes (heli_scope.cdr). An executor callback per sample cost this
-process ~0.1 ms each, 2500 a second at 500 Hz; a take and a read cost ~5 µs.
+It reads the loop topics best effort (SCOPE_QOS) and the status topics (STATUS_QOS) into a
+ScopeStore's ring buffers, and carries the tuning panel's parameter clients. The loop topics
+are taken in batches every TAKE_PERIOD from raw readers on a node no executor spins, stamps
+and fields read from the CDR bytes (heli_scope.cdr): a take and a read cost ~5 µs, an
+executor callback ~0.1 ms, 2500 a second at 500 Hz.
 """
 
 from __future__ import annotations
@@ -76,8 +73,7 @@ class ScopeStore:
 
 
 class ScopeFeed:
-    """rclpy in a background thread, feeding `store`; `tuning[name]` are the
-    RemoteParameters of the nodes named in `tune` (e.g. controller, estimator)."""
+    """rclpy in a background thread, feeding `store`; `tuning[name]`: the nodes in `tune`."""
 
     def __init__(self, store: ScopeStore, tune: tuple[str, ...] = ("controller", "estimator"),
                  node_name: str = "scope", spin_timeout: float = 0.02,

@@ -1,10 +1,9 @@
 """What `heli scope --layout NAME` draws: panels of signals (no Qt, no rclpy).
 
 A signal is `<source>.<field>`: the sources are the loop topics as the scope keeps them
-(measurement, state_true, state_estimate, reference, voltages), the fields those of
-the messages, plus the commanded motor voltages v_f_cmd = (v_s + v_d)/2 and
-v_b_cmd = (v_s - v_d)/2 worked out from /heli/voltages. References are drawn as held
-from their stamp on (a staircase); every other signal as a line through its samples.
+(measurement, state_true, state_estimate, reference, voltages), plus the commanded motor
+voltages v_f_cmd = (v_s + v_d)/2 and v_b_cmd = (v_s - v_d)/2 from /heli/voltages. References
+are drawn held from their stamp on; every other signal as a line.
 """
 
 from __future__ import annotations

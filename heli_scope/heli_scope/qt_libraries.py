@@ -1,11 +1,10 @@
-"""The system libraries Qt needs to open the scope's window, checked before Qt is: a
-Qt platform plugin that cannot load aborts the process with "Could not load the Qt
-platform plugin" and no word of which library is missing, or which package brings it.
+"""Check the system libraries Qt needs for the scope's window before Qt is loaded.
 
-The wheel's plugin (PySide6/Qt/plugins/platforms/libq<platform>.so) and the Qt
-libraries it uses name their dependencies (ELF DT_NEEDED); each one that is not part of
-the wheel is opened with dlopen, and those that fail are named with the Debian/Ubuntu
-package that provides them (heli_scope/README.md lists them all).
+A Qt platform plugin that cannot load aborts the process with "Could not load the Qt
+platform plugin", naming neither the library nor its package. The wheel's plugin and the Qt
+libraries it uses name their dependencies (ELF DT_NEEDED); each one not in the wheel is
+dlopen'd, and those that fail are named with the Debian/Ubuntu package that provides them
+(heli_scope/README.md lists them).
 """
 
 from __future__ import annotations
@@ -97,8 +96,7 @@ def qt_root() -> Path | None:
 
 
 def platform_of(env=os.environ) -> str:
-    """The Qt platform plugin the scope will load: QT_QPA_PLATFORM's first, else xcb
-    on X11 (DISPLAY), wayland without it."""
+    """Return the Qt platform plugin to load: QT_QPA_PLATFORM's, else xcb with DISPLAY, wayland."""
     chosen = env.get("QT_QPA_PLATFORM", "").split(";")[0].split(":")[0].strip()
     if chosen:
         return chosen
@@ -107,8 +105,7 @@ def platform_of(env=os.environ) -> str:
 
 def missing(platform: str, root: Path | None = None,
             load: Callable[[str], object] = ctypes.CDLL) -> list[str]:
-    """The system libraries that the platform plugin and the Qt libraries it uses need
-    and that cannot be loaded here, in the order found."""
+    """Return the system libraries the platform plugin and its Qt libraries need but cannot load."""
     root = root or qt_root()
     plugin = None if root is None else root / "plugins" / "platforms" / f"libq{platform}.so"
     if plugin is None or not plugin.is_file():

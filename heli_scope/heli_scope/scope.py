@@ -1,16 +1,13 @@
-"""`heli scope [--layout NAME] [--snapshot FILE.png]`: live plots of the rig (each
-reference with its response, estimate vs measurement vs truth, motor voltages with
-their limits) and a tuning panel for the controller's and the estimator's parameters,
-in one desktop window (pyqtgraph on Qt 6), as its own process on best-effort
-subscriptions, so it never holds the loop back.
+"""`heli scope`: live plots of the rig and a tuning panel, in one desktop window.
 
-It never costs the loop: it runs below the loop's priority (SCHED_IDLE: the kernel
-gives it only CPU the loop's processes leave idle), takes its samples in batches, and
-draws fewer frames rather than use more than --cpu-budget of a core (the status line
-says when). Without a display (no DISPLAY, WAYLAND_DISPLAY or QT_QPA_PLATFORM) it says
+Each reference with its response, estimate vs measurement vs truth, motor voltages with
+their limits, and the controller's and estimator's parameters (pyqtgraph on Qt 6). It never
+costs the loop: it runs below the loop's priority (SCHED_IDLE), reads best effort in
+batches, and draws fewer frames rather than use more than --cpu-budget of a core (the status
+line says when). Without a display (no DISPLAY, WAYLAND_DISPLAY or QT_QPA_PLATFORM) it says
 so and exits 2, as when a system library Qt needs is missing (named, with its Debian
-package). --snapshot renders offscreen instead: it collects until --samples
-measurements came (or --timeout s passed), saves the window as a PNG and exits.
+package). --snapshot renders offscreen: it collects until --samples measurements came (or
+--timeout s passed), saves a PNG and exits.
 """
 
 from __future__ import annotations
@@ -165,8 +162,7 @@ def run(args) -> int:
 
 
 def report(window, feed, seconds: float, priority: str, before: int = 0) -> str:
-    """What a window received and how it drew over its run (--duration); `before`:
-    the measurements it held when the run began."""
+    """Say what a window received and how it drew over its run; `before`: samples held at start."""
     received = window.store.buffers["measurement"].received
     budget = window.budget
     return (f"heli scope: {seconds:.1f} s at {priority}: {received} measurements received "
@@ -179,9 +175,8 @@ def report(window, feed, seconds: float, priority: str, before: int = 0) -> str:
 
 def snapshot(app, window, path: str, *, samples: int, timeout: float,
              until: float | None = None) -> int:
-    """Let the window draw until `samples` measurements came (or the plant's clock
-    reached `until` s) and the tuning panels have read the nodes that answer, or
-    timeout; save its picture."""
+    """Draw until `samples` came (or the clock reached `until`) and panels read, or timeout;
+    save."""
     from heli_scope.window import QtCore
 
     deadline = time.monotonic() + timeout

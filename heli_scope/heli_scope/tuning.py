@@ -1,13 +1,11 @@
-"""The tuning panel's model, without Qt: a running node's parameters read and written
-through the standard rcl_interfaces services (ListParameters, DescribeParameters,
-GetParameters, SetParameters, via rclpy's AsyncParameterClient, so any ROS 2 node
-works), kept as rows a panel shows; and the gains and poles in force, as text, from
-the controller's and the estimator's status messages.
+"""The tuning panel's model, without Qt: a node's parameters, and the gains in force.
 
-RemoteParameters lives on the thread that spins its node: poll() there sends what was
-asked and takes in the answers (futures are polled, no callbacks); rows() and version
-may be read from any thread. Values are typed as `heli param` reads them (YAML, ints
-sent as doubles where the node declared doubles: heli_common.parameter_values).
+Parameters are read and written through the standard rcl_interfaces services (rclpy's
+AsyncParameterClient, so any ROS 2 node works) and kept as rows; the gains and poles come as
+text from the status messages. RemoteParameters lives on the thread that spins its node:
+poll() there sends what was asked and takes in the answers (futures polled, no callbacks);
+rows() and version may be read from any thread. Values are typed as `heli param` types them
+(heli_common.parameter_values).
 """
 
 from __future__ import annotations
@@ -36,8 +34,7 @@ _STRING, _STRING_ARRAY = 4, 9  # rcl_interfaces/ParameterType
 
 @dataclass(frozen=True)
 class ParamRow:
-    """One parameter as the panel shows it; `state` is '', 'pending', 'accepted' or
-    'refused', with the node's `reason` for a refusal."""
+    """One parameter as the panel shows it: `state` '', 'pending', 'accepted' or 'refused'."""
 
     name: str
     type: int
@@ -69,8 +66,7 @@ class ParamRow:
 
 
 def format_value(value: Any) -> str:
-    """A parameter value as the panel's text field shows it (YAML, read back by
-    parse_value)."""
+    """Return a parameter value as the panel's text field shows it (YAML, read by parse_value)."""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, float):
@@ -83,8 +79,7 @@ def format_value(value: Any) -> str:
 
 
 def value_from_text(text: str, declared_type: int | None):
-    """The Python value of what was typed, for a parameter of declared_type: a string
-    parameter takes the text as it stands (so 'true' stays a string)."""
+    """Return the value typed for a declared_type; a string parameter keeps the text ('true')."""
     if declared_type == _STRING:
         return text
     value = parse_value(text.strip())
@@ -100,8 +95,7 @@ def _range_text(descriptor) -> str:
 
 
 class RemoteParameters:
-    """The parameters of one node (e.g. /controller), read and set through its
-    parameter services from `node` (a node of the caller's, spun by the caller)."""
+    """One node's parameters, read and set through its services from the caller's spun `node`."""
 
     def __init__(self, node, target: str, timeout: float = ANSWER_TIMEOUT):
         from rclpy.parameter_client import AsyncParameterClient

@@ -1,13 +1,10 @@
-"""The `heli scope` window (pyqtgraph on Qt 6): scrolling plots of the loop topics on
-the left, the tuning panel of the controller and the estimator on the right.
+"""The `heli scope` window: scrolling plots of the loop topics, and the tuning panels.
 
-The ROS side (heli_scope.feed) fills ring buffers from its own thread; a Qt
-timer here copies each source's window out once per frame, decimates every visible
-curve to at most `max_points` points (min/max per bucket) and hands them to
-pyqtgraph. The time axis reads seconds before the newest sample (its stamp is on the
-status line): the view stays put and the curves move, so no axis is laid out anew.
-Pause (the button, or Space) freezes the picture while the buffers go on filling;
-dragging or wheeling in a plot pauses too, so a zoom stays put; Follow resumes. A
+A Qt timer copies each source's window out of the ring buffers once per frame, decimates
+every visible curve to at most `max_points` points and hands them to pyqtgraph. The time
+axis reads seconds before the newest sample: the view stays put and the curves move, so no
+axis is laid out anew. Pause (the button, or Space) freezes the picture while the buffers
+fill; dragging or wheeling in a plot pauses too, so a zoom stays put; Follow resumes. A
 click on a legend entry hides or shows that curve.
 """
 
@@ -50,9 +47,10 @@ class _PlotArea(pg.GraphicsLayoutWidget):
 
 
 class _Curve(pg.PlotCurveItem):
-    """A curve whose bounds are worked out once, when its data are set. pyqtgraph works
-    them out again (nanmin, nanmax, the pen's width in pixels) each time the view moves,
-    which in a scrolling scope is every frame, several times per curve."""
+    """A curve whose bounds are worked out once, when its data are set.
+
+    pyqtgraph works them out again (nanmin, nanmax, the pen's width) each time the view
+    moves, which in a scrolling scope is every frame, several times per curve."""
 
     _bounds: tuple = ((None, None), (None, None))
 
@@ -74,8 +72,8 @@ class _Curve(pg.PlotCurveItem):
 
 
 class TuningPanel(QtWidgets.QWidget):
-    """One node's parameters, editable (Enter sends), the node's answer beside each
-    field, and the gains and poles in force from its status topic below."""
+    """One node's parameters, editable (Enter sends), each answer beside it, gains in force
+    below."""
 
     def __init__(self, remote: RemoteParameters, store: ScopeStore, status_kind: str):
         super().__init__()
@@ -439,8 +437,10 @@ class ScopeWindow(QtWidgets.QMainWindow):
             bounds[row] = [lo, hi] if old is None else [min(old[0], lo), max(old[1], hi)]
 
     def _fit_y(self, row: int, lo: float, hi: float) -> None:
-        """Show [lo, hi] with a margin; move the axis only when the data leave the range
-        or fill less than a third of it (every re-layout of an axis costs a frame)."""
+        """Show [lo, hi] with a margin; move the axis only when the data leave it or fill under
+        1/3.
+
+        Every re-layout of an axis costs a frame."""
         span = max(hi - lo, 1e-3 * max(1.0, abs(hi), abs(lo)), 1e-6)
         shown = self._y_ranges.get(row)
         if shown is not None and shown[0] <= lo and hi <= shown[1] \
