@@ -1,5 +1,4 @@
-# The gains in force in the controller, published (transient-local) on every change,
-# so that a bag always knows which gains were active.
+# The gains in force in the controller, published on every change.
 std_msgs/Header header
 # pd, travel_rate, lqr, lqr_integral, manual
 string mode

@@ -1,4 +1,4 @@
-# The estimator in force, published (transient-local) on every change.
+# The estimator in force, published on every change.
 std_msgs/Header header
 # luenberger or kalman
 string method

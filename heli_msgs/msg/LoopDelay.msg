@@ -1,6 +1,6 @@
-# A realtime plant's loop delay over its run so far: from the publication of each sample
-# to the arrival of the first answer to it (the voltage then applied), published by the
-# simulator (realtime) and the hardware bridge once a second and at shutdown.
+# A realtime plant's loop delay over its run so far: each sample's publication to the
+# first answer to it. Published by the realtime simulator and the hardware bridge once a
+# second and at shutdown.
 std_msgs/Header header
 # The run these figures are of.
 uint32 run_id
