@@ -271,6 +271,9 @@ def test_a_realtime_recording_holds_every_measurement_from_the_simulators_first(
         code, out = finish(proc, timeout=90)
         assert code == 0, out
         assert "sim waits for" in out and "graph ready after" in out, out
+        # the recorder runs in the simulator's process: its lines are the sim's
+        assert "(in sim's process)" in out and "[sim] [INFO]" in out and "[record]" not in \
+            [ln.split()[0] for ln in out.splitlines() if ln.startswith("[")], out
         series, _notes = read_bag(bag)
         assert_loop_delay_recorded(bag, series, series["/heli/measurement"].messages[0].run_id)
     measured = set(unique_seqs(series["/heli/measurement"].messages))
@@ -302,8 +305,7 @@ def _rt_run(tmp_path, *prefix):
          "--duration", "3", "--record", str(tmp_path / "bag")],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env=dict(os.environ, HELI_CONFIG_PATH=str(SCENARIOS)), start_new_session=True)
-    pids = node_pids(proc, ("composed", "open_loop"))
-    pids["sim"] = pids.pop("composed")  # the recorder runs in the plant's process
+    pids = node_pids(proc, ("sim", "open_loop", "record"))
     # Samples flowing and recorded (the recorder's checkpoints say so): every node's
     # executor and DDS threads exist by then.
     deadline = time.monotonic() + 30
@@ -315,7 +317,7 @@ def _rt_run(tmp_path, *prefix):
     return code, out, seen
 
 
-def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_the_recorder_in_the_plant(
+def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_and_the_recorder_beside_it(
         tmp_path):
     code, out, seen = _rt_run(tmp_path)
     assert code == 0, out
@@ -323,8 +325,8 @@ def test_rt_puts_every_thread_of_the_loop_at_sched_fifo_locked_the_recorder_in_t
         threads, _nice, locked = seen[name]
         assert threads == {(os.SCHED_FIFO, 70)}, (name, threads)
         assert locked > 0, (name, "memory not locked")
-    assert "(in sim's process)" in out, out
-    assert any(ln.startswith("[sim]") and "[record]: closed" in ln for ln in out.splitlines())
+    threads, nice, _ = seen["record"]
+    assert threads == {(os.SCHED_OTHER, 0)} and nice == 10, (threads, nice)
     assert "refused" not in out, out
 
 

@@ -173,16 +173,23 @@ def _plant_with_recorder(params_file: str, bag: Path, rate_hz: float,
 
 def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
                    cpus: dict[str, set[int]] | None = None, beside: str | None = None,
-                   rt: int | None = None, hogs: int = 0, recorder_apart: bool = False) -> dict:
+                   rt: int | None = None, hogs: int = 0,
+                   recorder_apart: bool | None = None) -> dict:
     """The Part IV graph in realtime at rate_hz as `heli up` runs it: the recorder in
-    the simulator's process, the estimator and the controller each in its own
-    (recorder_apart: the recorder in a fourth), on the CPUs named in cpus, if any;
+    the simulator's process (with rt: in a process of its own; recorder_apart says
+    otherwise), the estimator and the controller each in its own, on the CPUs named in
+    cpus, if any;
     beside it a viewer: 'foxglove' (the bridge and one client) or 'scope' (heli scope
     in an Xvfb window); rt: the loop's nodes at SCHED_FIFO rt as with heli up --rt;
     hogs: busy-loop processes beside it."""
     params_file = str(find_scenario(SCENARIO))
     cpus = cpus or {}
-    tag = f"realtime_{rate_hz:g}hz" + ("_recorder_apart" if recorder_apart else "") \
+    as_heli_up = rt is not None
+    if recorder_apart is None:
+        recorder_apart = as_heli_up
+    tag = f"realtime_{rate_hz:g}hz" \
+        + (f"_recorder_{'apart' if recorder_apart else 'with_plant'}"
+           if recorder_apart != as_heli_up else "") \
         + ("_pinned" if cpus else "") \
         + (f"_with_{beside}" if beside else "") + ("_rt" if rt else "") \
         + (f"_beside_{hogs}_hogs" if hogs else "")
@@ -395,7 +402,8 @@ def run() -> dict:
     out.update(realtime_graph(250.0))
     for rate in (500.0, 1000.0):
         out.update(graph_beside_ring(rate, rings))
-    # what the recorder in the simulator's process buys: the same row with it apart
+    # what the recorder in the simulator's process buys: the same rows with it apart
+    # (and with --rt, where heli up runs it apart, with it in the plant)
     out.update(graph_beside_ring(500.0, rings, recorder_apart=True))
     # the viewers' cost: beside the 500 Hz row above, in the same run
     out.update(realtime_graph(500.0, beside="foxglove"))
@@ -410,6 +418,7 @@ def run() -> dict:
     # the loop first: quiet, and beside two CPU hogs without and with it, each beside
     # the ring in the same setting
     out.update(graph_beside_ring(500.0, rings, rt=RT_PRIORITY))
+    out.update(graph_beside_ring(500.0, rings, rt=RT_PRIORITY, recorder_apart=False))
     out.update(graph_beside_ring(500.0, rings, hogs=2))
     out.update(graph_beside_ring(500.0, rings, rt=RT_PRIORITY, hogs=2))
     plain, fifo = lockstep_graph(), lockstep_graph(rt=RT_PRIORITY)

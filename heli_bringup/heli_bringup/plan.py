@@ -109,15 +109,17 @@ class Plan:
                           f"{started}{where}")
 
     def recorder_with_plant(self) -> bool:
-        """Whether the recorder runs in the plant's process: in realtime, where each
-        delivery to another process costs the loop its deadlines (docs/performance.md),
-        with a plant that composes (heli_bringup.composed)."""
+        """Whether the recorder runs in the simulator's process: in realtime at normal
+        scheduling, where each delivery to another process costs the loop deadlines
+        (docs/performance.md). Not with --rt (the recorder then runs apart, below the
+        loop's priority), nor on the rig (the bridge's board thread would share the
+        interpreter with it)."""
         from heli_bringup.composed import NODES
 
         plant = self.plant
         return (self.record is not None and not self.composed and self.mode == "realtime"
-                and plant is not None and plant.name in NODES
-                and _kind(plant) in (SIMULATOR, _kind(BRIDGE)))
+                and self.rt_priority is None and plant is not None and plant.name in NODES
+                and _kind(plant) == SIMULATOR)
 
     def recorder_apart(self) -> bool:
         """Whether the recorder is a process of its own."""
