@@ -531,7 +531,7 @@ def test_heli_foxglove_passes_its_flags_as_the_bridges_parameters():
         return {argv[i + 1] for i, a in enumerate(argv) if a == "-p"}
 
     assert pairs("--port", "0", "--decimate", "measurement=5", "--decimate",
-                 "/heli/voltages=2", "--sim-time") == {
+                 "/heli/voltages=2", "--use-sim-time") == {
         "port:=0", "address:=127.0.0.1", "read_only:=true", "use_sim_time:=true",
         "decimation.measurement:=5", "decimation.voltages:=2"}
     assert {"read_only:=false", "insecure:=true"} <= pairs("--allow-tuning", "--insecure")

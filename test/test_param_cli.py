@@ -63,6 +63,38 @@ def test_param_get_set_list_on_a_running_node(processes):
     assert missing.returncode == 1 and "no_such" in missing.stderr
 
 
+def test_param_json_and_dump_say_what_the_node_holds(processes):
+    import json
+
+    import yaml
+
+    from heli_bringup.processes import start_node
+    from heli_common.runtime import PrivateContext
+    from heli_control.open_loop import OpenLoop
+
+    processes.append(start_node("heli_control", "open_loop", params={"v_s": 6.6, "v_d": -0.25}))
+    with PrivateContext() as ros:  # the oracle: the node's own declarations, in this process
+        here = ros.add(OpenLoop(context=ros.context), spin=False)
+        v_s = here.describe_parameter("v_s")
+        defaults = {n: here.get_parameter(n).value for n in ("executor", "use_sim_time")}
+    got = heli("param", "get", "open_loop", "v_s", "--json")
+    assert got.returncode == 0, got.stderr
+    assert json.loads(got.stdout) == {"node": "/open_loop", "name": "v_s", "type": "double",
+                                      "value": 6.6}
+    described = json.loads(heli("param", "describe", "open_loop", "v_s", "--json").stdout)
+    assert described["description"] == v_s.description and described["read_only"] is False
+    assert described["ranges"] == [[r.from_value, r.to_value] for r in v_s.floating_point_range]
+    # The client node takes ROS arguments: at debug level rcl's own log lines show.
+    dumped = heli("param", "dump", "open_loop", "--json", "--ros-args", "--log-level", "debug")
+    assert "[DEBUG]" in dumped.stderr, dumped.stderr
+    values = json.loads(dumped.stdout)["parameters"]
+    assert values["v_s"] == 6.6 and values["v_d"] == -0.25
+    assert {n: values[n] for n in defaults} == defaults
+    # The text form is a params file, read back as rcl would read it with --params-file.
+    text = yaml.safe_load(heli("param", "dump", "open_loop").stdout)
+    assert text["/open_loop"]["ros__parameters"] == values
+
+
 def test_param_on_a_node_that_is_not_there_says_so():
     r = heli("param", "list", "nobody_here")
     assert r.returncode == 1 and "no node /nobody_here found" in r.stderr, r.stderr

@@ -135,3 +135,69 @@ def test_a_verb_names_its_module_and_loads_it_only_when_asked():
     assert verb.load().__name__ == "heli_common.topics"
     with pytest.raises(ModuleNotFoundError):
         Verb("heli_common.nosuch", "none").load()
+
+
+def _parsed(*argv: str):
+    """`heli argv` as the command parses it (its verb's module loaded)."""
+    verbs = cli.find_verbs()
+    return cli.parse_args(cli.build_parser(verbs, argv[0]), list(argv))
+
+
+def test_every_ros_args_section_goes_to_the_node_and_the_rest_to_the_verb():
+    args = _parsed("record", "-o", "bag", "--ros-args", "-p", "checkpoint_period:=0.5", "--",
+                   "--storage", "sqlite3", "--ros-args", "-r", "__node:=rec2", "--",
+                   "/heli/measurement", "/heli/voltages", "--ros-args", "--log-level", "debug")
+    assert args.topics == ["/heli/measurement", "/heli/voltages"]
+    assert args.storage == "sqlite3" and args.output == "bag"
+    assert args.ros_args == ["-p", "checkpoint_period:=0.5", "-r", "__node:=rec2",
+                             "--log-level", "debug"]
+    # rcl's own reading of the whole line leaves the verb exactly what argparse read
+    from rclpy.utilities import remove_ros_args
+
+    assert remove_ros_args(["heli", "record", "-o", "bag", "--ros-args", "-p", "a:=1", "--",
+                            "/t"]) == ["heli", "record", "-o", "bag", "/t"]
+
+
+@pytest.mark.parametrize("verb", ["up", "param", "record", "scope", "foxglove"])
+def test_each_verb_that_runs_a_node_takes_ros_args_and_refuses_what_rcl_refuses(verb, capsys):
+    first = {"up": ["part2_pd"], "param": ["list", "controller"]}.get(verb, [])
+    args = _parsed(verb, *first, "--ros-args", "-p", "use_sim_time:=true", "--",
+                   "--ros-args", "--log-level", "warn")
+    assert args.ros_args == ["-p", "use_sim_time:=true", "--log-level", "warn"]
+    with pytest.raises(SystemExit) as err:
+        _parsed(verb, *first, "--ros-args", "--bogus", "--")
+    assert err.value.code == 2
+    assert "not ROS arguments: ['--bogus']" in capsys.readouterr().err
+
+
+def test_a_verb_that_runs_no_node_refuses_ros_args(capsys):
+    with pytest.raises(SystemExit):
+        _parsed("design", "config/part2_pd.yaml", "--ros-args", "-p", "a:=1")
+    assert "unrecognized arguments: --ros-args" in capsys.readouterr().err
+
+
+def test_heli_up_hands_its_ros_args_to_every_node_it_starts(monkeypatch):
+    from heli_bringup import processes, up
+    from heli_bringup.scenario import load_scenario
+
+    started = {}
+
+    def start_node(package, executable, *, name=None, extra_args=(), **_):
+        started[name] = list(extra_args)
+        raise processes.ExecutableNotFound("stop here")
+
+    monkeypatch.setattr(processes, "start_node", start_node)
+    args = _parsed("up", "part2_pd", "--record", "bag", "--ros-args", "-p",
+                   "controller:K_pp:=2.0", "--", "--duration", "1")
+    bringup = up.Bringup(load_scenario(args.scenario), echo=None, record=args.record,
+                         ros_args=args.ros_args)
+    result = bringup.run()
+    assert result.status == 1 and "stop here" in result.reason
+    assert started == {"record": ["-p", "controller:K_pp:=2.0"]}
+    composed = up.Bringup(load_scenario("part2_pd"), echo=None, composed=True,
+                          ros_args=args.ros_args)
+    argv = composed.plan.composed_argv() + composed.ros_args
+    from rclpy.utilities import remove_ros_args
+
+    assert sorted(remove_ros_args(argv)[1:]) == sorted(s.name for s in composed.plan.scenario.nodes)
+    assert argv[-2:] == ["-p", "controller:K_pp:=2.0"]

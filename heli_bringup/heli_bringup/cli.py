@@ -14,6 +14,7 @@ import os
 import sys
 from importlib.metadata import entry_points
 
+from heli_common.command_line import RosArgsError, ros_args_dest, split_ros_args
 from heli_common.verbs import GROUP, Verb
 
 
@@ -50,7 +51,24 @@ def build_parser(verbs: dict[str, Verb], chosen: str | None = None) -> argparse.
         if name == chosen:
             p.set_defaults(_verb=verb)
             verb.load().add_arguments(p)
+            parser.chosen = p
     return parser
+
+
+def parse_args(parser: argparse.ArgumentParser, argv: list[str]) -> argparse.Namespace:
+    """The namespace of `heli VERB ...`; a verb that runs a node gets every `--ros-args
+    ... --` section of the line as rcl reads them (heli_common.command_line.parse_args)."""
+    chosen = getattr(parser, "chosen", None)
+    dest = None if chosen is None else ros_args_dest(chosen)
+    if dest is None or "--ros-args" not in argv:
+        return parser.parse_args(argv)
+    try:
+        own, ros = split_ros_args(argv)
+    except RosArgsError as err:
+        chosen.error(str(err))
+    args = parser.parse_args(own)
+    setattr(args, dest, ros)
+    return args
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -66,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
         # `heli run` passes everything after the executable through untouched.
         if chosen and verbs[chosen].passthrough:
             return int(verbs[chosen].load().main(argv[1:]) or 0)
-        args = build_parser(verbs, chosen).parse_args(argv)
+        args = parse_args(build_parser(verbs, chosen), argv)
         return int(args._verb.load().run(args) or 0)
     except KeyboardInterrupt:
         return 130

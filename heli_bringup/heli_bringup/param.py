@@ -1,4 +1,4 @@
-"""`heli param get|set|list|describe <node> [name] [value] [name value ...]`: a running
+"""`heli param get|set|list|describe|dump <node> [name] [value] [name value ...]`: a running
 node's parameters through the standard rcl_interfaces services (/<node>/get_parameters,
 set_parameters, set_parameters_atomically, list_parameters, describe_parameters) with
 rclpy's AsyncParameterClient, so it works on any ROS 2 node, as `ros2 param`. It waits
@@ -12,7 +12,10 @@ needs: `heli param set controller mode lqr_integral Q "[20, 25, 90, 30, 40]"`).
 Values are YAML as in `ros2 param set`: `true`, `2.5`, `7`, `"[90, 25, 90]"`, `abc`;
 a number or array of integers given for a parameter declared as double (array) is
 sent as double(s), so `heli param set controller q "[90, 25, 90]"` works. A refused
-set prints the node's reason and exits 1.
+set prints the node's reason and exits 1. `dump` prints every parameter as a params
+file (`ros2 param dump`'s YAML), ready for --params-file or a scenario; `--json` prints
+one JSON object instead of the text. The client node takes `--ros-args ... --` sections
+(e.g. `--log-level`, an enclave), as a ROS tool's node does.
 """
 
 from __future__ import annotations
@@ -22,6 +25,8 @@ from typing import Any
 
 import yaml
 
+from heli_common.command_line import RosArgs
+from heli_common.jsonout import dumps
 from heli_common.parameter_values import (
     TYPE_NAMES,
     ParamError,
@@ -40,7 +45,7 @@ ANSWER_TIMEOUT = 5.0
 class ParamClient:
     """rclpy's AsyncParameterClient to one node, from a node in a Context of its own."""
 
-    def __init__(self, node_name: str):
+    def __init__(self, node_name: str, ros_args: list[str] | None = None):
         import rclpy
         from rclpy.context import Context
         from rclpy.executors import SingleThreadedExecutor
@@ -49,7 +54,8 @@ class ParamClient:
 
         self.target = node_name if node_name.startswith("/") else "/" + node_name
         self.context = Context()
-        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(args=["heli", "--ros-args", *(ros_args or [])], context=self.context,
+                   signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("_heli_param", context=self.context,
                                       start_parameter_services=False)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -80,12 +86,20 @@ class ParamClient:
                             self.client.describe_parameters(names)).descriptors
 
     def get(self, name: str):
+        return self.get_many([name])[0]
+
+    def get_many(self, names: list[str]) -> list:
+        """The ParameterValue of each name; ParamError naming the first the node lacks."""
         from rcl_interfaces.msg import ParameterType
 
-        values = self._answer("get_parameters", self.client.get_parameters([name])).values
-        if not values or values[0].type == ParameterType.PARAMETER_NOT_SET:
-            raise ParamError(f"{self.target} has no parameter {name!r}")
-        return values[0]
+        values = self._answer("get_parameters", self.client.get_parameters(names)).values
+        if len(values) != len(names):  # a node answers nothing when one is not declared
+            raise ParamError(f"{self.target} has no parameter "
+                             + (repr(names[0]) if len(names) == 1 else f"among {names}"))
+        for name, value in zip(names, values):
+            if value.type == ParameterType.PARAMETER_NOT_SET:
+                raise ParamError(f"{self.target} has no parameter {name!r}")
+        return list(values)
 
     def _parameters(self, pairs: list[tuple[str, Any]]):
         """rcl_interfaces/Parameter messages, each value typed as the node declared it."""
@@ -120,13 +134,17 @@ class ParamClient:
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("action", choices=("get", "set", "list", "describe"))
+    parser.add_argument("action", choices=("get", "set", "list", "describe", "dump"))
     parser.add_argument("node", help="node name, e.g. controller or /controller")
     parser.add_argument("name", nargs="?", help="parameter name (get, set, describe)")
     parser.add_argument("value", nargs="?", help="new value, YAML (set), e.g. \"[90, 25, 90]\"")
     parser.add_argument("more", nargs="*", default=[], metavar="name value",
                         help="set: more name-value pairs, all set in one atomic call "
                              "(every one taken or none)")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+    parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
+                        help="ROS arguments for this command's own client node, up to a "
+                        "lone --, e.g. --log-level debug")
 
 
 def _show(value) -> str:
@@ -141,7 +159,7 @@ def run(args) -> int:
         print("heli param set: give the new value", file=sys.stderr)
         return 2
     extra = ([args.value] if args.value is not None else []) + list(args.more)
-    if args.action == "list" and args.name is not None:
+    if args.action in ("list", "dump") and args.name is not None:
         extra.insert(0, args.name)
     if extra and args.action != "set":
         print(f"heli param {args.action}: unexpected arguments {extra}", file=sys.stderr)
@@ -155,38 +173,65 @@ def run(args) -> int:
     if len(set(names)) != len(names):
         print(f"heli param set: a parameter named twice in {names}", file=sys.stderr)
         return 2
-    client = ParamClient(args.node)
+    client = ParamClient(args.node, args.ros_args)
     try:
         client.wait_for_node()
-        if args.action == "list":
-            for name in client.list():
-                print(name)
-        elif args.action == "get":
-            pv = client.get(args.name)
-            print(f"{TYPE_NAMES.get(pv.type, pv.type)}: {_show(from_parameter_value(pv))}")
-        elif args.action == "describe":
-            d = client.describe([args.name])[0]
-            print(f"{args.name} ({TYPE_NAMES.get(d.type, d.type)})"
-                  f"{', read only' if d.read_only else ''}: {d.description}")
-            for r in d.floating_point_range or d.integer_range:
-                print(f"  range [{r.from_value}, {r.to_value}]")
-            if d.additional_constraints:
-                print(f"  constraints: {d.additional_constraints}")
-        else:
-            values = [(name, parse_value(text)) for name, text in pairs]
-            if len(values) == 1:
-                result = client.set(*values[0])
-            else:
-                result = client.set_atomically(values)
-            if not result.successful:
-                print(f"heli param: setting {client.target} {' '.join(names)} refused: "
-                      f"{result.reason or '(no reason given)'}", file=sys.stderr)
-                return 1
-            for name, value in values:
-                print(f"set {client.target} {name} = {_show(value)}")
+        out = _act(client, args, pairs)
     except ParamError as err:
         print(f"heli param: {err}", file=sys.stderr)
         return 1
     finally:
         client.close()
+    if isinstance(out, str):  # a refusal, the node's reason
+        print(out, file=sys.stderr)
+        return 1
+    out = {"node": client.target, **out}
+    print(dumps(out) if args.json else _text(args.action, out))
     return 0
+
+
+def _act(client: ParamClient, args, pairs) -> dict | str:
+    """What the action found, as --json prints it; a refused set's message."""
+    if args.action == "list":
+        return {"names": client.list()}
+    if args.action == "get":
+        pv = client.get(args.name)
+        return {"name": args.name, "type": TYPE_NAMES.get(pv.type, pv.type),
+                "value": from_parameter_value(pv)}
+    if args.action == "describe":
+        d = client.describe([args.name])[0]
+        return {"name": args.name, "type": TYPE_NAMES.get(d.type, d.type),
+                "read_only": bool(d.read_only), "description": d.description,
+                "ranges": [[r.from_value, r.to_value]
+                           for r in list(d.floating_point_range) or list(d.integer_range)],
+                "constraints": d.additional_constraints}
+    if args.action == "dump":
+        names = client.list()
+        return {"parameters": {n: from_parameter_value(v)
+                               for n, v in zip(names, client.get_many(names))}}
+    values = [(name, parse_value(text)) for name, text in pairs]
+    result = client.set(*values[0]) if len(values) == 1 else client.set_atomically(values)
+    if not result.successful:
+        return (f"heli param: setting {client.target} {' '.join(n for n, _ in pairs)} "
+                f"refused: {result.reason or '(no reason given)'}")
+    return {"set": dict(values)}
+
+
+def _text(action: str, out: dict) -> str:
+    """out as the lines ros2 param prints."""
+    if action == "list":
+        return "\n".join(out["names"])
+    if action == "get":
+        return f"{out['type']}: {_show(out['value'])}"
+    if action == "describe":
+        lines = [f"{out['name']} ({out['type']}){', read only' if out['read_only'] else ''}: "
+                 f"{out['description']}"]
+        lines += [f"  range [{a}, {b}]" for a, b in out["ranges"]]
+        if out["constraints"]:
+            lines.append(f"  constraints: {out['constraints']}")
+        return "\n".join(lines)
+    if action == "dump":
+        return yaml.safe_dump({out["node"]: {"ros__parameters": out["parameters"]}},
+                              sort_keys=True).rstrip()
+    return "\n".join(f"set {out['node']} {name} = {_show(value)}"
+                     for name, value in out["set"].items())

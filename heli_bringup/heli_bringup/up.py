@@ -40,6 +40,7 @@ from heli_bringup.plan import (
 from heli_bringup.probe import Probe
 from heli_bringup.rig import default_rig_file, load_rig_file
 from heli_bringup.scenario import NodeSpec, Scenario, ScenarioError, load_scenario, run_overrides
+from heli_common.command_line import RosArgs
 
 #: Wall-clock bound on nodes appearing in the graph before the simulator starts.
 READY_TIMEOUT = 20.0
@@ -61,9 +62,11 @@ class Bringup:
     """One run of a scenario, planned by heli_bringup.plan.Plan (whose keywords it
     takes). `run()` blocks until it ends and stops every process."""
 
-    def __init__(self, scenario: Scenario, *, echo: TextIO | None = sys.stdout, **request):
+    def __init__(self, scenario: Scenario, *, echo: TextIO | None = sys.stdout,
+                 ros_args: list[str] | None = None, **request):
         self.plan = Plan(scenario, **request)
         self.echo = echo
+        self.ros_args = list(ros_args or [])  # every node's, after the plan's own
         self.procs: list[processes.NodeProcess] = []
         self._interrupted: int | None = None
         self._interrupts = 0  # on the rig the first lands it, the second cuts the motors
@@ -79,7 +82,8 @@ class Bringup:
         try:
             proc = processes.start_node(spec.package, spec.executable, name=spec.name,
                                         params_files=[str(self.plan.scenario.path)],
-                                        params=params, echo=self.echo,
+                                        params=params, extra_args=self.ros_args,
+                                        echo=self.echo,
                                         cpus=self.plan.cpus.get(spec.name),
                                         env=self.plan.scheduling_env(spec))
         except processes.ExecutableNotFound as err:
@@ -90,14 +94,16 @@ class Bringup:
     def _start_composed(self) -> None:
         """Every node of the scenario (and the recorder) in one `composed` process, on
         one executor: no message crosses a process."""
-        self.procs.append(processes.start("composed", self.plan.composed_argv(),
+        self.procs.append(processes.start("composed",
+                                          self.plan.composed_argv() + self.ros_args,
                                           echo=self.echo, cpus=self.plan.cpus.get("composed"),
                                           env=self.plan.scheduling_env(None)))
 
     def _start_plant_with_recorder(self, spec: NodeSpec, params: dict) -> None:
         """The plant and the recorder in one process (Plan.recorder_with_plant), named
         after the plant."""
-        self.procs.append(processes.start(spec.name, self.plan.plant_argv(params),
+        self.procs.append(processes.start(spec.name,
+                                          self.plan.plant_argv(params) + self.ros_args,
                                           echo=self.echo, cpus=self.plan.cpus.get(spec.name),
                                           env=self.plan.scheduling_env(spec)))
 
@@ -301,6 +307,11 @@ def add_arguments(parser) -> None:
                         help="run NODE's process on these CPUs only (taskset's list: 0 or "
                         "0,2-3); repeat per node, e.g. --cpu sim=0 --cpu controller=0 "
                         "--cpu estimator=1 (see make bench)")
+    parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
+                        help="ROS arguments for every node it starts, up to a lone -- (any "
+                        "number of sections), after the scenario's own, as `ros2 run` takes "
+                        "them; rcl's node prefix aims one at one node, e.g. -p "
+                        "controller:Q:=[90,25,90,50,40] --log-level debug")
 
 
 def run(args) -> int:
@@ -326,7 +337,8 @@ def run(args) -> int:
                      storage=args.storage, overwrite=args.overwrite, extra_params=overrides,
                      composed=args.composed, cpus=parse_cpus(args.cpu),
                      foxglove=args.foxglove_port if args.foxglove else None,
-                     rt_priority=args.rt_priority if rt else None, plant=args.plant, rig=rig)
+                     rt_priority=args.rt_priority if rt else None, plant=args.plant, rig=rig,
+                     ros_args=args.ros_args)
     except (ScenarioError, UpError) as err:
         print(f"heli up: {err}", file=sys.stderr)
         return 2

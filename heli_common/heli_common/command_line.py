@@ -47,12 +47,51 @@ def _reads_back(text: str) -> bool:
         return False
 
 
+class RosArgsError(ValueError):
+    """ROS arguments rcl refuses; the message is rcl's reason."""
+
+
+def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
+    """(the command's own arguments, the ROS ones) of a command line as rcl reads it:
+    each `--ros-args` opens a section of ROS arguments, a lone `--` or the end closes
+    it, any number of sections. rcl itself judges the split and the ROS arguments
+    (rclpy.utilities.remove_ros_args): RosArgsError with its reason where it refuses.
+    The ROS ones come without the `--ros-args` and `--` that frame them."""
+    own, ros, inside = [], [], False
+    for arg in argv:
+        if arg == "--ros-args":
+            inside = True
+        elif inside and arg == "--":
+            inside = False
+        else:
+            (ros if inside else own).append(arg)
+    if not ros and "--ros-args" not in argv:
+        return own, ros
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+    from rclpy.utilities import remove_ros_args
+
+    try:
+        left = remove_ros_args(["heli", *argv])[1:]
+    except _rclpy.UnknownROSArgsError as err:  # its message: the list of them
+        raise RosArgsError(f"--ros-args: not ROS arguments: {err}") from None
+    except _rclpy.RCLError as err:
+        raise RosArgsError(f"--ros-args: {str(err).split(', at ')[0]}") from None
+    if left != own:  # a `--` rcl reads as the end of a section where this did not
+        raise RosArgsError(f"--ros-args: rcl leaves {left} to the command, not {own}")
+    return own, ros
+
+
+def ros_args_dest(parser: argparse.ArgumentParser) -> str | None:
+    """The destination of parser's RosArgs option (a verb that runs a node), or None."""
+    return next((a.dest for a in parser._actions if isinstance(a, RosArgs)), None)
+
+
 class RosArgs(argparse.Action):
-    """`--ros-args ...` of a verb that runs a node, as rcl reads a node's command line:
-    what follows is ROS's up to a lone `--` (after it, the verb's own again) or the end.
-    rcl itself checks them (rclpy.utilities.remove_ros_args), so a verb takes what
-    `ros2 run` takes and refuses what rcl refuses, with rcl's reason. The destination
-    holds them without the --ros-args that opens them (ros_args' extra)."""
+    """`--ros-args ...` of a verb that runs a node, as rcl reads a node's command line
+    (split_ros_args): `heli` splits the line before its parser reads it, so sections
+    may stand anywhere, and the verb's own arguments follow a lone `--`. A parser used
+    on its own reads one section, up to `--` or the end. The destination holds the ROS
+    arguments without their `--ros-args` (ros_args' extra)."""
 
     def __init__(self, option_strings, dest, **kwargs):
         kwargs.setdefault("default", [])
@@ -60,15 +99,11 @@ class RosArgs(argparse.Action):
         super().__init__(option_strings, dest, nargs=argparse.REMAINDER, **kwargs)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
-        from rclpy.utilities import remove_ros_args
-
         try:
-            left = remove_ros_args([parser.prog, "--ros-args", *values])[1:]
-        except _rclpy.UnknownROSArgsError as err:  # its message: the list of them
-            parser.error(f"--ros-args: not ROS arguments: {err}")
-        except _rclpy.RCLError as err:
-            parser.error(f"--ros-args: {str(err).split(', at ')[0]}")
-        if left:  # argparse ends the part at `--` itself: nothing should be left
+            left, ros = split_ros_args(["--ros-args", *values])
+        except RosArgsError as err:
+            parser.error(str(err))
+        if left:
             parser.error(f"--ros-args: {' '.join(left)} are no ROS arguments")
-        setattr(namespace, self.dest, list(values))
+        setattr(namespace, self.dest, ros)
+

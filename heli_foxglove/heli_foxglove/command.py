@@ -35,7 +35,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--decimate", action="append", default=[], metavar="TOPIC=N",
                         help="forward one in N messages of a loop topic "
                              f"({', '.join(DECIMATED)}); repeat per topic")
-    parser.add_argument("--sim-time", action="store_true",
+    parser.add_argument("--use-sim-time", dest="use_sim_time",
+                        action="store_true",
                         help="stamp with sim time from /clock (lockstep runs)")
     parser.add_argument("--layout", action="store_true",
                         help="print the path of the Foxglove layout file and exit")
@@ -70,7 +71,7 @@ def argv(args) -> list[str]:
         params["insecure"] = True
     if args.tls_cert or args.tls_key:
         params["tls_cert"], params["tls_key"] = args.tls_cert, args.tls_key
-    if args.sim_time:
+    if args.use_sim_time:
         params["use_sim_time"] = True
     params.update(decimation(args.decimate))
     return ["foxglove", *ros_args(params=params, extra=args.ros_args)]

@@ -1,10 +1,10 @@
-"""`heli record [-o DIR] [--storage mcap|sqlite3] [--overwrite] [--sim-time] [TOPIC...]`:
+"""`heli record [-o DIR] [--storage mcap|sqlite3] [--overwrite] [--use-sim-time] [TOPIC...]`:
 the recorder node (`heli run heli_record record`) with convenient flags, run in this
 process as its executable runs it.
 
 Without topics it records the heli topics, any /heli/*, /joy and /parameter_events.
-Ctrl-C closes the bag. Extra ROS arguments go after --ros-args, as `ros2 run` takes
-them.
+Ctrl-C closes the bag. Extra ROS arguments go in `--ros-args ... --` sections, as
+`ros2 run` takes them.
 """
 
 from __future__ import annotations
@@ -21,11 +21,13 @@ def add_arguments(parser) -> None:
                         help="bag directory to create (default rosbag2_<date>-<time>)")
     parser.add_argument("--storage", choices=("mcap", "sqlite3"), default="mcap")
     parser.add_argument("--overwrite", action="store_true", help="replace an existing bag")
-    parser.add_argument("--sim-time", action="store_true",
-                        help="stamp with sim time from /clock (lockstep runs)")
+    parser.add_argument("--use-sim-time", dest="use_sim_time", action="store_true",
+                        help="stamp with sim time from /clock (lockstep runs), as ros2 bag "
+                             "record's --use-sim-time")
     parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
-                        help="the rest: ROS arguments for the node, as `ros2 run` takes "
-                             "them, e.g. -p checkpoint_period:=0.5")
+                        help="ROS arguments for the node up to a lone -- (any number of "
+                             "sections), as `ros2 run` takes them, e.g. -p "
+                             "checkpoint_period:=0.5")
 
 
 def argv(args) -> list[str]:
@@ -34,7 +36,7 @@ def argv(args) -> list[str]:
         params["output"] = args.output
     if args.overwrite:
         params["overwrite"] = True
-    if args.sim_time:
+    if args.use_sim_time:
         params["use_sim_time"] = True
     if args.topics:
         params["topics"] = list(args.topics)
