@@ -160,6 +160,19 @@ def test_a_synthetic_bag_gives_the_lab_figures_and_its_known_metrics(tmp_path, c
     assert report["run"]["controller"]["poles"][1] == [-3.0, 1.0]
 
 
+def test_analyze_json_prints_the_metrics_the_first_order_step_has(tmp_path, capsys):
+    from heli_bringup.cli import main
+
+    write_bag(tmp_path / "run", tau=0.2)
+    assert main(["analyze", str(tmp_path / "run"), "-o", str(tmp_path / "figs"), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    up, down = report["run"]["steps"]["elevation_rate"]
+    assert up["rise_time"] == pytest.approx(0.2 * math.log(9), abs=2 * DT)
+    assert down["t_step"] == pytest.approx(9.0) and down["r_to"] == 0.0
+    assert report["run"]["samples"] == round(12 / DT)
+    assert report["run"]["estimation_rms"]["pitch"] == pytest.approx(0.01)
+
+
 def test_a_bag_without_the_estimate_says_so_and_draws_the_rest(tmp_path, capsys):
     from heli_bringup.cli import main
 

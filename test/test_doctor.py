@@ -128,3 +128,18 @@ def test_heli_doctor_prints_every_check_and_fails_on_a_refused_range():
                  "rig", "joystick", "display"):
         assert name in out.stdout
     assert "discovery" in out.stdout.splitlines()[-1]  # named among what stops a run
+
+
+def test_heli_doctor_json_holds_every_check_with_what_it_found():
+    import json
+
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LAN")
+    out = subprocess.run(["heli", "doctor", "--no-ring", "--json"], capture_output=True,
+                         text=True, env=env, timeout=60)
+    assert out.returncode == 1, out.stdout + out.stderr
+    report = json.loads(out.stdout)
+    checks = {c["name"]: c for c in report["checks"]}
+    assert report["failed"] == ["discovery"]
+    assert checks["discovery"]["status"] == "FAIL" and "'LAN'" in checks["discovery"]["found"]
+    assert checks["cpus"]["found"].startswith(f"{len(os.sched_getaffinity(0))} CPU(s)")
+    assert "calibration loop" not in checks and "display" in checks  # --no-ring

@@ -485,6 +485,8 @@ def add_arguments(parser) -> None:
                         help="directory for the figures and metrics.json (default: "
                         "analysis-NAME here, NAME the run's: its bag directory's, or the "
                         "directory above a bag named bag)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the metrics as one JSON object (metrics.json's content)")
 
 
 def default_output(bag) -> str:
@@ -517,6 +519,11 @@ def run(args, fly=None) -> int:
             RigConfigError) as err:
         print(f"heli analyze: {err}", file=sys.stderr)
         return 2
+    if args.json:
+        from heli_common.jsonout import dumps
+
+        print(dumps(report))
+        return 0
     print(table(report))
     if "compare_sim" in report:
         c = report["compare_sim"]

@@ -1,4 +1,4 @@
-"""`heli doctor [--clean-shm] [--board TYPE:ID] [--no-ring]`: what this machine means for a
+"""`heli doctor [--clean-shm] [--board TYPE:ID] [--no-ring] [--json]`: what this machine means for a
 lab run, as `ros2 doctor` is for ROS: each check prints what it found and, when
 something is off, the fix. Exit status 1 when something would stop a lab run (a
 discovery range ROS refuses, another heli graph on this domain, a loop that misses
@@ -308,16 +308,25 @@ def add_arguments(parser) -> None:
                         help="skip the calibration loop (a few seconds)")
     parser.add_argument("--ring-seconds", type=float, default=4.0,
                         help="seconds the calibration loop runs after its warm-up (default 4)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object: every check, and those that fail")
 
 
 def run(args) -> int:
     results = checks(args)
+    failed = [c.name for c in results if c.status == FAIL]
+    if args.json:
+        from dataclasses import asdict
+
+        from heli_common.jsonout import dumps
+
+        print(dumps({"checks": [asdict(c) for c in results], "failed": failed}))
+        return 1 if failed else 0
     width = max(len(c.name) for c in results)
     for c in results:
         print(f"{c.status:>4}  {c.name:<{width}}  {c.found}")
         if c.fix:
             print(f"{'':>4}  {'':<{width}}  fix: {c.fix}")
-    failed = [c.name for c in results if c.status == FAIL]
     print(f"\n{len(results)} checks: " + (f"{', '.join(failed)} would stop a lab run"
                                          if failed else "nothing stops a lab run"))
     sys.stdout.flush()
