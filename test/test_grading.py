@@ -163,14 +163,14 @@ def test_a_law_of_ones_own_flies_in_the_safety_wrapper_and_its_failures_are_grad
 
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
-    """heli check part3_lqr_integral -o BAG --json: (exit status, its JSON, the bag)."""
+    """heli check part3_lqr_integral --record BAG --json: (exit status, its JSON, the bag)."""
     bag = tmp_path_factory.mktemp("check") / "p3i"
     import contextlib
     import io
 
     out = io.StringIO()
     with contextlib.redirect_stdout(out):
-        status = main(["check", "part3_lqr_integral", "-o", str(bag), "--json"])
+        status = main(["check", "part3_lqr_integral", "--record", str(bag), "--json"])
     return status, json.loads(out.getvalue()), bag
 
 
@@ -206,7 +206,7 @@ def test_heli_check_exits_1_on_a_failing_run_and_says_where(tmp_path, capsys):
 def test_the_html_page_is_heli_reports_with_the_table_on_top(recorded, tmp_path):
     _, _, bag = recorded
     page = tmp_path / "check.html"
-    assert main(["check", "part3_lqr_integral", "--bag", str(bag), "--html", str(page)]) == 0
+    assert main(["check", "part3_lqr_integral", "--bag", str(bag), "-o", str(page)]) == 0
     text = page.read_text()
     body = text.split(BODY, 1)[1]
     assert body.startswith("<h1>heli check part3_lqr_integral: PASS</h1>")

@@ -34,12 +34,15 @@ def add_arguments(parser) -> None:
     parser.add_argument("--bag", metavar="RUN",
                         help="judge this recorded run (a bag, or a run directory with bag/) "
                         "instead of flying the design")
-    parser.add_argument("-o", "--output", metavar="DIR",
+    parser.add_argument("--record", metavar="DIR",
                         help="also write the flight's bag into DIR (as heli sim --record)")
-    parser.add_argument("--overwrite", action="store_true", help="replace an existing -o bag")
+    parser.add_argument("-o", "--output", metavar="FILE|DIR", type=Path,
+                        help="write the page heli report writes of the run, the table on "
+                        "top, into FILE (.html); with --designs the directory of "
+                        "grades.csv and grades.html (default grades-SPEC)")
+    parser.add_argument("--overwrite", action="store_true",
+                        help="replace an existing --record bag, or --designs' grades")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--html", metavar="FILE", type=Path,
-                        help="write the page heli report writes of the run, the table on top")
     parser.add_argument("--rigs", metavar="N", type=int,
                         help="fly the design on N rigs drawn around the rig file and report "
                         "per bound the fraction of rigs passing and the worst rig")
@@ -76,41 +79,42 @@ def run(args) -> int:
     try:
         s = spec.load_spec(args.spec)
         if args.designs is not None:
-            if args.bag or args.config or args.law or args.estimator or args.html:
+            if args.bag or args.config or args.law or args.estimator or args.record:
                 raise spec.SpecError("--designs grades a folder of designs: --bag, "
-                                     "--config, --law, --estimator and --html are of one "
+                                     "--config, --law, --estimator and --record are of one "
                                      "design; give one or the other")
             return _class(args, s)
         if args.rigs is not None or args.rig_spread is not None:
-            if args.bag or args.output or args.html:
-                raise spec.SpecError("--rigs flies a family of rigs: --bag, -o and --html "
+            if args.bag or args.record or args.output:
+                raise spec.SpecError("--rigs flies a family of rigs: --bag, --record and -o "
                                      "are of one run; give one or the other")
             return _family(args, s, d)
         if args.bag:
-            if args.config or args.law or args.estimator or args.output:
+            if args.config or args.law or args.estimator or args.record:
                 raise spec.SpecError("--bag judges a recorded run: --config, --law, "
-                                     "--estimator and -o fly a design instead; give one")
+                                     "--estimator and --record fly a design instead; give "
+                                     "one")
             scenario = load_scenario(s.scenario)
             bag = find_bag(Path(args.bag))
             r = judge.run_of_bag(bag, _rig(scenario))
             what = f"run {bag}"
         else:
-            if args.output and Path(args.output).exists() and not args.overwrite:
-                raise spec.SpecError(f"-o {args.output} exists; choose another directory or "
-                                     "pass --overwrite")
+            if args.record and Path(args.record).exists() and not args.overwrite:
+                raise spec.SpecError(f"--record {args.record} exists; choose another "
+                                     "directory or pass --overwrite")
             g = design.build(s, d)
             scenario = g.scenario
             flight, r = design.fly(g)
             what = d.label()
             bag = None
-            if args.output:
-                bag = _write_bag(flight, Path(args.output), args.overwrite)
+            if args.record:
+                bag = _write_bag(flight, Path(args.record), args.overwrite)
         verdicts = judge.judge(s, r)
-        if args.html:
+        if args.output:
             with tempfile.TemporaryDirectory(prefix="heli-check-") as tmp:
                 if bag is None:
                     bag = _write_bag(flight, Path(tmp) / "bag", False)
-                _html(args.html, bag, scenario.path, s, what, verdicts)
+                _html(args.output, bag, scenario.path, s, what, verdicts)
     except (spec.SpecError, design.DesignError, family.FamilyError, OfflineError,
             classroom.ClassError,
             ScenarioError, ParamsFileError, RigConfigError, RecordError, ReportError,
@@ -128,8 +132,8 @@ def run(args) -> int:
         print(text(verdicts))
         print(f"heli check: {'FAIL' if failed else 'PASS'}: "
               f"{len(verdicts) - len(failed)} of {len(verdicts)} bounds pass"
-              + (f"; bag {args.output}" if args.output else "")
-              + (f"; page {args.html}" if args.html else ""))
+              + (f"; bag {args.record}" if args.record else "")
+              + (f"; page {args.output}" if args.output else ""))
     return 1 if failed else 0
 
 
