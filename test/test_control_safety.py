@@ -116,6 +116,20 @@ def test_a_law_that_raises_or_answers_with_something_not_finite_gets_0_V(answer,
     assert guard.step((0.0,) * 6, R0, 2 * MS) == (6.6, 0.0)
 
 
+@pytest.mark.parametrize("bad", [(ZeroDivisionError("division by zero"), 0.0),
+                                 (math.nan, 0.0), ("six", 0.0)])
+def test_a_law_that_fails_after_good_answers_is_held_three_samples_then_0_V(bad):
+    """docs/your-own-controller.md: the last good output for up to three bad samples in
+    a row, then 0 V until the next good answer."""
+    guard = SafeLaw(Fixed(6.0, 0.5), V_MAX)
+    good = guard.step((0.0,) * 6, R0, 0)
+    guard.law.answer = bad
+    answers = [guard.step((0.0,) * 6, R0, (1 + k) * 2 * MS) for k in range(5)]
+    assert good == (6.0, 0.5) and answers == [good] * 3 + [SAFE_OUTPUT] * 2
+    guard.law.answer = (6.2, 0.0)
+    assert guard.step((0.0,) * 6, R0, 12 * MS) == (6.2, 0.0)
+
+
 def test_a_state_that_is_not_finite_never_reaches_the_law():
     law = built_in()
     guard = SafeLaw(law, V_MAX, law_saturates=True)
