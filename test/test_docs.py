@@ -416,3 +416,57 @@ def test_every_heli_command_the_documents_show_parses_as_typed():
         bad += [f"{f.relative_to(ROOT)}: {c}: {why}" for c, why in refused(commands)]
     assert seen > 50
     assert not bad, "\n".join(bad)
+
+
+@pytest.fixture(scope="module")
+def flown_bag(tmp_path_factory):
+    """One lockstep run of part3_lqr_integral flown offline: the bag every doc command
+    that reads a run gets in its place (heli sim's bag is the node graph's)."""
+    import contextlib
+    import io
+
+    from heli_bringup.cli import main
+
+    bag = tmp_path_factory.mktemp("docs") / "p3i"
+    with contextlib.redirect_stdout(io.StringIO()):
+        assert main(["sim", "part3_lqr_integral", "--record", str(bag)]) == 0
+    return bag
+
+
+def test_a_doc_command_that_fails_is_found_and_one_not_run_says_why(tmp_path, flown_bag):
+    from docs_commands import not_run, run_in
+
+    (tmp_path / "config").symlink_to(ROOT / "config")
+    assert run_in(tmp_path, "heli analyze runs/mine", ROOT, flown_bag) is None
+    assert (tmp_path / "analysis-mine" / "metrics.json").is_file()
+    failed = run_in(tmp_path, "heli design config/no_such.yaml", ROOT, flown_bag)
+    assert failed is not None and failed.startswith("exit 2") and "no_such" in failed
+    assert "node graph" in not_run("heli up part3_lqr --record runs/p3")
+    assert run_in(tmp_path, "heli up part3_lqr --record runs/p3", ROOT, flown_bag) is None
+    assert (tmp_path / "runs/p3/metadata.yaml").is_file()  # the recorded run's stand-in
+    assert not_run("heli design config/part3_lqr.yaml") is None
+
+
+def test_every_cheap_heli_command_the_documents_show_runs(tmp_path, flown_bag):
+    """Each document's `heli ...` lines run in order in a directory of its own (config/
+    there as in the repository), but those NOT_RUN says why not, and once per shape (a
+    command like one run before but for its paths); a run one reads that no command
+    made (a `heli up --record`, or none shown) is the shared bag."""
+    from docs_commands import heli_commands, not_run, run_in, shape
+
+    files = documentation(ROOT) + sorted((ROOT / "examples").glob("*/README.md"))
+    bad, ran = [], set()
+    for i, f in enumerate(files):
+        cwd = tmp_path / f"doc{i}"
+        cwd.mkdir()
+        (cwd / "config").symlink_to(ROOT / "config")
+        for command in heli_commands(f.read_text()):
+            if shape(command) in ran:
+                continue
+            why = run_in(cwd, command, ROOT, flown_bag)
+            if why:
+                bad.append(f"{f.relative_to(ROOT)}: {command}: {why}")
+            elif not_run(command) is None:
+                ran.add(shape(command))
+    assert len(ran) >= 20
+    assert not bad, "\n".join(bad)
