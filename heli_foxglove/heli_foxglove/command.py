@@ -41,8 +41,8 @@ def add_arguments(parser) -> None:
     parser.add_argument("--layout", action="store_true",
                         help="print the path of the Foxglove layout file and exit")
     parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
-                        help="the rest: ROS arguments for the node, as `ros2 run` takes "
-                             "them, e.g. -p take_period:=0.01")
+                        help="ROS arguments for the node up to a lone -- (any number of "
+                             "sections), as `ros2 run` takes them, e.g. -p take_period:=0.01")
 
 
 def layout_path() -> str:
