@@ -107,6 +107,16 @@ def test_export_csv_is_a_table_per_topic_and_one_by_sample_with_units(flown, tmp
     assert "samples 4001" in proc.stdout
 
 
+def test_export_json_names_the_files_it_wrote_and_the_rows_of_the_run(flown, tmp_path):
+    bag, flight = flown
+    proc = heli("export", bag, "-o", tmp_path, "--json")
+    assert proc.returncode == 0, proc.stderr
+    report = json.loads(proc.stdout)
+    assert sorted(report["files"]) == sorted(p.name for p in tmp_path.glob("*.csv"))
+    assert report["rows"]["samples"] == len(flight.samples)
+    assert report["missing"] == {} and report["format"] == "csv"
+
+
 def test_export_parquet_reads_back_with_pandas_and_pyarrow(flown, tmp_path):
     pd = pytest.importorskip("pandas")
     pq = pytest.importorskip("pyarrow.parquet")

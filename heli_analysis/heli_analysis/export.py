@@ -122,6 +122,9 @@ def add_arguments(parser) -> None:
                         "file of structs; parquet: a file per table")
     parser.add_argument("-o", "--output", metavar="DIR",
                         help="directory to write into (default: ./<run>-<format>)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object: the files written, the rows per table, "
+                        "what the bag lacks")
 
 
 def run(args) -> int:
@@ -132,10 +135,20 @@ def run(args) -> int:
         print(f"heli export: {err}", file=sys.stderr)
         return 2
     for note in recorded.notes:
-        print(f"{recorded.bag}: {note} (heli bag repair makes it whole)")
+        print(f"{recorded.bag}: {note} (heli bag repair makes it whole)",
+              file=sys.stderr if args.json else sys.stdout)
     out = Path(args.output) if args.output else default_output(recorded, args.format)
     with Progress("heli export: writing", unit="table", total=len(recorded.tables)) as bar:
         files = write(recorded, out, args.format, bar)
+    if args.json:
+        from heli_common.jsonout import dumps
+
+        print(dumps({"bag": recorded.bag, "format": args.format, "output": out.resolve(),
+                     "files": [Path(f).name for f in files], "notes": list(recorded.notes),
+                     "rows": {n: recorded.rows(n) for n in recorded.tables if n != "info"},
+                     "missing": {run_tables.TOPIC_TABLES[t]: f"{w}: the bag lacks {t}"
+                                 for t, w in recorded.missing.items()}}))
+        return 0
     for topic, what in recorded.missing.items():
         print(f"no {run_tables.TOPIC_TABLES[topic]} table ({what}): the bag lacks {topic}")
     if "samples" not in recorded.tables:
