@@ -333,6 +333,17 @@ def test_the_overlay_is_taken_by_heli_design_and_the_simulator(tmp_path):
 
 # -- heli report ----------------------------------------------------------------------
 
+def test_report_json_names_the_page_and_the_figures_it_embeds(flown, tmp_path):
+    page = tmp_path / "flown.html"
+    proc = heli("report", flown[0].parent, "--no-identify", "--no-compare-sim", "-o", page,
+                "--json")
+    assert proc.returncode == 0, proc.stderr
+    made = json.loads(proc.stdout)
+    assert made["report"] == str(page.resolve()) and made["identified"] == []
+    embedded = re.findall(r'<img[^>]* alt="([^"]+)"', page.read_text())
+    assert sorted(made["figures"]) == sorted(embedded) and "estimates.png" in embedded
+
+
 def test_the_report_is_one_page_with_every_figure_loaded_in_a_real_browser(recorded, flown,
                                                                            tmp_path):
     from browser import Chromium, find_chromium

@@ -431,6 +431,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("-o", "--output", metavar="HTML",
                         help="the page (default: RUN_DIR/report.html; next to a bare bag "
                         "directory, <run>-report.html)")
+    parser.add_argument("--json", action="store_true",
+                        help="print one JSON object: the page, its figures, the constants "
+                        "identified, the model comparison, what was left out")
 
 
 def run(args, fly=None) -> int:
@@ -448,6 +451,11 @@ def run(args, fly=None) -> int:
             CompareError) as err:
         print(f"heli report: {err}", file=sys.stderr)
         return 2
+    if args.json:
+        from heli_common.jsonout import dumps
+
+        print(dumps({**made, "report": out.resolve()}))
+        return 0
     print(f"heli report: {out.resolve()}: figures {', '.join(made['figures']) or 'none'}"
           + (f"; rig constants identified: {', '.join(made['identified'])}"
              if made["identified"] else ""))
