@@ -42,7 +42,7 @@ def refused(commands: list[str]) -> list[tuple[str, str]]:
     import contextlib
     import io
 
-    from heli_bringup.cli import build_parser, find_verbs
+    from heli_bringup.cli import build_parser, find_verbs, parse_args
 
     verbs = find_verbs()
     out = []
@@ -60,7 +60,7 @@ def refused(commands: list[str]) -> list[tuple[str, str]]:
         err = io.StringIO()
         try:
             with contextlib.redirect_stderr(err):
-                build_parser(verbs, argv[0]).parse_args(argv)
+                parse_args(build_parser(verbs, argv[0]), argv)
         except SystemExit:
             out.append((command, err.getvalue().strip().splitlines()[-1]))
     return out
