@@ -1,5 +1,5 @@
-"""A node's ROS command line: `--ros-args` with params files, `-p name:=value` pairs
-(values written as ROS parses them) and a node-name remap."""
+"""A node's ROS command line, written (ros_args, param_text) and read as rcl reads it
+(split_ros_args, RosArgs)."""
 
 from __future__ import annotations
 
@@ -52,11 +52,11 @@ class RosArgsError(ValueError):
 
 
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
-    """(the command's own arguments, the ROS ones) of a command line as rcl reads it:
-    each `--ros-args` opens a section of ROS arguments, a lone `--` or the end closes
-    it, any number of sections. rcl itself judges the split and the ROS arguments
-    (rclpy.utilities.remove_ros_args): RosArgsError with its reason where it refuses.
-    The ROS ones come without the `--ros-args` and `--` that frame them."""
+    """(the command's own arguments, the ROS ones without their frames) of argv.
+
+    Each `--ros-args` opens a section, a lone `--` or the end closes it. rcl judges the
+    split and the arguments (remove_ros_args), so a verb refuses what a node refuses,
+    with rcl's reason (RosArgsError)."""
     own, ros, inside = [], [], False
     for arg in argv:
         if arg == "--ros-args":
@@ -87,11 +87,10 @@ def ros_args_dest(parser: argparse.ArgumentParser) -> str | None:
 
 
 class RosArgs(argparse.Action):
-    """`--ros-args ...` of a verb that runs a node, as rcl reads a node's command line
-    (split_ros_args): `heli` splits the line before its parser reads it, so sections
-    may stand anywhere, and the verb's own arguments follow a lone `--`. A parser used
-    on its own reads one section, up to `--` or the end. The destination holds the ROS
-    arguments without their `--ros-args` (ros_args' extra)."""
+    """`--ros-args ...` of a verb that runs a node; its destination is ros_args' extra.
+
+    `heli` splits the whole line first (split_ros_args), so there may be any number of
+    sections; a parser used on its own reads one, up to `--` or the end."""
 
     def __init__(self, option_strings, dest, **kwargs):
         kwargs.setdefault("default", [])
