@@ -10,8 +10,9 @@ from heli_bag import bagio
 
 
 def _write(path, background: bool, n: int = 50):
-    from heli_msgs.msg import Measurement
     from rclpy.serialization import serialize_message
+
+    from heli_msgs.msg import Measurement
 
     store = bagio.project_typestore()
     writer = bagio.BagWriter(path, "mcap", background_sync=background)
