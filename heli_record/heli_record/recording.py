@@ -21,6 +21,7 @@ from pathlib import Path
 
 from heli_bag import bagio
 from heli_common import topics
+from heli_common.jsonout import plain
 
 PARAMETER_EVENT = "rcl_interfaces/msg/ParameterEvent"
 #: The graph's topics with their types; subscribed at start, before anyone publishes.
@@ -238,8 +239,7 @@ class Recording:
         figures = {"run_id": int(m.run_id), "samples": int(m.samples),
                    "answered": int(m.answered), "deadline_met": float(m.deadline_met),
                    **{f"{q}_s": float(getattr(m, q)) for q in ("p50", "p99", "max")}}
-        self.writer.set_custom_data(LOOP_DELAY_KEY, json.dumps(
-            {k: (None if isinstance(v, float) and v != v else v) for k, v in figures.items()}))
+        self.writer.set_custom_data(LOOP_DELAY_KEY, json.dumps(plain(figures)))
         return True
 
     def is_a_change(self, raw) -> bool:
