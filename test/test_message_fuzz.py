@@ -93,6 +93,7 @@ def voltages(draw):
     v.seq = draw(UINT64)
     v.v_s, v.v_d = draw(FLOAT), draw(FLOAT)
     v.run_id = draw(UINT32)
+    v.controller = draw(st.one_of(st.just(""), st.just("/controller"), st.text(max_size=40)))
     return v
 
 
@@ -253,7 +254,9 @@ def test_the_simulator_survives_any_voltages(context, mode):
             assert math.isfinite(loop.v_s) and math.isfinite(loop.v_d)
             assert abs(p.v_f) <= V_MAX and abs(p.v_b) <= V_MAX
             # Its own answer to the waiting (newest) sample is taken, whatever came before.
-            good = Voltages(seq=p.seq, run_id=sim.run_id, v_s=7.0, v_d=0.0)
+            # (from the controller the run answers: the first one of its run id, if any)
+            good = Voltages(seq=p.seq, run_id=sim.run_id, v_s=7.0, v_d=0.0,
+                            controller=loop.controllers.controller or "")
             sim._on_voltages(good)
             assert (loop.v_s, loop.v_d) == (7.0, 0.0)
         check()
@@ -277,7 +280,8 @@ def test_the_bridge_on_the_emulated_board_survives_any_voltages(context, executo
                 assert all(math.isfinite(a) and abs(a) <= V_MAX for a in card.last_analog)
             # Its own fresh command is followed at the next sample.
             newest = bridge.hardware.seq - 1
-            bridge._on_voltages(Voltages(seq=newest, run_id=bridge.run_id, v_s=7.0, v_d=1.0))
+            bridge._on_voltages(Voltages(seq=newest, run_id=bridge.run_id, v_s=7.0, v_d=1.0,
+                                         controller=bridge.fresh.controllers.controller or ""))
             assert spin_until(executor, lambda: card.last_analog == [4.0, 3.0], 5)
             assert all(math.isfinite(a) and abs(a) <= V_MAX for a in card.last_analog)
         check()
