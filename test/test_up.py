@@ -2,6 +2,7 @@
 everything, and a node that dies (at start or mid-run) ends the run, named."""
 
 import os
+import re
 import signal
 import subprocess
 import time
@@ -278,7 +279,10 @@ def test_a_realtime_recording_holds_every_measurement_from_the_simulators_first(
         assert_loop_delay_recorded(bag, series, series["/heli/measurement"].messages[0].run_id)
     measured = set(unique_seqs(series["/heli/measurement"].messages))
     answered = set(unique_seqs(series["/heli/voltages"].messages))
-    assert min(measured) == 0, sorted(measured)[:5]
+    # every sample the simulator published (its steps, and the first), each once
+    published = int(re.search(r"realtime: (\d+) samples", out).group(1)) + 1
+    assert sorted(m.seq for m in series["/heli/measurement"].messages) == list(range(published))
+    assert sorted(m.seq for m in series["/heli/state_true"].messages) == list(range(published))
     assert len(measured) > 1000, len(measured)
     missing = sorted(answered - measured)
     assert not missing, f"voltages answer measurements not in the bag: {missing[:10]}"
