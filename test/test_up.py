@@ -354,3 +354,17 @@ def test_allow_tuning_without_the_foxglove_bridge_is_refused_before_anything_sta
     assert main(["up", "part2_pd", "--allow-tuning"]) == 2
     assert "--allow-tuning lets the Foxglove bridge's clients retune parameters: it needs " \
            "--foxglove" in capsys.readouterr().err
+
+
+def test_json_prints_the_runs_outcome_alone_on_stdout_and_the_nodes_lines_on_stderr():
+    import json
+
+    done = subprocess.run(["heli", "up", "open_loop", "--duration", "0.5", "--json"],
+                          capture_output=True, text=True, timeout=120,
+                          env=dict(os.environ, HELI_CONFIG_PATH=str(SCENARIOS)))
+    assert done.returncode == 0, done.stderr
+    outcome = json.loads(done.stdout)
+    assert outcome["status"] == 0 and outcome["mode"] == "lockstep"
+    assert outcome["scenario"] == "open_loop" and outcome["sim_time_s"] == 0.5
+    assert outcome["bag"] is None and outcome["died"] == {}
+    assert "[sim] [INFO]" in done.stderr and "lockstep: 250 samples" in done.stderr

@@ -307,6 +307,9 @@ def add_arguments(parser) -> None:
                         help="run NODE's process on these CPUs only (taskset's list: 0 or "
                         "0,2-3); repeat per node, e.g. --cpu sim=0 --cpu controller=0 "
                         "--cpu estimator=1 (see make bench)")
+    parser.add_argument("--json", action="store_true",
+                        help="print the run's outcome as JSON on stdout (the nodes' lines "
+                             "go to stderr)")
     parser.add_argument("--ros-args", dest="ros_args", action=RosArgs,
                         help="ROS arguments for every node it starts, up to a lone -- (any "
                         "number of sections), after the scenario's own, as `ros2 run` takes "
@@ -338,7 +341,7 @@ def run(args) -> int:
                      composed=args.composed, cpus=parse_cpus(args.cpu),
                      foxglove=args.foxglove_port if args.foxglove else None,
                      rt_priority=args.rt_priority if rt else None, plant=args.plant, rig=rig,
-                     ros_args=args.ros_args)
+                     ros_args=args.ros_args, echo=sys.stderr if args.json else sys.stdout)
     except (ScenarioError, UpError) as err:
         print(f"heli up: {err}", file=sys.stderr)
         return 2
@@ -352,4 +355,11 @@ def run(args) -> int:
     else:
         up.say(f"{result.reason}; sim time {result.sim_time:.2f} s, wall {result.wall_time:.1f} s"
                + (f"; bag {result.bag}" if result.bag else ""))
+    if args.json:
+        from heli_common.jsonout import dumps
+
+        print(dumps({"scenario": up.plan.scenario.path.stem, "mode": up.plan.mode,
+                     "status": result.status, "reason": result.reason,
+                     "sim_time_s": result.sim_time, "wall_time_s": result.wall_time,
+                     "bag": result.bag, "died": result.died}))
     return result.status
