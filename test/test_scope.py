@@ -219,7 +219,7 @@ def test_without_a_display_the_scope_says_so_and_exits_2():
 def test_a_snapshot_with_no_plant_running_is_saved_and_says_what_is_missing(tmp_path):
     png = tmp_path / "empty.png"
     env = {k: v for k, v in os.environ.items() if k != "QT_QPA_PLATFORM"}
-    out = _heli("scope", "--snapshot", str(png), "--timeout", "1.5", "--size", "900x600",
+    out = _heli("scope", "-o", str(png), "--timeout", "1.5", "--size", "900x600",
                 env=env, timeout=45)
     assert out.returncode == 1, out.stdout + out.stderr
     assert "no /heli/measurement" in out.stderr

@@ -34,8 +34,9 @@ def add_arguments(parser) -> None:
                         + f" (default {DEFAULT_LAYOUT})")
     parser.add_argument("--window", type=float, default=20.0, metavar="S",
                         help="seconds of history on screen, 10-30 (default 20)")
-    parser.add_argument("--snapshot", metavar="FILE.png",
-                        help="render offscreen, save the window as a PNG and exit")
+    parser.add_argument("-o", "--output", "--snapshot", dest="snapshot", metavar="FILE.png",
+                        help="no window: render offscreen, save a PNG there and exit "
+                             "(--snapshot is the same)")
     parser.add_argument("--samples", type=int, default=1500, metavar="N",
                         help="--snapshot: measurements to collect first (default 1500)")
     parser.add_argument("--until", type=float, metavar="T",
