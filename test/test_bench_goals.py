@@ -73,3 +73,14 @@ def test_every_goal_names_a_figure_of_the_committed_bench_run():
                if g.figure not in results["results"].get(g.section, {})
                and g.figure not in NOT_YET_IN_THE_COMMITTED_RUN]
     assert missing == []
+
+
+def test_a_missed_loop_goal_says_what_bounds_it_and_a_met_one_does_not():
+    missed, met = judge({LOOP: {"realtime_1000hz_deadline_minus_ring_points": -5.0,
+                                "composed_1000hz_deadline_minus_ring_points": 0.2}},
+                        [g for g in GOALS if g.figure in (
+                            "realtime_1000hz_deadline_minus_ring_points",
+                            "composed_1000hz_deadline_minus_ring_points")])
+    assert "MISSED by 3 points (at 1 kHz a sample has 1 ms" in str(missed)
+    assert missed.as_dict()["bound"].startswith("at 1 kHz")
+    assert str(met).endswith(": met") and "bound" not in met.as_dict()

@@ -18,9 +18,26 @@ LOOP = "heli_bench.loop"
 LOCKSTEP_FILED = 376.0
 
 
+#: What bounds a loop figure (Goal.bound).
+_ACROSS = (
+    "each sample still makes five cross-process deliveries where the ring makes three "
+    "(the controller's watch of the measurement, the estimate to the recorder), and a "
+    "wake-up queues behind any runnable process on 2 cores")
+_RT = (
+    "with --rt the recorder runs apart, so a sample makes eight deliveries where the ring"
+    " makes three; each costs the publisher a shared-memory push and a wake-up")
+_KHZ = (
+    "at 1 kHz a sample has 1 ms for three wake-ups across processes on 2 cores; the ring "
+    "itself loses the most here")
+_COMPOSED = (
+    "in one process the executor runs every node's callbacks in turn on one thread, the "
+    "recorder's takes and checkpoints among them")
+
+
 @dataclass(frozen=True)
 class Goal:
-    """`section`'s `figure` `op` ('>=' or '<=') `target`, in `unit`."""
+    """`section`'s `figure` `op` ('>=' or '<=') `target`, in `unit`; `bound`: what
+    holds the figure back, as docs/performance.md measured it, said when it is missed."""
 
     section: str
     figure: str
@@ -28,6 +45,7 @@ class Goal:
     target: float
     unit: str
     what: str
+    bound: str = ""
 
     def __post_init__(self):
         if self.op not in (">=", "<="):
@@ -64,29 +82,33 @@ class Verdict:
         if self.value is None:
             return f"{g.what}: not measured ({self.why_not}); goal {wanted}"
         by = "points" if g.unit == "%" else g.unit  # a difference of percentages
-        state = "met" if self.met else f"MISSED by {self.short_by:.3g} {by}"
+        state = "met" if self.met else f"MISSED by {self.short_by:.3g} {by}" \
+            + (f" ({g.bound})" if g.bound else "")
         return f"{g.what}: {self.value:.4g} {g.unit}, goal {wanted}: {state}"
 
     def as_dict(self) -> dict:
         g = self.goal
         return {"what": g.what, "section": g.section, "figure": g.figure, "goal": g.op,
                 "target": g.target, "unit": g.unit, "value": self.value, "met": self.met,
-                "short_by": self.short_by, **({"why_not": self.why_not} if self.why_not else {})}
+                "short_by": self.short_by, **({"why_not": self.why_not} if self.why_not else {}),
+                **({"bound": g.bound} if g.bound and self.met is False else {})}
 
 
 GOALS = (
     Goal(LOOP, "realtime_500hz_deadline_minus_ring_points", ">=", -0.5, "points",
-         "500 Hz across processes with the recorder: deadlines within 0.5 point of the ring"),
+         "500 Hz across processes with the recorder: deadlines within 0.5 point of the ring",
+         _ACROSS),
     Goal(LOOP, "realtime_500hz_p99_minus_ring_ms", "<=", 0.5, "ms",
-         "500 Hz across processes with the recorder: p99 within 0.5 ms of the ring's"),
+         "500 Hz across processes with the recorder: p99 within 0.5 ms of the ring's",
+         _ACROSS),
     Goal(LOOP, "realtime_500hz_rt_deadline_minus_ring_points", ">=", -0.5, "points",
-         "500 Hz with --rt: deadlines within 0.5 point of the ring with --rt"),
+         "500 Hz with --rt: deadlines within 0.5 point of the ring with --rt", _RT),
     Goal(LOOP, "realtime_500hz_rt_p99_minus_ring_ms", "<=", 0.5, "ms",
-         "500 Hz with --rt: p99 within 0.5 ms of the ring's with --rt"),
+         "500 Hz with --rt: p99 within 0.5 ms of the ring's with --rt", _RT),
     Goal(LOOP, "realtime_1000hz_deadline_minus_ring_points", ">=", -2.0, "points",
-         "1 kHz across processes: deadlines within 2 points of the ring's"),
+         "1 kHz across processes: deadlines within 2 points of the ring's", _KHZ),
     Goal(LOOP, "composed_1000hz_deadline_minus_ring_points", ">=", -1.0, "points",
-         "1 kHz composed: deadlines within 1 point of the ring's"),
+         "1 kHz composed: deadlines within 1 point of the ring's", _COMPOSED),
     Goal(LOOP, "realtime_1000hz_deadline_met_pct", ">=", 99.0, "%",
          "1 kHz across processes: deadlines met"),
     Goal(LOOP, "realtime_500hz_with_scope_deadline_minus_plain_points", ">=", -1.0, "points",
