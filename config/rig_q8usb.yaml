@@ -20,7 +20,6 @@ hardware:
   # +1: the counts grow as the model's angle grows; -1 for an encoder that counts the
   # other way. Check them by hand before the first flight: heli rig check --rig FILE.
   encoder_signs: [1, 1, 1]
-  elevation_offset: -0.54       # rad at count 0: the bar on its lower stop (docs/model.md)
   rate_hz: 500.0
   clock: HARDWARE_CLOCK_0       # hardware-timed encoder task; 'software' to poll instead
   v_max: 5.0                    # V per motor, before the amplifier

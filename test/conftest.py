@@ -9,10 +9,15 @@ import tempfile
 import pytest
 
 
-def _claim_domain_id() -> str:
+#: The lock files of the domain ids this run holds, kept open until it ends.
+_HELD: list = []
+
+
+def claim_domain_id() -> str:
     """A ROS_DOMAIN_ID no other heli test run on this machine holds: each run locks
     one (flock on a file per id, released when the run ends), starting at a random
-    id so that runs rarely even try the same one."""
+    id so that runs rarely even try the same one; a test that flies graphs side by
+    side claims more."""
     if os.environ.get("HELI_TEST_DOMAIN_ID"):
         return os.environ["HELI_TEST_DOMAIN_ID"]
     start = random.Random(os.getpid()).randint(1, 100)
@@ -25,7 +30,7 @@ def _claim_domain_id() -> str:
         except OSError:
             handle.close()
             continue
-        _claim_domain_id.handle = handle  # held (locked) until this process exits
+        _HELD.append(handle)  # held (locked) until this process exits
         return str(domain)
     raise RuntimeError("every ROS_DOMAIN_ID 1-100 is held by another heli test run")
 
@@ -35,7 +40,7 @@ def pytest_configure(config):
     only, and a domain of our own so that parallel runs (or a user's nodes) never
     cross ours."""
     os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    os.environ["ROS_DOMAIN_ID"] = _claim_domain_id()
+    os.environ["ROS_DOMAIN_ID"] = claim_domain_id()
     os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
 
 

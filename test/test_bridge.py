@@ -30,8 +30,8 @@ from heli_plant.safety import FreshCommands, MotorGuard, Verdict, mechanical_ran
 from graph import Collector, spin_until
 
 RIG = load_rig()
-OFFSET = RIG.params.elevation_offset  # -0.54 rad: elevation at count 0, at rest on the stop
-ENCODERS = Encoders.of_rig(RIG)  # the bridge's by default: elevation OFFSET at count 0
+OFFSET = RIG.params.elevation_limits[0]  # elevation at count 0: at rest on the lower stop
+ENCODERS = Encoders.of_rig(RIG, elevation_zero=OFFSET)  # the bridge's by default
 RES = ENCODERS.resolution
 DT = RIG.params.sample_time
 RANGE = mechanical_range(RIG, ENCODERS, 0.15)
@@ -111,9 +111,9 @@ def test_counts_become_radians_with_the_signs_and_the_elevation_offset():
     assert ENCODERS.counts_per_rev == (4096, 4096, 8192)
     # A quarter turn of pitch, the elevation encoder at its zero (rig on the lower stop),
     # a quarter turn of travel on the 8192-count encoder.
-    assert ENCODERS.angles((1024, 0, 2048)) == pytest.approx((math.pi / 2, -0.54, math.pi / 2))
-    assert ENCODERS.angles((0, 4096 * 0.54 / (2 * math.pi), 0))[1] == pytest.approx(0.0)
-    flipped = Encoders.of_rig(RIG, signs=(-1, 1, -1))
+    assert ENCODERS.angles((1024, 0, 2048)) == pytest.approx((math.pi / 2, OFFSET, math.pi / 2))
+    assert ENCODERS.angles((0, -4096 * OFFSET / (2 * math.pi), 0))[1] == pytest.approx(0.0)
+    flipped = Encoders.of_rig(RIG, signs=(-1, 1, -1), elevation_zero=OFFSET)
     assert flipped.angles((1024, 100, 2048)) == pytest.approx(
         (-math.pi / 2, OFFSET + 100 * 2 * math.pi / 4096, -math.pi / 2))
     angles = (0.123, 0.2, -3.0)
@@ -126,7 +126,7 @@ def test_counts_become_radians_with_the_signs_and_the_elevation_offset():
 def test_the_emulated_board_counts_the_true_angles_that_the_bridge_scale_reads_back():
     config = BoardConfig(board_type="emulated", identifier="counts", rate_hz=1 / DT)
     # Wiring with two encoders counting backwards, and the bridge told so.
-    scale = Encoders.of_rig(RIG, signs=(-1, 1, -1))
+    scale = Encoders.of_rig(RIG, signs=(-1, 1, -1), elevation_zero=OFFSET)
     board = open_emulated_board(config, RIG, encoders=scale, realtime=False)
     wrong = ENCODERS
     try:
@@ -714,7 +714,8 @@ def test_the_rig_files_wiring_is_the_bridges_parameters(context, executor, bridg
     params = dict(load_rig_file(path).hardware)
     assert params["board_type"] == "q8_usb" and params["board_identifier"] == "0"
     assert params["counts_per_rev"] == [4096, 4096, 8192]
-    assert params["elevation_offset"] == -0.54 and params["rate_hz"] == 500.0
+    assert "elevation_offset" not in params  # count 0: the model's lower stop
+    assert params["rate_hz"] == 500.0
     assert params["board_watchdog"] == 0.1
     params["board_type"] = "emulated"  # the same settings on the emulated board...
     # ...but the board watchdog: 0.1 s suits the rig's host, not a loaded test machine,

@@ -2,7 +2,8 @@
 hardware bridge in the simulator's place with the rig file's wiring, the bridge starts
 its sample task by the simulator's start rule, `-p node.param:=value` overrides a
 scenario as ROS users type it, and a scripted profile's t = 0 is the plant's first
-sample. In-process rules first, then real processes on the emulated board."""
+sample. In-process rules first, then real processes on the emulated board (every
+scenario flown there, the profile's t = 0 and the landing: test_rig_scenarios.py)."""
 
 import os
 import signal
@@ -223,43 +224,6 @@ def _finish(proc, timeout):
     return graph.finish(proc, timeout)
 
 
-def test_part3_lqr_integral_flies_on_the_emulated_board_recorded_from_its_first_sample(
-        tmp_path):
-    """The lab's part on the rig: the bridge in the simulator's place, the scenario's
-    controller and references, recorded from seq 0 with every voltage's measurement in
-    the bag, and the profile's t = 0 at that first sample."""
-    from heli_bag.bagio import read_bag
-
-    from bagtools import assert_loop_delay_recorded, unique_seqs
-
-    bag = tmp_path / "bag"
-    code, out = _finish(_heli_up(
-        "part3_lqr_integral", "--plant", "emulated", "--duration", "3", "--record", str(bag),
-        "-p", "bridge.board_watchdog:=1.0",
-        "-p", "reference.profile:=['elevation_rate step 1.0 inf 0.2']"), timeout=120)
-    assert code == 0, out
-    assert "on the emulated board" in out and "bridge waits for" in out, out
-    assert "graph ready after" in out and "t = 0 at the plant's first sample (seq 0" in out, out
-    series, _ = read_bag(bag)
-    ms = series["/heli/measurement"].messages
-    measured = set(unique_seqs(ms))
-    answered = set(unique_seqs(series["/heli/voltages"].messages))
-    assert min(measured) == 0 and len(measured) > 1000, sorted(measured)[:5]
-    assert len(measured) == max(measured) + 1  # every sample of the bridge's
-    assert not sorted(answered - measured)
-    t0 = min(interfaces.stamp_to_nanoseconds(m.header.stamp) for m in ms)
-    refs = series["/heli/reference"].messages
-    step = min(interfaces.stamp_to_nanoseconds(r.header.stamp) for r in refs
-               if r.elevation_rate > 0)
-    assert step - t0 == 1_000_000_000  # the -p profile's step at 1 s of the run
-    # the rig climbed off its stop once the step came
-    late = [m.elevation for m in ms if interfaces.stamp_to_nanoseconds(m.header.stamp) - t0 > 2.5e9]
-    assert max(late) > ms[0].elevation + 0.05
-    # and the bag says how late the loop answered, from the bridge's own figures
-    delay = assert_loop_delay_recorded(bag, series, ms[0].run_id)
-    assert delay["samples"] >= len(measured) - 600  # the last second's figures at least
-
-
 def test_heli_sim_takes_the_same_overrides_typed_and_refused_as_the_node_would(capsys):
     from heli_bringup.cli import main
 
@@ -280,19 +244,19 @@ def test_heli_sim_takes_the_same_overrides_typed_and_refused_as_the_node_would(c
 def test_a_landing_ramps_the_elevation_to_the_stop_level_and_still():
     from heli_bringup.landing import LAND_RATE, LANDED_MARGIN, Landing
 
-    landing = Landing(e_start=-0.1, stop=-0.54, t_start=10.0)
-    assert landing.ramp_s == pytest.approx(0.44 / LAND_RATE)
+    landing = Landing(e_start=-0.1, stop=-0.48, t_start=10.0)
+    assert landing.ramp_s == pytest.approx(0.38 / LAND_RATE)
     r = landing.reference(11.0)
     assert (r.pitch, r.travel_rate, r.elevation_rate) == (0.0, 0.0, -LAND_RATE)
     assert r.elevation == pytest.approx(-0.1 - LAND_RATE)
     end = landing.reference(10.0 + landing.ramp_s + 1.0)
-    assert end.elevation == -0.54 and end.elevation_rate == 0.0  # on the stop: no more descent
-    assert not landing.landed(-0.4) and landing.landed(-0.54 + LANDED_MARGIN / 2)
+    assert end.elevation == -0.48 and end.elevation_rate == 0.0  # on the stop: no more descent
+    assert not landing.landed(-0.4) and landing.landed(-0.48 + LANDED_MARGIN / 2)
     assert not landing.overdue(10.0 + landing.ramp_s) and landing.overdue(100.0)
-    on_stop = Landing(e_start=-0.54, stop=-0.54, t_start=0.0)
-    assert on_stop.ramp_s == 0.0 and on_stop.landed(-0.54)
+    on_stop = Landing(e_start=-0.48, stop=-0.48, t_start=0.0)
+    assert on_stop.ramp_s == 0.0 and on_stop.landed(-0.48)
     with pytest.raises(ValueError, match="rate=0"):
-        Landing(0.0, -0.54, 0.0, rate=0)
+        Landing(0.0, -0.48, 0.0, rate=0)
 
 
 def test_take_off_needs_the_rig_at_rest_and_without_zeroing_on_its_stop_and_level():
@@ -300,15 +264,16 @@ def test_take_off_needs_the_rig_at_rest_and_without_zeroing_on_its_stop_and_leve
     from heli_plant.encoder import Encoders
     from heli_plant.model import load_rig
 
-    enc = Encoders.of_rig(load_rig())
-    stop = enc.elevation.zero
+    rig = load_rig()
+    stop = rig.params.elevation_limits[0]  # the bridge's count 0: the model's lower stop
+    enc = Encoders.of_rig(rig, elevation_zero=stop)
     assert rest_problem((0, 0, 0), (1, -2, 3), enc, reset_encoders=True) is None  # jitter
     moving = rest_problem((0, 0, 0), (0, 0, 400), enc, reset_encoders=True)
     assert moving.startswith("travel moved +0.307 rad in 0.2 s") and "not at rest" in moving
     up = enc.counts((0.0, stop + 0.3, 0.0))
     assert rest_problem(up, up, enc, reset_encoders=True) is None  # zeroed here: the stop
     off = rest_problem(up, up, enc, reset_encoders=False)
-    assert "rad from the stop (-0.540 rad)" in off and "+0.30" in off and "lower stop" in off
+    assert "rad from the stop (-0.480 rad)" in off and "+0.30" in off and "lower stop" in off
     tilted = enc.counts((0.3, stop, 0.0))
     assert "pitch +0.30" in rest_problem(tilted, tilted, enc, False)
     assert rest_problem(enc.counts((0.0, stop, 1.0)), enc.counts((0.0, stop, 1.0)), enc,
@@ -324,40 +289,6 @@ def test_a_bridge_does_not_take_off_with_the_rig_falling_and_says_so(context):
     text = err.value.message
     assert "did not take off: elevation moved -" in text and "not at rest" in text, text
     assert "at rest on its lower elevation stop" in text and "motors at 0 V, board closed" in text
-
-
-def test_on_the_rig_a_run_ends_by_landing_on_the_stop_then_0_V(tmp_path):
-    """The emulated rig climbs on the script, the duration ends it: the references ramp
-    the elevation down to where it took off, then the bridge goes first (0 V, board
-    closed); the board's record ends on the stop at 0 V."""
-    import json
-
-    from heli_bag.bagio import read_bag
-
-    bag, record = tmp_path / "bag", tmp_path / "board.json"
-    code, out = _finish(_heli_up(
-        "part3_lqr_integral", "--plant", "emulated", "--duration", "3", "--record", str(bag),
-        "-p", "bridge.board_watchdog:=1.0", "-p", f"bridge.emulated.record:={record}",
-        "-p", "reference.profile:=['elevation_rate step 0.0 2.0 0.25']"), timeout=120)
-    assert code == 0, out
-    assert "landing (duration 3 s reached)" in out, out
-    assert "landed after" in out and "motors to 0 V" in out, out
-    series, _ = read_bag(bag)
-    ms = series["/heli/measurement"].messages
-    stop = ms[0].elevation
-    top = max(m.elevation for m in ms)
-    assert top > stop + 0.2  # it flew
-    refs = series["/heli/reference"].messages
-    landing = [r for r in refs if r.elevation_rate < 0]
-    assert landing and all(r.pitch == 0.0 and r.travel_rate == 0.0 for r in landing)
-    t_land = interfaces.stamp_to_nanoseconds(landing[0].header.stamp)
-    after = [m for m in ms if interfaces.stamp_to_nanoseconds(m.header.stamp) >= t_land]
-    # the descent is a ramp, not a drop: no faster than the rig falls at 0 V
-    assert min(m.elevation_rate for m in after) > -0.6
-    assert after[-1].elevation < stop + 0.05
-    board = json.loads(record.read_text())
-    assert board["last_analog"] == [0.0, 0.0] and board["events"][-1] == "close"
-    assert board["state"][2] < stop + 0.05  # the emulated rig rests on its stop
 
 
 def test_the_first_ctrl_c_lands_the_rig_and_a_second_cuts_the_motors_at_once(

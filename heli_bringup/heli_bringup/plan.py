@@ -216,11 +216,19 @@ class Plan:
         from heli_common.priority import NICE_ENV, RT_ENV
 
         env = {k: v for k, v in os.environ.items() if k not in (RT_ENV, NICE_ENV)}
-        if spec is None or _kind(spec) in LOOP_NODES:
+        if spec is None or _kind(spec) in LOOP_NODES or self._flies_by_hand(spec):
             env[RT_ENV] = str(self.rt_priority)
         else:
             env[NICE_ENV] = str(BESIDE_NICE)
         return env
+
+    def _flies_by_hand(self, spec: NodeSpec) -> bool:
+        """A teleop in manual mode: it answers every sample, in the loop."""
+        if _kind(spec) != ("heli_joystick", "teleop"):
+            return False
+        run = self.extra_params.get(spec.name, {})
+        return (run.get("mode") or node_params(self.scenario.params, spec.name)
+                .get("mode")) == "manual"
 
     def board_type(self) -> str:
         """The bridge's board_type: the run's, else the scenario's, else its default."""

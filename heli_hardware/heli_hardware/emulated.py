@@ -43,8 +43,9 @@ class EmulatedHIL:
     was at open or set_encoder_counts), analog outputs drive the front and back motors
     (zero-order hold), and a started encoder task delivers sample k at t_start + k/f of
     the monotonic clock, as the board's clock would (realtime=False: at once, for fast
-    tests). The rig's lower elevation stop sits at the rig file's elevation_offset, so a
-    bridge that zeroes the encoders at rest reads the true angles to within a count.
+    tests). The rig rests on the model's lower elevation stop (the rig file's
+    elevation_limits_deg), the simulator's: a bridge that zeroes the encoders there
+    reads the true angles to within a count.
 
     Test hooks: inject_read_error(after), inject_count_jump(channel, counts),
     move_by_hand(angle, radians) (a person moving the rig, motors off); and the
@@ -62,10 +63,6 @@ class EmulatedHIL:
                  analog_channels: Sequence[int] = (0, 1),
                  initial_state: Sequence[float] | None = None,
                  realtime: bool = True, record_path: str = ""):
-        p = rig.params
-        lo, hi = p.elevation_limits_deg
-        if p.elevation_offset < 0 and math.radians(hi) > 0:
-            rig = rig.with_params(elevation_limits_deg=(math.degrees(p.elevation_offset), hi))
         self.rig = rig
         e_rest = rig.params.elevation_limits[0]
         x0 = list(initial_state) if initial_state is not None else [0.0, 0.0, e_rest, 0.0, 0.0, 0.0]

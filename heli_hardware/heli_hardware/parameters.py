@@ -59,9 +59,10 @@ def declare_bridge_parameters(node, rig: Rig, watchdog_off: bool) -> None:
         "Encoder counts per revolution of pitch, elevation, travel", read_only=True))
     node.declare_parameter("encoder_signs", [1, 1, 1], d(
         "+1 or -1 per encoder: counting direction against the angle's", read_only=True))
-    node.declare_parameter("elevation_offset", float(p.elevation_offset), d(
-        "Elevation (rad) at encoder count 0, the rig at rest on its lower stop when "
-        "the encoders are zeroed", -1.5, 0.0, read_only=True))
+    # Zeroed at rest, count 0 is the lower stop: the model's, as the simulator's encoder.
+    node.declare_parameter("elevation_offset", float(p.elevation_limits[0]), d(
+        "Elevation (rad) at encoder count 0: the rig's lower stop (its elevation_limits_deg), "
+        "where it rests when the encoders are zeroed", -1.5, 0.0, read_only=True))
     node.declare_parameter("analog_channels", [0, 1], d(
         "Analog output channels of the front and back motor", read_only=True))
     node.declare_parameter("rate_hz", 1.0 / p.sample_time, d(
