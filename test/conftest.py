@@ -8,7 +8,6 @@ import tempfile
 
 import pytest
 
-
 #: The lock files of the domain ids this run holds, kept open until it ends.
 _HELD: list = []
 
