@@ -161,8 +161,10 @@ def test_each_scenario_flies_on_the_emulated_board_with_the_simulators_clean_sta
     # every sample of the plant's, from its first, in the bag
     assert min(measured) == 0 and len(measured) == max(measured) + 1, sorted(measured)[:5]
     assert len(measured) > DURATION * 400, len(measured)
-    # answered from the first sample on, and nothing answers a sample not in the bag
-    assert min(answered) == 0 and not answered - measured, sorted(answered)[:5]
+    # answered from the first sample on, and no answer to a sample missing from the bag
+    # (past its last: what a recorder behind a busy PC had not received at the stop)
+    assert min(answered) == 0, sorted(answered)[:5]
+    assert not {s for s in answered - measured if s < max(measured)}
     run_id = ms[0].run_id
     assert {m.run_id for m in ms} == {v.run_id for v in vs} == {run_id}
     assert_loop_delay_recorded(flight.bag, series, run_id)

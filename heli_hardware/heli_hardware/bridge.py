@@ -24,7 +24,6 @@ import threading
 import time
 
 from rclpy.clock import Clock, ClockType
-from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -56,9 +55,6 @@ from heli_plant.safety import (
     Verdict,
     mechanical_range,
 )
-
-#: s at most that a stopping bridge waits for its readers to hold its last samples.
-ACK_WAIT_S = 1.0
 
 
 class Bridge(Node):
@@ -287,9 +283,6 @@ class Bridge(Node):
         problems = self.board.shutdown()
         if hasattr(self, "loop_delay"):
             self.loop_delay.publish_last()
-        # The last samples on their way to a reader that is behind (a recorder on a busy
-        # PC) are lost with the process unless it waits for their acknowledgement.
-        self.measurement_pub.wait_for_all_acked(Duration(seconds=ACK_WAIT_S))
         if problems:
             raise RuntimeError("board shutdown: " + "; ".join(problems))
         held = (" (held there by the board's expired watchdog)"
