@@ -2,7 +2,7 @@
 `heli up <scenario> --plant emulated`, realtime, with the simulator's clean start (every
 sample of the plant in the bag from seq 0, voltages answering from the first one, the
 scenario's own controller, estimator and references), exit 0, the board closed at 0 V.
-The flights are short and fly side by side, each graph on a ROS domain of its own."""
+The flights are short and fly two at a time, each graph on a ROS domain of its own."""
 
 from __future__ import annotations
 
@@ -25,7 +25,7 @@ CONFIG = ROOT / "config"
 #: s of flight per scenario: enough for the graph to answer hundreds of samples.
 DURATION = 1.0
 #: Flights at once: each is a handful of processes, mostly starting up.
-SIDE_BY_SIDE = 3
+SIDE_BY_SIDE = 2
 
 
 def table_scenarios() -> list[str]:
