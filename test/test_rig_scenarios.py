@@ -227,3 +227,17 @@ def test_part3_lqr_integral_flies_its_profile_from_the_first_sample_and_lands_at
     board = _board(flight)
     assert board["last_analog"] == [0.0, 0.0] and board["events"][-1] == "close"
     assert board["state"][2] < stop + 0.05  # the emulated rig rests on its stop
+
+
+def test_with_rt_a_manual_teleop_is_in_the_loop_and_a_reference_teleop_beside_it():
+    """In manual mode the teleop answers every sample, as a controller does."""
+    from heli_bringup.plan import Plan
+    from heli_bringup.scenario import load_scenario
+    from heli_common.priority import NICE_ENV, RT_ENV
+
+    for name, in_loop in (("manual", True), ("joystick", False)):
+        plan = Plan(load_scenario(name), rt_priority=80)
+        teleop = next(s for s in plan.scenario.nodes if s.name == "teleop")
+        env = plan.scheduling_env(teleop)
+        assert (env.get(RT_ENV), env.get(NICE_ENV)) == (("80", None) if in_loop else
+                                                        (None, "10")), (name, env)
