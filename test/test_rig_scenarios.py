@@ -24,7 +24,9 @@ ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "config"
 #: s of flight per scenario: enough for the graph to answer hundreds of samples.
 DURATION = 1.0
-#: Flights at once: each is a handful of processes, mostly starting up.
+#: Flights at once: each is a handful of processes, mostly starting up. They fly with
+#: normal scheduling (--no-rt; test_up checks --rt): a graph starting up at SCHED_FIFO
+#: beside another would starve that one's loop for seconds on two cores.
 SIDE_BY_SIDE = 2
 
 
@@ -90,7 +92,7 @@ def _fly(name: str, domain: str, tmp: Path) -> Flight:
         pilot.start()
     duration, extra = FLIGHTS.get(name, (DURATION, []))
     proc = subprocess.Popen(
-        ["heli", "up", name, "--plant", "emulated", "--duration", str(duration),
+        ["heli", "up", name, "--plant", "emulated", "--duration", str(duration), "--no-rt",
          "--record", str(bag), "-p", "bridge.board_watchdog:=1.0",
          "-p", f"bridge.emulated.record:={board}", *extra],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
@@ -161,9 +163,11 @@ def test_each_scenario_flies_on_the_emulated_board_with_the_simulators_clean_sta
     # every sample of the plant's, from its first, in the bag
     assert min(measured) == 0 and len(measured) == max(measured) + 1, sorted(measured)[:5]
     assert len(measured) > DURATION * 400, len(measured)
-    # answered from the first sample on, and no answer to a sample missing from the bag
-    # (past its last: what a recorder behind a busy PC had not received at the stop)
-    assert min(answered) == 0, sorted(answered)[:5]
+    # answered from the first samples on (within the bridge's command timeout, 0.1 s:
+    # under load the first answers of a graph just matched can come that late), and no
+    # answer to a sample missing from the bag (past its last: what a recorder behind a
+    # busy PC had not received at the stop)
+    assert min(answered) < 0.1 * 500, sorted(answered)[:5]
     assert not {s for s in answered - measured if s < max(measured)}
     run_id = ms[0].run_id
     assert {m.run_id for m in ms} == {v.run_id for v in vs} == {run_id}

@@ -91,8 +91,9 @@ class ScriptedReference(Node):
         self._first_sample = None
         if origin == "plant":
             self.origin_ns: int | None = None
+            # 2 s deep, as the recorder's: a node starved at start still takes sample 0.
             self._first_sample = self.create_subscription(
-                Measurement, interfaces.MEASUREMENT, self._on_first_sample, interfaces.CONTROL_QOS)
+                Measurement, interfaces.MEASUREMENT, self._on_first_sample, interfaces.RECORD_QOS)
         else:
             self.origin_ns = 0 if origin == "clock" else now_ns
             # From the origin on; but the system clock's 0 lies decades back: from now.
