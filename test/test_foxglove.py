@@ -12,9 +12,11 @@ import json
 import os
 import re
 import shutil
+import signal
 import socket
 import struct
 import subprocess
+import tempfile
 import time
 from pathlib import Path
 
@@ -68,17 +70,26 @@ def client():
         return events
 
     def start(url: str, *args: str) -> subprocess.Popen:
-        return subprocess.Popen(["node", str(CLIENT / "client.cjs"), url, *args],
-                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        """The client in the background, its output to a file: a pipe nobody reads
+        meanwhile fills up and blocks the client's writes, and with them its session."""
+        out = tempfile.TemporaryFile("w+")
+        proc = subprocess.Popen(["node", str(CLIENT / "client.cjs"), url, *args],
+                                stdout=out, stderr=subprocess.STDOUT, text=True)
+        proc.output_file = out
+        return proc
 
     run.start = start
     return run
 
 
 def events_of(proc: subprocess.Popen, timeout: float = 30.0) -> list[dict]:
-    out, err = proc.communicate(timeout=timeout)
+    """The events of a client started in the background (client.start), once it ends."""
+    proc.wait(timeout=timeout)
+    proc.output_file.seek(0)
+    out = proc.output_file.read()
+    proc.output_file.close()
     events = [json.loads(line) for line in out.splitlines() if line.startswith("{")]
-    assert events and events[-1]["event"] == "closed", out[-2000:] + err
+    assert events and events[-1]["event"] == "closed", out[-2000:]
     return events
 
 
@@ -239,13 +250,17 @@ def test_the_parameters_panel_retunes_the_controller_and_a_refusal_comes_back_wi
     url = start_bridge(processes, read_only=False)
     viewer = start_bridge(processes)   # read_only by default
     deadline = time.monotonic() + 60.0   # the controller imports python-control first
-    while not any(p["name"] == "/controller.Q" for e in client(url, "--get", "--seconds", "2")
+    while not any(p["name"] == "/controller.Q"
+                  for e in client(url, "--get", "--answered", "--seconds", "5")
                   if e["event"] == "parameters" for p in e["parameters"]):
         assert time.monotonic() < deadline, "the bridge never listed /controller.Q"
+    # Until every request is answered and two statuses decoded: the gains at the start
+    # and the ones the accepted change put in force.
     events = client(url, "--get", "--decode", "/heli/controller/status",
                     "--set", "/controller.Q=[-1, 25, 90, 50, 40]",
                     "--set", "/controller.Q=[200, 25, 90, 50, 40]",
-                    "--set", '/controller.zeta="fast"', "--seconds", "15")
+                    "--set", '/controller.zeta="fast"', "--messages", "2", "--answered",
+                    "--seconds", "30")
     q = _parameter(events, "get", "/controller.Q")
     assert q == {"name": "/controller.Q", "type": "float64_array",
                  "value": [90, 25, 90, 50, 40]}
@@ -264,7 +279,7 @@ def test_the_parameters_panel_retunes_the_controller_and_a_refusal_comes_back_wi
     events = client(viewer, "--set", "/controller.Q=[300, 25, 90, 50, 40]", "--seconds", "5")
     (info,) = [e["info"] for e in events if e["event"] == "serverInfo"]
     assert "parameters" not in info["capabilities"]
-    events = client(url, "--get", "--seconds", "5")
+    events = client(url, "--get", "--answered", "--seconds", "10")
     assert _parameter(events, "get", "/controller.Q")["value"] == [200, 25, 90, 50, 40]
 
 
@@ -287,10 +302,11 @@ def test_heli_up_foxglove_serves_the_running_graph_with_the_schemas_its_bag_carr
         client, tmp_path):
     """A realtime run with --record and --foxglove: the client decodes live samples, and
     the bag's type definitions are the schemas the client was given (the layout's
-    paths read both); the bridge stops with the rest."""
+    paths read both); the bridge stops with the rest, at Ctrl-C once the client has
+    had its messages."""
     bag = tmp_path / "bag"
     env = dict(os.environ, HELI_CONFIG_PATH=str(Path(__file__).parent / "scenarios"))
-    up = subprocess.Popen(["heli", "up", "open_loop", "--realtime", "--duration", "12",
+    up = subprocess.Popen(["heli", "up", "open_loop", "--realtime", "--duration", "120",
                            "--record", str(bag), "--foxglove", "--foxglove-port", "0"],
                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
                           start_new_session=True)
@@ -308,6 +324,7 @@ def test_heli_up_foxglove_serves_the_running_graph_with_the_schemas_its_bag_carr
         assert url, "".join(lines)
         events = client(url, "--decode", "/heli/measurement", "--messages", "20",
                         "--seconds", "20")
+        os.killpg(up.pid, signal.SIGINT)
         out, _ = up.communicate(timeout=60)
     finally:
         if up.poll() is None:

@@ -5,10 +5,12 @@
 //   {"event": "serverInfo" | "channels" | "message" | "parameters" | "status" | "counts" | "closed", ...}
 //
 // node client.cjs URL [--all] [--subscribe TOPIC]... [--decode TOPIC]... [--get]
-//   [--set NAME=JSON]... [--seconds S] [--messages N] [--insecure]
+//   [--set NAME=JSON]... [--seconds S] [--messages N] [--answered] [--insecure]
 //
 // --set requests go one at a time, each after the answer to the one before; --seconds
-// bounds the session (default 10), --messages ends it after N decoded messages.
+// bounds the session (default 10), --messages ends it after N decoded messages;
+// --answered ends it once the --get and every --set are answered (and, with --messages,
+// N messages decoded).
 "use strict";
 
 const { FoxgloveClient } = require("@foxglove/ws-protocol");
@@ -22,12 +24,13 @@ const SUBPROTOCOLS = ["foxglove.sdk.v1", FoxgloveClient.SUPPORTED_SUBPROTOCOL];
 
 function options(argv) {
   const o = { url: argv[0], subscribe: [], decode: [], set: [], all: false, get: false,
-              seconds: 10, messages: Infinity, insecure: false };
+              seconds: 10, messages: Infinity, answered: false, insecure: false };
   for (let i = 1; i < argv.length; i++) {
     const a = argv[i];
     if (a === "--all") o.all = true;
     else if (a === "--get") o.get = true;
     else if (a === "--insecure") o.insecure = true;
+    else if (a === "--answered") o.answered = true;
     else if (a === "--subscribe") o.subscribe.push(argv[++i]);
     else if (a === "--decode") o.decode.push(argv[++i]);
     else if (a === "--set") o.set.push(argv[++i]);
@@ -70,9 +73,16 @@ const pendingSets = o.set.map((item, i) => {
   return { id: `set-${i}`, name: item.slice(0, eq), value: JSON.parse(item.slice(eq + 1)) };
 });
 
+let unanswered = o.set.length + (o.get ? 1 : 0);
+
 function nextSet() {
   const next = pendingSets.shift();
   if (next) client.setParameters([{ name: next.name, value: next.value }], next.id);
+}
+
+function done() {
+  return o.answered ? unanswered === 0 && (o.messages === Infinity || decoded >= o.messages)
+    : decoded >= o.messages;
 }
 
 client.on("serverInfo", (info) => print("serverInfo", { info }));
@@ -103,11 +113,16 @@ client.on("message", ({ subscriptionId, timestamp, data }) => {
   if (!sub.reader) return;
   const bytes = new Uint8Array(data.buffer, data.byteOffset, data.byteLength);
   print("message", { topic: sub.topic, logTime: timestamp, data: sub.reader.readMessage(bytes) });
-  if (++decoded >= o.messages) finish();
+  decoded += 1;
+  if (done()) finish();
 });
 client.on("parameterValues", ({ parameters, id }) => {
   print("parameters", { id: id ?? null, parameters });
-  if (id === "get" || (id && id.startsWith("set-"))) nextSet();
+  if (id === "get" || (id && id.startsWith("set-"))) {
+    unanswered -= 1;
+    nextSet();
+    if (done()) finish();
+  }
 });
 
 const timer = setTimeout(finish, o.seconds * 1000);
