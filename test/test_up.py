@@ -200,11 +200,23 @@ def test_cpu_puts_each_named_process_and_all_its_threads_on_its_cpus():
     ("sim", "must be NODE=CPUS"), ("sim=x", "must be NODE=CPUS"), ("sim=2-1", "must be NODE=CPUS"),
     ("sim=4096", "CPU [4096] not available"), ("nobody=0", "--cpu for ['nobody']"),
 ])
-def test_a_bad_cpu_is_refused_before_anything_starts(arg, says):
-    code, out = finish(heli("up", "open_loop", "--cpu", arg))
-    assert code == 2 and says in out, out
-    twice = finish(heli("up", "open_loop", "--cpu", "sim=0", "--cpu", "sim=0"))
-    assert twice[0] == 2 and "given twice" in twice[1]
+def test_a_bad_cpu_is_refused_before_anything_starts(arg, says, monkeypatch, capfd):
+    """In this process, as the command runs (heli_bringup.cli.main): nothing started."""
+    from heli_bringup.cli import main
+
+    monkeypatch.setenv("HELI_CONFIG_PATH", str(SCENARIOS))
+    assert main(["up", "open_loop", "--cpu", arg]) == 2
+    out, err = capfd.readouterr()
+    assert says in out + err and "[heli up]" not in out, out + err
+    assert main(["up", "open_loop", "--cpu", "sim=0", "--cpu", "sim=0"]) == 2
+    out, err = capfd.readouterr()
+    assert "given twice" in out + err and "[heli up]" not in out, out + err
+
+
+def test_heli_up_refusing_a_bad_cpu_exits_2_saying_why():
+    """The refusal as the process a user starts: its exit status and its words."""
+    code, out = finish(heli("up", "open_loop", "--cpu", "sim=4096"))
+    assert code == 2 and "CPU [4096] not available" in out, out
 
 
 BRIDGE_SCENARIO = """
