@@ -362,11 +362,13 @@ def test_measurements_count_from_zero_at_the_sample_rate_with_the_voltages_writt
     executor.add_node(bridge)
     executor.add_node(node)
     assert spin_until(executor, lambda: len(answer.measurements) > 400, timeout=15)
+    now = node.get_clock().now().nanoseconds
     ms = answer.measurements
     first = ms[0]  # the samples before the tester matched are gone (volatile QoS)
-    # seq counts from 0 at the start of the board's task: stamp = t_0 + seq * dt.
+    # seq counts from 0 at the start of the board's task, on this clock: stamp = t_0 +
+    # seq * dt, t_0 between the bridge's making and the samples' arrival.
     t0 = interfaces.stamp_to_nanoseconds(first.header.stamp) - first.seq * 2_000_000
-    assert started <= t0 <= started + 0.5e9
+    assert started <= t0 <= now
     assert first.seq < 250 and (first.v_f, first.v_b) == (0.0, 0.0)
     assert (first.pitch, first.elevation, first.travel) == pytest.approx((0.0, OFFSET, 0.0))
     assert_samples_in_order(ms)
