@@ -5,6 +5,8 @@ refused designs are rows with their reason; the figures come from the CSV alone.
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import math
 import os
@@ -36,6 +38,18 @@ def heli(*args, timeout: float) -> subprocess.CompletedProcess:
                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
 
 
+def heli_here(*args) -> subprocess.CompletedProcess:
+    """A `heli` verb run in this process as the command runs it (heli_bringup.cli.main),
+    its exit status and what it printed: for heli sim, which starts no node, the start
+    of a process is not the point."""
+    from heli_bringup.cli import main
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        code = main(list(args))
+    return subprocess.CompletedProcess(["heli", *args], code, out.getvalue(), err.getvalue())
+
+
 #: The scenario flown to its end in the graph beside heli sim (every node kind, a
 #: time-varying Kalman filter); the others over their first GRAPH_WINDOW s of sim time,
 #: which hold each one's first reference step and what it saturates (test_goldens holds
@@ -51,7 +65,7 @@ def test_heli_sim_writes_the_bag_of_the_lockstep_node_graph_bit_for_bit(name, tm
     bag stamp; a scenario that cannot be flown offline is refused by name (exit 2), and
     one whose node refuses its configuration fails as that node does in the graph."""
     window = [] if name == FULL_RUN else ["--duration", f"{GRAPH_WINDOW:g}"]
-    offline = heli("sim", name, *window, "--record", str(tmp_path / "sim"), timeout=120)
+    offline = heli_here("sim", name, *window, "--record", str(tmp_path / "sim"))
     scenario = load_scenario(name)
     if offline.returncode == 2:
         assert f"{name}.yaml" in offline.stderr, offline.stderr
