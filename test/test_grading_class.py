@@ -1,7 +1,8 @@
 """Grading a class (`heli check SPEC --designs DIR`, docs/grading.md): every design of a
 folder a row, in parallel processes; a design that passes, fails, raises on
 construction, hangs in its step or is unreadable YAML each gets the row it deserves and
-the batch goes on to grades.csv and grades.html. Offline engine, one folder flown once."""
+the batch goes on to grades.csv and grades.html. Offline engine; the class is flown
+once, its hanging law in a batch of its own whose time-out need not cover a flight."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from heli_grade import classroom, spec
 ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE = ROOT / "examples" / "heli_my_controller"
 SPEC = "part2_pd"
-#: s: long enough for a real flight on a loaded machine, short for a hung one.
+#: s: long enough for a real flight on a loaded machine.
 TIMEOUT = 30.0
 
 
@@ -70,33 +71,61 @@ def a_class(folder: Path) -> Path:
     return folder
 
 
-@pytest.fixture(scope="module")
-def graded(tmp_path_factory):
-    """(exit status, output, {design: CSV record}, HTML page) of the class, run once."""
-    mp = pytest.MonkeyPatch()
-    mp.syspath_prepend(str(EXAMPLE))  # the students' laws extend the example's
-    tmp = tmp_path_factory.mktemp("class")
-    folder = a_class(tmp / "designs")
-    out = tmp / "grades"
+def grade(folder: Path, out: Path, timeout: float):
+    """(exit status, output, {design: CSV record}, HTML page) of `heli check` of folder."""
     import contextlib
     import io
 
+    mp = pytest.MonkeyPatch()
+    mp.syspath_prepend(str(EXAMPLE))  # the students' laws extend the example's
     buf = io.StringIO()
     with contextlib.redirect_stdout(buf):
         rc = main(["check", SPEC, "--designs", str(folder), "-o", str(out), "--jobs", "2",
-                   "--design-timeout", str(TIMEOUT)])
+                   "--design-timeout", str(timeout)])
     mp.undo()
     with (out / "grades.csv").open() as f:
         records = {r["design"]: r for r in csv.DictReader(f)}
     return rc, buf.getvalue(), records, (out / "grades.html").read_text()
 
 
-def test_a_class_is_a_row_per_design_and_exit_1_when_any_fails(graded):
+@pytest.fixture(scope="module")
+def graded(tmp_path_factory):
+    """The class but its hanging law, graded once."""
+    import shutil
+
+    tmp = tmp_path_factory.mktemp("class")
+    folder = a_class(tmp / "designs")
+    shutil.rmtree(folder / "dan")
+    return grade(folder, tmp / "grades", TIMEOUT)
+
+
+#: s: a hung law is killed at the design timeout, however long a real flight takes; a
+#: batch with no real flight in it can have a short one.
+HUNG_TIMEOUT = 5.0
+
+
+@pytest.fixture(scope="module")
+def hung(tmp_path_factory):
+    """The hanging law and the file that is not YAML, after it, graded once."""
+    import shutil
+
+    tmp = tmp_path_factory.mktemp("hung")
+    folder = a_class(tmp / "designs")
+    for name in ("ada", "bea", "cid", "fay"):
+        shutil.rmtree(folder / name, ignore_errors=True)
+        (folder / f"{name}.yaml").unlink(missing_ok=True)
+    return grade(folder, tmp / "grades", HUNG_TIMEOUT)
+
+
+def test_a_class_is_a_row_per_design_and_exit_1_when_any_fails(graded, hung):
     rc, text, records, _ = graded
     assert rc == 1
-    assert list(records) == ["ada", "bea", "cid", "dan", "eve", "fay"]
+    assert list(records) == ["ada", "bea", "cid", "eve", "fay"]
     assert "notes" not in text
-    assert [records[n]["passed"] for n in records] == ["True"] + ["False"] * 5
+    assert [records[n]["passed"] for n in records] == ["True"] + ["False"] * 4
+    rc, _, records, _ = hung
+    assert rc == 1 and list(records) == ["dan", "eve"]  # the batch went on after the hang
+    assert [records[n]["passed"] for n in records] == ["False"] * 2
 
 
 def test_the_labs_design_passes_every_bound_and_a_slow_one_fails_its_pitch_steps(graded):
@@ -112,24 +141,28 @@ def test_the_labs_design_passes_every_bound_and_a_slow_one_fails_its_pitch_steps
                if n) and "run:" not in bea["failing"]
 
 
-def test_a_law_that_raises_hangs_or_is_no_yaml_is_a_failed_row_with_its_reason(graded):
-    _, _, records, _ = graded
+def test_a_law_that_raises_hangs_or_is_no_yaml_is_a_failed_row_with_its_reason(graded, hung):
+    records = {**graded[2], "dan": hung[2]["dan"]}
     assert records["cid"]["status"] == "refused"
     assert "no gains for this rig" in records["cid"]["reason"]
     assert records["dan"]["status"] == "timeout"
     assert "timed out" in records["dan"]["reason"] and "killed" in records["dan"]["reason"]
-    assert records["eve"]["status"] == "refused" and "eve.yaml" in records["eve"]["reason"]
+    assert f"after {HUNG_TIMEOUT:g} s" in records["dan"]["reason"]
+    for eve in (records["eve"], hung[2]["eve"]):
+        assert eve["status"] == "refused" and "eve.yaml" in eve["reason"]
     assert records["fay"]["status"] == "refused" and "design.yaml" in records["fay"]["reason"]
     for n in ("cid", "dan", "eve", "fay"):
         assert records[n]["bounds"] == "0"
 
 
-def test_the_html_summary_shows_each_bound_and_the_failing_value(graded):
+def test_the_html_summary_shows_each_bound_and_the_failing_value(graded, hung):
     _, _, records, page = graded
     rise = "pitch step at 6 s (0 -> 0.1): rise_time"
     assert page.count("<tr>") == 1 + len(records)
     assert f"FAIL {float(records['bea'][rise]):.4g}" in page
-    assert "TIMEOUT" in page and "no gains for this rig" in page
+    assert "no gains for this rig" in page
+    _, _, records, page = hung
+    assert page.count("<tr>") == 1 + len(records) and "TIMEOUT" in page
 
 
 def test_a_class_on_a_family_of_rigs_is_the_same_fractions_as_heli_check_rigs(
