@@ -1,4 +1,5 @@
-"""Helpers for tests that run nodes: spinning with deadlines, collecting messages."""
+"""Helpers for tests that run nodes: spinning with deadlines, collecting messages; the
+`heli` command run in-process."""
 
 from __future__ import annotations
 
@@ -60,3 +61,28 @@ def spin_while_alive(executor, predicate: Callable[[], bool], timeout: float, wh
         assert not dead, f"{dead[0].name} died:\n{dead[0].output()}"
         return predicate()
     assert spin_until(executor, done, timeout), f"{what} within {timeout:g} s"
+
+
+def heli_here(*args, cwd=None):
+    """`heli ARGS` run in this process as the command runs it (heli_bringup.cli.main),
+    as a subprocess.CompletedProcess (exit status, stdout, stderr): for the verbs that
+    start no node (sim, analyze, identify, export, report, design), whose process start
+    is not what a test checks. An argparse refusal is its exit status, as in a shell."""
+    import contextlib
+    import io
+    import subprocess
+
+    from heli_bringup.cli import main
+
+    argv = [str(a) for a in args]
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.ExitStack() as stack:
+        if cwd is not None:
+            stack.enter_context(contextlib.chdir(cwd))
+        stack.enter_context(contextlib.redirect_stdout(out))
+        stack.enter_context(contextlib.redirect_stderr(err))
+        try:
+            code = main(argv)
+        except SystemExit as exit_:
+            code = exit_.code if isinstance(exit_.code, int) else 2
+    return subprocess.CompletedProcess(["heli", *argv], code, out.getvalue(), err.getvalue())

@@ -8,7 +8,6 @@ the model on that rig's own file tracks it closer."""
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 from pathlib import Path
 
@@ -32,11 +31,6 @@ PROFILE = "reference.profile:=['elevation_rate step 1.0 3.0 0.4']"
 DURATION = "5"
 
 
-def heli(*args, timeout=300):
-    return subprocess.run(["heli", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=dict(os.environ, MPLBACKEND="Agg"))
-
-
 def heli_up(*args, timeout=150) -> str:
     """`heli up` to its end (a run on the rig lands first); its output."""
     proc = subprocess.Popen(["heli", "up", *map(str, args)], stdout=subprocess.PIPE,
@@ -47,8 +41,8 @@ def heli_up(*args, timeout=150) -> str:
 
 
 def against_model(bag: Path, out: Path, *args) -> dict:
-    proc = heli("analyze", bag, "-o", out, "--compare-sim", "--scenario",
-                "part3_lqr_integral", *args)
+    proc = graph.heli_here("analyze", bag, "-o", out, "--compare-sim", "--scenario",
+                           "part3_lqr_integral", *args)
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "run against model" in proc.stdout and (out / "compare_sim.png").is_file()
     return json.loads((out / "metrics.json").read_text())["compare_sim"]
@@ -75,15 +69,21 @@ def runs(tmp_path_factory) -> dict[str, Path]:
     return {**bags, "rig off": off}
 
 
+@pytest.fixture(scope="module")
+def lockstep_model(runs, tmp_path_factory) -> dict:
+    """The lockstep run against its model, analysed once for the tests that read it."""
+    return against_model(runs["lockstep"], tmp_path_factory.mktemp("lockstep_model"))
+
+
 def test_a_lockstep_run_of_the_simulator_comes_back_from_its_model_sample_for_sample(
-        runs, tmp_path):
-    c = against_model(runs["lockstep"], tmp_path)
+        lockstep_model):
+    c = lockstep_model
     assert c["initial_state_from"] == "true state" and c["recorded_references"] > 100
     assert max(c["rms"].values()) < 1e-9, c["rms"]
 
 
 def test_a_run_of_a_rig_off_the_rig_file_differs_from_its_model_and_its_own_file_tracks_it(
-        runs, tmp_path):
+        runs, lockstep_model, tmp_path):
     """On the emulated board: the model flown from the first measurement, through the
     references as the run received them (the landing's too); a rig 5-10 % off the rig
     file leaves the model further off than the rig file's own rig does, and the model
@@ -93,7 +93,7 @@ def test_a_run_of_a_rig_off_the_rig_file_differs_from_its_model_and_its_own_file
     own = against_model(runs["emulated, rig off"], tmp_path / "own", "--rig", runs["rig off"])
     for c in (nominal, off, own):
         assert c["initial_state_from"] == "measurement" and c["recorded_references"] > 100
-    lockstep = against_model(runs["lockstep"], tmp_path / "lockstep")
+    lockstep = lockstep_model
     assert off["rms"]["elevation"] > 1e3 * max(lockstep["rms"]["elevation"], 1e-9), off
     assert off["rms"]["elevation"] > 1.5 * nominal["rms"]["elevation"], (off, nominal)
     assert own["rms"]["elevation"] < 0.7 * off["rms"]["elevation"], (own, off)
@@ -102,18 +102,18 @@ def test_a_run_of_a_rig_off_the_rig_file_differs_from_its_model_and_its_own_file
 
 def test_heli_report_sets_a_rig_run_against_its_model_and_a_simulator_run_only_if_asked(
         runs, tmp_path):
-    proc = heli("report", runs["emulated"], "--scenario", "part3_lqr_integral",
-                "--no-identify", "-o", tmp_path / "rig.html")
+    proc = graph.heli_here("report", runs["emulated"], "--scenario", "part3_lqr_integral",
+                           "--no-identify", "-o", tmp_path / "rig.html")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "compare_sim.png" in proc.stdout and "run against model" in proc.stdout
     page = (tmp_path / "rig.html").read_text()
     assert "RMS difference, measured − model" in page and "compare_sim.png" in page
-    proc = heli("report", runs["lockstep"], "--scenario", "part3_lqr_integral",
-                "--no-identify", "-o", tmp_path / "sim.html")
+    proc = graph.heli_here("report", runs["lockstep"], "--scenario", "part3_lqr_integral",
+                           "--no-identify", "-o", tmp_path / "sim.html")
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert "compare_sim.png" not in proc.stdout and "run against model" not in proc.stdout
-    proc = heli("report", runs["lockstep"], "--scenario", "part3_lqr_integral",
-                "--no-identify", "--compare-sim", "-o", tmp_path / "asked.html")
+    proc = graph.heli_here("report", runs["lockstep"], "--scenario", "part3_lqr_integral",
+                           "--no-identify", "--compare-sim", "-o", tmp_path / "asked.html")
     assert proc.returncode == 0 and "compare_sim.png" in proc.stdout, proc.stderr[-3000:]
 
 

@@ -9,8 +9,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import subprocess
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +19,8 @@ from heli_analysis import identification as ident
 from heli_analysis.identify import data_of, identify_bag
 from heli_common.scenario import find_scenario
 from heli_plant.model import default_rig_file, load_rig
+
+from graph import heli_here as heli  # sim, identify and analyze start no node
 
 BASE = load_rig()
 #: Rigs as a lab's differ: (hover voltage, J_p, J_e, J_lambda) off the rig file's.
@@ -36,11 +36,6 @@ RUNS = {
     "part3_lqr_integral": ("heavier head, higher hover", {"V_s0", "K1", "K2", "K3"}),
     "part4_observer": ("heavier head, higher hover", {"V_s0", "K1", "K2", "K3"}),
 }
-
-
-def heli(*args, timeout=300):
-    return subprocess.run(["heli", *map(str, args)], capture_output=True, text=True,
-                          timeout=timeout, env=dict(os.environ, MPLBACKEND="Agg"))
 
 
 def truth_of(changes: dict) -> dict[str, float]:

@@ -5,8 +5,6 @@ refused designs are rows with their reason; the figures come from the CSV alone.
 
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import math
 import os
@@ -19,6 +17,8 @@ import pytest
 from heli_bag.compare import compare_bags
 from heli_common.scenario import SCENARIO_SECTION, ScenarioError, load_scenario, read_params_file
 from heli_offline import batch, designs, engine, graph, outcome, sweep
+
+from graph import heli_here
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -36,18 +36,6 @@ SCENARIOS = sorted(p.stem for p in (ROOT / "config").glob("*.yaml") if _is_scena
 def heli(*args, timeout: float) -> subprocess.CompletedProcess:
     return subprocess.run(["heli", *args], capture_output=True, text=True, timeout=timeout,
                           env={**os.environ, "PYTHONUNBUFFERED": "1"})
-
-
-def heli_here(*args) -> subprocess.CompletedProcess:
-    """A `heli` verb run in this process as the command runs it (heli_bringup.cli.main),
-    its exit status and what it printed: for heli sim, which starts no node, the start
-    of a process is not the point."""
-    from heli_bringup.cli import main
-
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        code = main(list(args))
-    return subprocess.CompletedProcess(["heli", *args], code, out.getvalue(), err.getvalue())
 
 
 #: The scenario flown to its end in the graph beside heli sim (every node kind, a
