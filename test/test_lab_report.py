@@ -23,12 +23,15 @@ import pytest
 
 from heli_plant.model import load_rig
 
+from graph import heli_here  # export, identify, report, design: no node started
+
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "lab-report.md"
 BASE = load_rig()
 
 
 def heli(*args, cwd=None, timeout=180):
+    """`heli ARGS` as a process: one refusal as a user meets it."""
     return subprocess.run(["heli", *map(str, args)], capture_output=True, text=True,
                           timeout=timeout, cwd=cwd, env=dict(os.environ, MPLBACKEND="Agg"))
 
@@ -58,10 +61,10 @@ def flown(tmp_path_factory):
 @pytest.fixture(scope="module")
 def recorded(tmp_path_factory):
     """part3_lqr_integral recorded in lockstep as `heli demo` lays a run out
-    (<dir>/part3_lqr_integral/bag): the lab's own rig file, its own simulator."""
+    (<dir>/part3_lqr_integral/bag): the lab's own rig file, its own simulator. Written
+    by `heli sim --record`, the lockstep graph's bag bit for bit (test_offline.py)."""
     run_dir = tmp_path_factory.mktemp("recorded") / "part3_lqr_integral"
-    proc = heli("up", "part3_lqr_integral", "--lockstep", "--record", run_dir / "bag",
-                timeout=200)
+    proc = heli_here("sim", "part3_lqr_integral", "--record", run_dir / "bag")
     assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
     return run_dir
 
@@ -70,7 +73,7 @@ def recorded(tmp_path_factory):
 
 def test_export_csv_is_a_table_per_topic_and_one_by_sample_with_units(flown, tmp_path):
     bag, flight = flown
-    proc = heli("export", bag, "-o", tmp_path)
+    proc = heli_here("export", bag, "-o", tmp_path)
     assert proc.returncode == 0, proc.stderr
     names = sorted(p.stem for p in tmp_path.glob("*.csv"))
     assert names == sorted(["samples", "measurement", "state_true", "state_estimate",
@@ -121,7 +124,7 @@ def test_export_parquet_reads_back_with_pandas_and_pyarrow(flown, tmp_path):
     pd = pytest.importorskip("pandas")
     pq = pytest.importorskip("pyarrow.parquet")
     bag, flight = flown
-    proc = heli("export", bag, "--format", "parquet", "-o", tmp_path)
+    proc = heli_here("export", bag, "--format", "parquet", "-o", tmp_path)
     assert proc.returncode == 0, proc.stderr
     s = pd.read_parquet(tmp_path / "samples.parquet")
     assert len(s) == len(flight.samples)
@@ -138,7 +141,7 @@ def test_export_mat_is_a_struct_per_table_that_scipy_loadmat_reads(flown, tmp_pa
     from scipy.io import loadmat
 
     bag, flight = flown
-    proc = heli("export", bag, "--format", "mat", "-o", tmp_path)
+    proc = heli_here("export", bag, "--format", "mat", "-o", tmp_path)
     assert proc.returncode == 0, proc.stderr
     m = loadmat(tmp_path / "flown.mat", squeeze_me=False, struct_as_record=True)
     samples = m["samples"][0, 0]
@@ -159,7 +162,7 @@ def test_the_mat_file_loads_in_gnu_octave_as_the_docs_show(flown, tmp_path):
     if octave is None:
         pytest.skip("GNU Octave is not installed (Debian: apt-get install octave)")
     bag, flight = flown
-    assert heli("export", bag, "--format", "mat", "-o", tmp_path).returncode == 0
+    assert heli_here("export", bag, "--format", "mat", "-o", tmp_path).returncode == 0
     (example,) = code_blocks("matlab")
     script = example.replace("p3i.mat", "flown.mat") + (
         "\nfprintf('rows %d\\n', numel(samples.pitch_rad));"
@@ -178,7 +181,7 @@ def test_the_mat_file_loads_in_gnu_octave_as_the_docs_show(flown, tmp_path):
 def test_export_of_a_bag_lacking_topics_writes_what_it_has_and_names_the_rest(tmp_path):
     flight = lab_runs.fly(BASE, 1.0)
     bag = lab_runs.write_bag(tmp_path / "partial", flight, truth=False)
-    proc = heli("export", bag, "-o", tmp_path / "out")
+    proc = heli_here("export", bag, "-o", tmp_path / "out")
     assert proc.returncode == 0, proc.stderr
     assert "no state_true table (the true state): the bag lacks /heli/state_true" in proc.stdout
     assert not (tmp_path / "out" / "state_true.csv").exists()
@@ -236,7 +239,7 @@ def truth_of(rig) -> dict[str, float]:
 def test_identify_recovers_perturbed_constants_within_2_percent(case, tmp_path):
     rig = BASE.with_params(**PERTURBED[case])
     bag = lab_runs.write_bag(tmp_path / "run", lab_runs.fly(rig, 19.0, seed=7))
-    proc = heli("identify", bag, "-o", tmp_path / "overlay.yaml", "--json")
+    proc = heli_here("identify", bag, "-o", tmp_path / "overlay.yaml", "--json")
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["refused"] == {}
@@ -256,7 +259,7 @@ def test_identify_recovers_perturbed_constants_within_2_percent(case, tmp_path):
 
 def test_identify_on_a_recording_of_the_lab_rig_returns_the_rig_files_values(recorded,
                                                                              tmp_path):
-    proc = heli("identify", recorded / "bag", "-o", tmp_path / "overlay.yaml", "--json")
+    proc = heli_here("identify", recorded / "bag", "-o", tmp_path / "overlay.yaml", "--json")
     assert proc.returncode == 0, proc.stderr
     report = json.loads(proc.stdout)
     assert report["refused"] == {}
@@ -272,7 +275,7 @@ def test_identify_on_a_recording_of_the_lab_rig_returns_the_rig_files_values(rec
 def test_a_hover_identifies_the_hover_voltage_and_refuses_the_gains_by_name(tmp_path):
     rig = BASE.with_params(v_s0=7.1)
     bag = lab_runs.write_bag(tmp_path / "hover", lab_runs.fly(rig, 10.0, lab_runs.HOVER))
-    proc = heli("identify", bag, "-o", tmp_path / "overlay.yaml")
+    proc = heli_here("identify", bag, "-o", tmp_path / "overlay.yaml")
     assert proc.returncode == 0, proc.stderr
     out = proc.stdout
     assert re.search(r"^V_s0\s+7\.\d+\s+\[", out, re.M), out
@@ -283,7 +286,7 @@ def test_a_hover_identifies_the_hover_voltage_and_refuses_the_gains_by_name(tmp_
     overlay = load_rig(tmp_path / "overlay.yaml")
     assert overlay.params.v_s0 == pytest.approx(7.1, rel=0.02)
     assert overlay.params.J_p is None and overlay.params.J_e is None  # the point masses
-    refused = one_line(heli("identify", bag, "--params", "K1", "-o", tmp_path / "k1.yaml"))
+    refused = one_line(heli_here("identify", bag, "--params", "K1", "-o", tmp_path / "k1.yaml"))
     assert "K1: not excited by this run" in refused and "a pitch step" in refused
     assert not (tmp_path / "k1.yaml").exists()
 
@@ -291,20 +294,22 @@ def test_a_hover_identifies_the_hover_voltage_and_refuses_the_gains_by_name(tmp_
 def test_identify_refuses_a_run_that_never_leaves_the_stop(tmp_path):
     rest = lab_runs.fly(BASE, 4.0, segments=((0.0, -0.48, 0.0),), believed_v_s0=0.0,
                         x0=(0.0, 0.0, -0.48, 0.0, 0.0, 0.0))
-    line = one_line(heli("identify", lab_runs.write_bag(tmp_path / "rest", rest),
-                         cwd=tmp_path))
+    line = one_line(heli_here("identify", lab_runs.write_bag(tmp_path / "rest", rest),
+                              cwd=tmp_path))
     assert "stays off the stops" in line and "heli up part3_lqr_integral" in line
 
 
 def test_every_verb_refuses_a_bag_it_cannot_use_in_one_line(tmp_path):
     missing = tmp_path / "nowhere"
+    # In this process as the command runs it; the first once more as a user's process.
+    assert str(missing) in one_line(heli("export", missing, cwd=tmp_path))
     for verb in ("export", "identify", "report"):
-        assert str(missing) in one_line(heli(verb, missing, cwd=tmp_path)), verb
+        assert str(missing) in one_line(heli_here(verb, missing, cwd=tmp_path)), verb
     flight = lab_runs.fly(BASE, 1.0)
     no_measurement = lab_runs.write_bag(tmp_path / "blind" / "bag", flight, measurement=False,
                                         truth=False)
     for verb in ("identify", "report"):
-        line = one_line(heli(verb, no_measurement, cwd=tmp_path))
+        line = one_line(heli_here(verb, no_measurement, cwd=tmp_path))
         assert "lacks /heli/measurement" in line, verb
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -319,7 +324,7 @@ def test_the_overlay_is_taken_by_heli_design_and_the_simulator(tmp_path):
     assert rig.K1 == pytest.approx(rig.K_f * rig.params.l_p / 0.05)
     params = tmp_path / "params.yaml"
     params.write_text(f"controller:\n  ros__parameters:\n    rig_file: {overlay}\n")
-    proc = heli("design", params, "--json")
+    proc = heli_here("design", params, "--json")
     assert proc.returncode == 0, proc.stderr
     design = json.loads(proc.stdout)["rig"]
     assert design["V_s_star"] == pytest.approx(7.2) and design["K1"] == pytest.approx(rig.K1)
@@ -350,7 +355,7 @@ def test_the_report_is_one_page_with_every_figure_loaded_in_a_real_browser(recor
 
     def report(run_dir, out, *options, least=()):
         """The page, and the figures it says it holds (at least `least`)."""
-        proc = heli("report", run_dir, *options, "-o", out)
+        proc = heli_here("report", run_dir, *options, "-o", out)
         assert proc.returncode == 0, proc.stderr
         figures = re.search(r"figures (.*?)(;|$)", proc.stdout, re.M).group(1).split(", ")
         assert set(least) <= set(figures), figures
