@@ -424,18 +424,64 @@ CONFIGS = {"part2_pd": "pd", "part2_travel_rate": "travel_rate", "part3_lqr": "l
            "part3_lqr_integral": "lqr_integral"}
 
 
-@pytest.mark.parametrize("name", sorted(CONFIGS))
-def test_the_executable_takes_each_lab_params_file_as_it_stands(name, context, executor,
-                                                                processes):
-    """`ros2 run heli_control controller --ros-args --params-file config/<name>.yaml`:
-    the controller comes up in the file's mode with the lab's gains."""
+def _lab_design(name: str):
+    """The lab's params file of `name` and the design its controller section gives."""
     from pathlib import Path
 
-    from heli_bringup.processes import start_node
     from heli_bringup.scenario import read_params_file
     from heli_control.design import ControllerConfig, design_controller
 
     path = Path(__file__).resolve().parents[1] / "config" / f"{name}.yaml"
+    return path, design_controller(load_rig(), ControllerConfig.from_mapping(
+        read_params_file(path)["controller"]))
+
+
+def _assert_lab_status(s: ControllerStatus, name: str, expected) -> None:
+    assert s.mode == CONFIGS[name]
+    assert np.allclose(np.array(s.poles_real) + 1j * np.array(s.poles_imag), expected.poles)
+
+
+@pytest.mark.parametrize("name", sorted(CONFIGS))
+def test_the_controller_takes_each_lab_params_file_as_its_executable_is_given_it(
+        name, monkeypatch, capfd):
+    """`--ros-args --params-file config/<name>.yaml` parsed by rcl and run as the
+    executable runs it (heli_common.runtime.run_nodes), in this process: the status the
+    controller publishes at start is in the file's mode with the lab's gains."""
+    import signal
+    import sys
+
+    from heli_bringup.processes import executable_path
+    from heli_common.entry import STOP_SIGNALS
+    from heli_common.runtime import run_nodes
+
+    path, expected = _lab_design(name)
+    argv = [str(executable_path("heli_control", "controller")), "--ros-args",
+            "--params-file", str(path)]
+    monkeypatch.setattr(sys, "argv", argv)
+    statuses = []
+
+    def made(context, stop):
+        node = Controller(context=context, stop=stop)
+        statuses.append(node.status_message())
+        stop.set()
+        return node
+    handlers = {sig: signal.getsignal(sig) for sig in STOP_SIGNALS}
+    try:
+        assert run_nodes([made], argv) == 0, capfd.readouterr().err
+    finally:
+        for sig, handler in handlers.items():
+            signal.signal(sig, handler)
+    _assert_lab_status(statuses[0], name, expected)
+
+
+def test_the_executable_takes_a_lab_params_file_as_it_stands(context, executor, processes):
+    """`ros2 run heli_control controller --ros-args --params-file
+    config/part3_lqr_integral.yaml` as a process: it comes up in the file's mode with
+    the lab's gains, said on its status topic."""
+    from heli_bringup.processes import start_node
+
+    name = "part3_lqr_integral"
+    path, expected = _lab_design(name)
     proc = start_node("heli_control", "controller", params_files=[str(path)])
     processes.append(proc)
     reader = Node("status_reader", context=context)
@@ -449,8 +495,4 @@ def test_the_executable_takes_each_lab_params_file_as_it_stands(name, context, e
     finally:
         executor.remove_node(reader)
         reader.destroy_node()
-    s = got.last
-    assert s.mode == CONFIGS[name]
-    expected = design_controller(load_rig(), ControllerConfig.from_mapping(
-        read_params_file(path)["controller"]))
-    assert np.allclose(np.array(s.poles_real) + 1j * np.array(s.poles_imag), expected.poles)
+    _assert_lab_status(got.last, name, expected)
