@@ -51,3 +51,20 @@ def test_calls_run_in_order_and_a_failed_sync_is_raised_by_the_next_check():
     with pytest.raises(OSError, match="Input/output error"):
         sync.close()
     assert seen == list(range(100))
+
+
+def test_a_closed_chunk_is_byte_for_byte_the_one_rosbags_writes(tmp_path, monkeypatch):
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    def bag_bytes(where):
+        writer = _write(tmp_path / where / "bag", background=False, n=300)
+        writer.close()
+        return (tmp_path / where / "bag" / "bag.mcap").read_bytes()
+
+    ours = bag_bytes("ours")
+
+    def rosbags_close_chunk(self):
+        self.bio.truncate()
+        McapWriter.close_chunk(self)
+    monkeypatch.setattr(bagio.CheckpointMcapWriter, "close_chunk", rosbags_close_chunk)
+    assert bag_bytes("rosbags") == ours
