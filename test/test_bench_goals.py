@@ -54,13 +54,9 @@ def test_a_goal_with_an_unknown_comparison_is_refused_naming_it():
         Goal(LOOP, "x", "<", 1.0, "ms", "x")
 
 
-#: Goals added since bench/results.json was last written; their figures are measured at
-#: tiny sizes in test_grading_class.py. Empty this once make bench has run again.
-NOT_YET_IN_THE_COMMITTED_RUN = {"check_one_wall_s", "check_class_wall_s",
-                                "realtime_500hz_with_scope_deadline_minus_plain_points",
-                                "realtime_500hz_with_scope_scope_fps",
-                                "realtime_500hz_rt_deadline_minus_ring_points",
-                                "realtime_500hz_rt_p99_minus_ring_ms"}
+#: Goals added since bench/results.json was last written (empty once make bench has run
+#: again): a goal whose figure no committed run has is never measured.
+NOT_YET_IN_THE_COMMITTED_RUN: set[str] = set()
 
 
 def test_every_goal_names_a_figure_of_the_committed_bench_run():
