@@ -171,6 +171,17 @@ def _plant_with_recorder(params_file: str, bag: Path, rate_hz: float,
     return processes.start("sim", argv, cpus=cpus, env=env)
 
 
+def row_tag(rate_hz: float, cpus: dict | None = None, beside: str | None = None,
+            rt: int | None = None, hogs: int = 0, recorder_apart: bool | None = None) -> str:
+    """The name a realtime_graph row's figures start with; the recorder's layout is
+    named only where it is not heli up's (apart exactly with rt)."""
+    layout = "" if recorder_apart is None or recorder_apart == (rt is not None) \
+        else f"_recorder_{'apart' if recorder_apart else 'with_plant'}"
+    return (f"realtime_{rate_hz:g}hz{layout}" + ("_pinned" if cpus else "")
+            + (f"_with_{beside}" if beside else "") + ("_rt" if rt else "")
+            + (f"_beside_{hogs}_hogs" if hogs else ""))
+
+
 def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
                    cpus: dict[str, set[int]] | None = None, beside: str | None = None,
                    rt: int | None = None, hogs: int = 0,
@@ -184,15 +195,10 @@ def realtime_graph(rate_hz: float, window_s: float = WINDOW_S,
     hogs: busy-loop processes beside it."""
     params_file = str(find_scenario(SCENARIO))
     cpus = cpus or {}
-    as_heli_up = rt is not None
     if recorder_apart is None:
-        recorder_apart = as_heli_up
-    tag = f"realtime_{rate_hz:g}hz" \
-        + (f"_recorder_{'apart' if recorder_apart else 'with_plant'}"
-           if recorder_apart != as_heli_up else "") \
-        + ("_pinned" if cpus else "") \
-        + (f"_with_{beside}" if beside else "") + ("_rt" if rt else "") \
-        + (f"_beside_{hogs}_hogs" if hogs else "")
+        recorder_apart = rt is not None
+    tag = row_tag(rate_hz, cpus=cpus, beside=beside, rt=rt, hogs=hogs,
+                  recorder_apart=recorder_apart)
     with tempfile.TemporaryDirectory(prefix="heli-bench-") as tmp:
         nodes = []
         try:
@@ -389,7 +395,7 @@ def graph_beside_ring(rate_hz: float, rings: dict, **row) -> dict:
     if (rate_hz, *setting) not in rings:
         rings[(rate_hz, *setting)] = ring_row(rate_hz, *setting)
     ring_figures, ring_tag = rings[(rate_hz, *setting)]
-    tag = next(k for k in figures if k.endswith("_achieved_hz"))[:-len("_achieved_hz")]
+    tag = row_tag(rate_hz, **row)
     return {**ring_figures, **figures, **beside_ring(figures, tag, ring_figures, ring_tag)}
 
 

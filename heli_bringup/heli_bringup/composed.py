@@ -44,20 +44,18 @@ MATCH_TIMEOUT = 30.0
 POLL = 0.02
 
 
-def node_classes(names: list[str]) -> list:
-    unknown = [n for n in names if n not in NODES]
-    if unknown or not names:
-        raise SystemExit(f"composed: unknown node(s) {unknown}; choose from {sorted(NODES)}")
-    return [getattr(importlib.import_module(NODES[n][0]), NODES[n][1]) for n in names]
+def node_class(name: str):
+    module, cls = NODES[name]
+    return getattr(importlib.import_module(module), cls)
 
 
 def recorder_short(recorder, nodes: set[str]) -> list[str]:
     """What the recorder still lacks before the plant may start: the nodes not yet in
     its graph, then the recorded topics with publishers it has not matched."""
-    short = sorted(nodes - set(recorder.get_node_names()))
-    short += [topic for topic, matched in recorder.matched().items()
-              if matched < recorder.count_publishers(topic)]
-    return short
+    from heli_record.recording import unmatched
+
+    return (sorted(nodes - set(recorder.get_node_names()))
+            + unmatched(recorder.matched(), recorder.count_publishers))
 
 
 def wait_for_recorder(recorder, nodes: set[str], stop, timeout: float = MATCH_TIMEOUT) -> None:
@@ -76,19 +74,21 @@ def wait_for_recorder(recorder, nodes: set[str], stop, timeout: float = MATCH_TI
 
 def factories(names: list[str], wait_for: set[str]) -> list:
     """One factory a node; the last waits for a recorder made before it."""
-    classes = node_classes(names)
-    made: dict[str, object] = {}
+    recorder = []  # the recorder, once made
 
-    def factory(name, cls, last):
+    def factory(name, last):
+        cls = node_class(name)
+
         def make(context, stop):
-            if last and RECORDER in made:
-                wait_for_recorder(made[RECORDER], wait_for, stop)
-            made[name] = cls(context=context, stop=stop)
-            return made[name]
+            if last and recorder:
+                wait_for_recorder(recorder[0], wait_for, stop)
+            node = cls(context=context, stop=stop)
+            if name == RECORDER:
+                recorder.append(node)
+            return node
         return make
 
-    return [factory(n, c, i == len(names) - 1 and len(names) > 1)
-            for i, (n, c) in enumerate(zip(names, classes))]
+    return [factory(n, i == len(names) - 1) for i, n in enumerate(names)]
 
 
 def main(argv=None) -> None:

@@ -118,7 +118,9 @@ class Probe:
         state = self.recorder_state()
         if state is None:
             return False, ["(the recorder does not answer yet)"]
-        short = [t for t, n in state.matched.items() if n < self.node.count_publishers(t)]
+        from heli_record.recording import unmatched
+
+        short = unmatched(state.matched, self.node.count_publishers)
         return not short, short
 
     def recorder_has(self, seq: int, answers: bool, references: int | None = None) -> bool:

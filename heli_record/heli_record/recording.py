@@ -135,6 +135,13 @@ def received_ns(info: dict) -> int | None:
     return info.get("received_timestamp") or None
 
 
+def unmatched(matched: dict[str, int], publishers: Callable[[str], int]) -> list[str]:
+    """The recorded topics whose publishers (publishers(topic), as the graph shows them)
+    the recorder has not all matched yet, from {topic: publishers matched}: until none
+    is left, what they publish may miss the bag."""
+    return [topic for topic, n in matched.items() if n < publishers(topic)]
+
+
 class Recording:
     """One bag being written: a connection and a count per recorded topic, and the
     topics skipped with the reason."""
