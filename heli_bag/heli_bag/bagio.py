@@ -9,7 +9,8 @@ last. BagWriter adds `checkpoint()`, which the recorder calls every checkpoint_p
   every checkpoint);
 - SQLite3: the transaction is committed (synchronous=FULL);
 - metadata.yaml is rewritten atomically with the counts so far.
-So a kill or a power loss loses at most what came since the last checkpoint. A kill during
+So a kill loses at most what came since the last checkpoint, and so does a power loss
+(with background_sync, whose fsyncs follow moments later: since the one before). A kill during
 the few microseconds a checkpoint writes an MCAP file leaves a file with no footer, and a
 power loss can leave metadata.yaml missing, empty or cut.
 

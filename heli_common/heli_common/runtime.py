@@ -176,10 +176,7 @@ def run_nodes(factories: Iterable[Callable[[Context, StopFlag], Node]],
         if (staged and len(nodes) > 1 and stop.signal == signal.SIGINT
                 and stop.exit is None and ros.context.ok()):
             stop.clear()  # before the plant leaves the graph, which is what the next waits for
-            plant = nodes.pop()
-            for timer in plant.timers:  # no callback of it may run once it is closed
-                timer.cancel()
-            _close(plant, ros)
+            _close(nodes.pop(), ros)
             print(f"{_name(nodes)}: the plant is closed; the others stop at the next "
                   "signal", file=sys.stderr, flush=True)
             spin_until_stopped(ros.executor, stop, ros.context)
@@ -243,7 +240,10 @@ class PrivateContext:
         return node
 
     def destroy(self, node: Node) -> None:
-        """Take node off the executor and destroy it now."""
+        """Take node off the executor and destroy it now; its timers are cancelled
+        first, since EventsExecutor may still run one it had queued."""
+        for timer in node.timers:
+            timer.cancel()
         if node in self._nodes:
             self._nodes.remove(node)
         if node in self.executor.get_nodes():
